@@ -1,0 +1,154 @@
+"""Profiles, paths, seed ranges and seeding: the one place every size of the course is named.
+
+A learner gets the ``laptop`` profile by default. ``TT_PROFILE=ci`` keeps every notebook to a couple
+of minutes (it still trains every model for real, briefly); ``TT_PROFILE=gpu`` moves to CUDA with
+bigger configurations.
+
+Each stage of the course owns one section of a profile (``sim``, ``edm``, ``vdm``, ``policy``,
+``rollout``...). ``profile().sim.image_hw`` reads one size; ``profile("ci")`` asks for a named one.
+"""
+from __future__ import annotations
+
+import os
+import random
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DATA_SAMPLES = REPO_ROOT / "data_samples"
+RUNS = Path(os.environ.get("TT_RUNS", REPO_ROOT / "runs"))  # scratch space, never committed
+
+# ---------------------------------------------------------------------------------------------
+# Seeds. A scene is built from one integer seed. The ranges are disjoint, so a test scene can never
+# be a training scene: every seed at or above TRAIN_SEED_LIMIT is never trained on.
+TRAIN_SEED_LIMIT = 1_000_000
+SEED_RANGES = {
+    "train": (0, TRAIN_SEED_LIMIT),            # in-distribution demonstrations for training
+    "val": (1_000_000, 1_100_000),             # in-distribution, held out for model selection
+    "test": (2_000_000, 3_000_000),            # in-distribution, held out for every reported figure
+    "ood_test": (3_000_000, 4_000_000),        # out-of-distribution scenes (four identical blocks)
+}
+
+
+def seed_range(name: str) -> tuple[int, int]:
+    """The half-open range [start, stop) of seeds of a named split."""
+    if name not in SEED_RANGES:
+        raise ValueError(f"unknown seed range {name!r}; expected one of {sorted(SEED_RANGES)}")
+    return SEED_RANGES[name]
+
+
+def split_of_seed(seed: int) -> str:
+    """Which named split a seed belongs to (ValueError if none)."""
+    for name, (lo, hi) in SEED_RANGES.items():
+        if lo <= seed < hi:
+            return name
+    raise ValueError(f"seed {seed} is in no named range {SEED_RANGES}")
+
+
+def parse_seeds(text: str) -> range:
+    """Parse ``"A:B"`` (half-open) into a range, e.g. ``"2000000:2000100"``."""
+    try:
+        a, b = (int(x) for x in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--seeds must look like A:B with integers, got {text!r}") from None
+    if b <= a:
+        raise ValueError(f"--seeds {text!r}: B must be greater than A")
+    return range(a, b)
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python, NumPy and PyTorch (CPU and CUDA) so a run repeats exactly."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    try:
+        import torch
+
+        torch.manual_seed(seed)
+        if torch.cuda.is_available():
+            torch.cuda.manual_seed_all(seed)
+    except ImportError:  # the simulator alone does not need torch
+        pass
+
+
+# ---------------------------------------------------------------------------------------------
+# Profiles. Every stage adds its own section; the three profiles share the same keys.
+_PROFILES: dict[str, dict] = {
+    "ci": {
+        "device": "cpu",
+        "sim": {"image_hw": (64, 96), "sample_episodes": 8},
+        "edm": {},
+        "vdm": {},
+        "policy": {},
+        "rollout": {},
+    },
+    "laptop": {
+        "device": "cpu",
+        "sim": {"image_hw": (64, 96), "sample_episodes": 32},
+        "edm": {},
+        "vdm": {},
+        "policy": {},
+        "rollout": {},
+    },
+    "gpu": {
+        "device": "cuda",
+        "sim": {"image_hw": (64, 96), "sample_episodes": 32},
+        "edm": {},
+        "vdm": {},
+        "policy": {},
+        "rollout": {},
+    },
+}
+PROFILE_NAMES = tuple(_PROFILES)
+
+
+def _namespace(d):
+    if isinstance(d, dict):
+        return SimpleNamespace(**{k: _namespace(v) for k, v in d.items()})
+    return d
+
+
+def profile_name() -> str:
+    """The active profile's name: ``$TT_PROFILE`` or ``laptop``."""
+    name = os.environ.get("TT_PROFILE", "laptop")
+    if name not in _PROFILES:
+        raise ValueError(f"TT_PROFILE={name!r} is not a profile; expected one of {PROFILE_NAMES}")
+    return name
+
+
+def profile(name: str | None = None) -> SimpleNamespace:
+    """All sizes of one profile, as attributes: ``profile().sim.image_hw``."""
+    name = name or profile_name()
+    if name not in _PROFILES:
+        raise ValueError(f"unknown profile {name!r}; expected one of {PROFILE_NAMES}")
+    ns = _namespace(_PROFILES[name])
+    ns.name = name
+    return ns
+
+
+def profile_dict(name: str | None = None) -> dict:
+    """The same profile as plain data (for provenance JSON)."""
+    import copy
+
+    name = name or profile_name()
+    return copy.deepcopy(_PROFILES[name])
+
+
+def bf16_supported() -> bool:
+    """True where bf16 matrix work is fast on this CPU (AMX or AVX512-BF16): then train in bf16."""
+    if os.environ.get("TT_FP32") == "1":
+        return False
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return ("amx_bf16" in flags) or ("avx512_bf16" in flags)
+
+
+def num_threads() -> int:
+    """Cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1

@@ -1,0 +1,25 @@
+"""Checking and preparing the policy's inputs, so a wrong shape fails early and says what it wanted."""
+from __future__ import annotations
+
+import torch
+
+
+def check_shape(name: str, x: torch.Tensor, expected: tuple, hint: str = "") -> None:
+    """Raise ValueError unless x.shape matches `expected` (None = any size, e.g. the batch)."""
+    shape = tuple(x.shape)
+    ok = len(shape) == len(expected) and all(e is None or e == s for e, s in zip(expected, shape))
+    if not ok:
+        want = "(" + ", ".join("B" if e is None else str(e) for e in expected) + ")"
+        extra = ""
+        if len(shape) == len(expected) and len(shape) >= 3 and shape[-1] == 3 and expected[-3] == 3:
+            extra = " It looks channels-last (..., H, W, 3): permute it to (..., 3, H, W)."
+        raise ValueError(f"{name} must have shape {want}, got {shape}.{extra}{hint}")
+
+
+def to_float_image(x: torch.Tensor) -> torch.Tensor:
+    """uint8 in [0, 255] or float in [0, 1] -> float centred on 0 (roughly [-1, 1])."""
+    if x.dtype == torch.uint8:
+        x = x.float() / 255.0
+    elif not torch.is_floating_point(x):
+        raise ValueError(f"images must be uint8 or float in [0, 1], got dtype {x.dtype}")
+    return x.float() * 2.0 - 1.0
