@@ -63,16 +63,20 @@ class GaussianMixture:
     def denoise(self, x: torch.Tensor, sigma) -> torch.Tensor:
         if x.ndim != 2 or x.shape[1] != self.dim:
             raise ValueError(f"x must have shape (B, {self.dim}), got {tuple(x.shape)}")
-        s = per_sample(positive(sigma, "sigma").double().to(x.device), x)  # () or (B, 1)
+        s = positive(sigma, "sigma").double().to(x.device)
+        if s.ndim == 1 and (s == s[0]).all():  # a sampler's call: one sigma for all, much cheaper
+            s = s[0]
+        s = per_sample(s, x)  # () or (B, 1)
         xd = x.double()
         eye = torch.eye(self.dim, dtype=torch.float64, device=x.device)
         # Each component, blurred by the noise: N(mu_k, S_k + sigma^2 I); shapes (K, d, d) or (B, K, d, d).
         var = self.covs.to(x.device) + (s[..., None, None] ** 2 if s.ndim else s**2) * eye
         diff = xd[:, None, :] - self.means.to(x.device)                 # (B, K, d)
-        solved = torch.linalg.solve(var, diff[..., None])[..., 0]        # (S + s^2 I)^-1 (x - mu)
+        pattern = "kij,bkj->bki" if var.ndim == 3 else "bkij,bkj->bki"
+        solved = torch.einsum(pattern, torch.linalg.inv(var), diff)     # (S + s^2 I)^-1 (x - mu)
         log_lik = -0.5 * ((diff * solved).sum(-1) + torch.logdet(var) + self.dim * math.log(2 * math.pi))
         resp = torch.softmax(log_lik + self.weights.log().to(x.device), dim=1)  # p(component | x)
-        post_mean = self.means.to(x.device) + (self.covs.to(x.device) @ solved[..., None])[..., 0]
+        post_mean = self.means.to(x.device) + torch.einsum("kij,bkj->bki", self.covs.to(x.device), solved)
         return (resp[..., None] * post_mean).sum(1).to(x.dtype)
 
     __call__ = denoise

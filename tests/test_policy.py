@@ -1,0 +1,243 @@
+"""ttlib.policy building blocks: shapes, TokenLearner, goal sampling, DiVA's inputs, normaliser."""
+import pytest
+import torch
+
+from ttlib.policy import (ACT, ActionNormalizer, DiVA, PolicyConfig, ResNet18, TokenLearner,
+                          describe_shapes, even_goal_indices, temporal_noise_goal_indices)
+from ttlib.policy.goals import group_bounds
+from ttlib.policy.positions import sinusoidal_1d, sinusoidal_2d
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tiny models run fastest on one thread, and far faster when other jobs share the cores."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+TINY = dict(image_hw=(32, 48), num_goals=3, chunk=4, dim=32, resnet_width=4, tokens=4,
+            token_hidden=16, enc_layers=1, dec_layers=1, heads=2, ffn=64, dropout=0.0)
+
+
+def tiny(kind="diva", **kw):
+    return PolicyConfig(kind=kind, **{**TINY, **kw})
+
+
+def batch_for(cfg, B=2, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    H, W = cfg.image_hw
+    return {
+        "obs_image": torch.randint(0, 256, (B, 3, H, W), generator=g, dtype=torch.uint8),
+        "ee_pose": torch.randn(B, 7, generator=g),
+        "goal_frames": torch.randint(0, 256, (B, cfg.num_goals, 3, H, W), generator=g, dtype=torch.uint8),
+        "actions": torch.randn(B, cfg.chunk, 7, generator=g),
+        "action_mask": torch.ones(B, cfg.chunk, dtype=torch.bool),
+        "text_tokens": torch.randn(B, 6, 384, generator=g),
+        "text_mask": torch.tensor([[True] * 4 + [False] * 2] * B),
+        "gesture_image": torch.randint(0, 256, (B, 3, H, W), generator=g, dtype=torch.uint8),
+    }
+
+
+# ---- ResNet ---------------------------------------------------------------------------------
+def test_resnet_gives_8x12_at_64x96():
+    net = ResNet18(width=4)
+    out = net(torch.rand(2, 3, 64, 96))
+    assert out.shape == (2, 32, 8, 12)
+    assert net.feature_hw((64, 96)) == (8, 12)
+
+
+def test_resnet_imagenet_layout_gives_8x12_at_256x384():
+    net = ResNet18(width=2, stem_stride=2, maxpool=True, strides=(1, 2, 2, 2))
+    assert net.total_stride == 32 and net.feature_hw((256, 384)) == (8, 12)
+    assert net(torch.rand(1, 3, 256, 384)).shape[-2:] == (8, 12)
+
+
+def test_resnet_has_2_2_2_2_blocks_and_rejects_bad_norm():
+    net = ResNet18(width=4)
+    assert [len(stage) for stage in net.layers] == [2, 2, 2, 2]
+    with pytest.raises(ValueError, match="norm"):
+        ResNet18(width=4, norm="layer")
+
+
+# ---- TokenLearner ---------------------------------------------------------------------------
+def test_tokenlearner_weights_sum_to_one_and_tokens_are_convex_combinations():
+    torch.manual_seed(0)
+    tl = TokenLearner(dim=8, num_tokens=5, hidden=64)
+    x = torch.randn(3, 20, 8)
+    tokens, attn = tl(x)
+    assert tokens.shape == (3, 5, 8) and attn.shape == (3, 5, 20)
+    assert (attn >= 0).all()
+    torch.testing.assert_close(attn.sum(-1), torch.ones(3, 5))
+    torch.testing.assert_close(tokens, torch.einsum("bsn,bnc->bsc", attn, x))
+    # a convex combination stays inside the per-channel range of the inputs
+    assert (tokens <= x.max(1, keepdim=True).values + 1e-5).all()
+    assert (tokens >= x.min(1, keepdim=True).values - 1e-5).all()
+
+
+def test_tokenlearner_pools_the_unnormalised_features():
+    torch.manual_seed(0)
+    tl = TokenLearner(dim=8, num_tokens=4)
+    x = torch.randn(2, 10, 8)
+    # LayerNorm makes the weights blind to scale; the pooled values are not
+    torch.testing.assert_close(tl(3 * x)[0], 3 * tl(x)[0], atol=1e-4, rtol=1e-4)
+
+
+# ---- goal sampling --------------------------------------------------------------------------
+def test_even_goals_span_the_demonstration():
+    idx = even_goal_indices(100, 8)
+    assert len(idx) == 8 and idx[0] == 0 and idx[-1] == 99
+    assert (idx[1:] > idx[:-1]).all()
+    assert even_goal_indices(50, 1).tolist() == [49]
+
+
+@pytest.mark.parametrize("length,n", [(100, 8), (37, 5), (10, 10), (3, 5)])
+def test_temporal_noise_one_frame_per_group(length, n):
+    g = torch.Generator().manual_seed(1)
+    bounds = group_bounds(length, n)
+    for _ in range(20):
+        idx = temporal_noise_goal_indices(length, n, g)
+        assert len(idx) == n and (idx[1:] >= idx[:-1]).all()
+        assert idx.min() >= 0 and idx.max() < length
+        if length >= n:
+            assert ((idx >= bounds[:-1]) & (idx < bounds[1:])).all()
+
+
+def test_temporal_noise_is_random_but_repeatable():
+    a = temporal_noise_goal_indices(100, 8, torch.Generator().manual_seed(3))
+    b = temporal_noise_goal_indices(100, 8, torch.Generator().manual_seed(3))
+    c = temporal_noise_goal_indices(100, 8, torch.Generator().manual_seed(4))
+    assert torch.equal(a, b) and not torch.equal(a, c)
+
+
+def test_goal_sampling_rejects_empty():
+    with pytest.raises(ValueError):
+        even_goal_indices(0, 4)
+    with pytest.raises(ValueError):
+        temporal_noise_goal_indices(10, 0)
+
+
+# ---- encodings and normaliser ---------------------------------------------------------------
+def test_sinusoidal_encodings_shapes_and_distinct_rows():
+    e = sinusoidal_1d(10, 16)
+    assert e.shape == (10, 16) and torch.cdist(e, e).add(torch.eye(10)).min() > 0.1
+    assert sinusoidal_2d(8, 12, 32).shape == (96, 32)
+
+
+def test_normalizer_round_trip_and_is_saved_with_the_weights():
+    acts = torch.randn(500, 7) * torch.tensor([1e-3, 2e-3, 1e-3, 0.0, 0.0, 0.01, 1.0]) + 0.3
+    n = ActionNormalizer().fit(acts)
+    z = n.normalize(acts)
+    torch.testing.assert_close(n.unnormalize(z), acts, atol=1e-5, rtol=1e-5)
+    assert z[:, [0, 1, 2, 5, 6]].std(0).sub(1).abs().max() < 0.01
+    assert torch.isfinite(z).all()                      # constant dimensions do not blow up
+    assert {"mean", "std"} <= set(n.state_dict())
+
+
+# ---- DiVA -----------------------------------------------------------------------------------
+def test_diva_shapes_through_every_stage():
+    cfg = tiny()
+    model = DiVA(cfg)
+    table = dict(describe_shapes(model, batch_for(cfg)))
+    S, N, D, k = cfg.tokens, cfg.num_goals, cfg.dim, cfg.chunk
+    assert table["input goal_frames"] == (2, N, 3, 32, 48)
+    assert table["goal tokens G"] == (2, N * S, D)
+    assert table["obs features"] == (2, 4 * 6, D)
+    assert table["O = obs tokens + pose token"] == (2, S + 1, D)
+    assert table["decoder output"] == (2, k, D)
+    assert table["actions (normalised)"] == (2, k, 7)
+    assert model._trace is None
+
+
+def test_diva_accepts_uint8_and_float_and_cached_goal_tokens():
+    torch.manual_seed(0)
+    cfg = tiny()
+    model = DiVA(cfg).eval()
+    b = batch_for(cfg)
+    with torch.no_grad():
+        a = model(b["obs_image"], b["ee_pose"], b["goal_frames"])
+        f = model(b["obs_image"].float() / 255, b["ee_pose"], b["goal_frames"].float() / 255)
+        c = model(b["obs_image"], b["ee_pose"], goal_tokens=model.encode_goals(b["goal_frames"]))
+    torch.testing.assert_close(a, f, atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(a, c)
+    assert model.last_attention["goals"].shape == (2, cfg.num_goals, cfg.tokens, 24)
+
+
+def test_predict_chunk_unnormalises():
+    torch.manual_seed(0)
+    cfg = tiny()
+    model = DiVA(cfg)
+    model.fit_normalizers(torch.randn(100, 7) * 5 + 2, torch.randn(100, 7))
+    b = batch_for(cfg)
+    out = model.predict_chunk(b["obs_image"], b["ee_pose"], b["goal_frames"])
+    model.eval()
+    with torch.no_grad():
+        raw = model(b["obs_image"], b["ee_pose"], b["goal_frames"])
+    torch.testing.assert_close(out, model.action_norm.unnormalize(raw))
+
+
+@pytest.mark.parametrize("change,match", [
+    (lambda b: {**b, "goal_frames": b["goal_frames"][:, :2]}, r"goal_frames must have shape \(B, 3, 3, 32, 48\)"),
+    (lambda b: {**b, "goal_frames": b["goal_frames"].permute(0, 1, 3, 4, 2)}, "channels-last"),
+    (lambda b: {**b, "goal_frames": b["goal_frames"][0]}, "goal_frames must have shape"),
+    (lambda b: {**b, "ee_pose": b["ee_pose"][:, :6]}, r"ee_pose must have shape \(B, 7\)"),
+    (lambda b: {**b, "obs_image": b["obs_image"][:, :, :16]}, r"obs_image must have shape \(B, 3, 32, 48\)"),
+    (lambda b: {**b, "goal_frames": b["goal_frames"][:1]}, "batch"),
+    (lambda b: {**b, "goal_frames": None}, "goal_frames"),
+])
+def test_diva_bad_inputs_say_what_was_expected(change, match):
+    cfg = tiny()
+    model = DiVA(cfg)
+    b = change(batch_for(cfg))
+    with pytest.raises(ValueError, match=match):
+        model(b["obs_image"], b["ee_pose"], b["goal_frames"])
+
+
+def test_tiny_diva_overfits_a_fixed_batch():
+    torch.manual_seed(0)
+    cfg = tiny()
+    model = DiVA(cfg)
+    b = batch_for(cfg, B=4)
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(60):
+        loss, _ = model.loss(b)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.25 * losses[0], (losses[0], losses[-1])
+
+
+def test_config_rejects_unknown_kind_and_fields():
+    with pytest.raises(ValueError, match="kind"):
+        PolicyConfig(kind="bc")
+    with pytest.raises(ValueError, match="unknown PolicyConfig fields"):
+        PolicyConfig.from_dict({"widht": 3})
+
+
+# ---- ACT baselines --------------------------------------------------------------------------
+@pytest.mark.parametrize("kind,extra", [("act_v", 0), ("act_vl", 6), ("act_vlg", 6 + 24)])
+def test_act_shapes(kind, extra):
+    cfg = tiny(kind)
+    model = ACT(cfg)
+    table = dict(describe_shapes(model, batch_for(cfg)))
+    assert table["encoder input"] == (2, 1 + 24 + extra, cfg.dim)
+    assert table["actions (normalised)"] == (2, cfg.chunk, 7)
+
+
+def test_act_ignores_text_padding_and_needs_its_inputs():
+    torch.manual_seed(0)
+    cfg = tiny("act_vl")
+    model = ACT(cfg).eval()
+    b = batch_for(cfg)
+    junk = b["text_tokens"].clone()
+    junk[:, 4:] = 100.0                                # change only the padded positions
+    with torch.no_grad():
+        a = model(b["obs_image"], b["ee_pose"], b["text_tokens"], b["text_mask"])
+        c = model(b["obs_image"], b["ee_pose"], junk, b["text_mask"])
+    torch.testing.assert_close(a, c)
+    with pytest.raises(ValueError, match="text_tokens"):
+        model(b["obs_image"], b["ee_pose"])
+    with pytest.raises(ValueError, match="gesture_image"):
+        ACT(tiny("act_vlg"))(b["obs_image"], b["ee_pose"], b["text_tokens"], b["text_mask"])

@@ -1,0 +1,105 @@
+"""ttlib.policy training: samples cut from episodes, train_policy through ttlib.train, checkpoints."""
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from ttlib.policy import PolicyDataset, load_policy, train_policy, validation_l1
+from ttlib.policy.gesture_input import gesture_image
+
+TINY = dict(image_hw=(32, 48), num_goals=3, chunk=4, dim=32, resnet_width=4, tokens=4,
+            token_hidden=16, enc_layers=1, dec_layers=1, heads=2, ffn=64, dropout=0.0)
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def fake_episode(length, seed, hw=(32, 48)):
+    """An episode with the fields of CONTRACTS.md that the policy reads; frame t is filled with t."""
+    rng = np.random.default_rng(seed)
+    frames = np.broadcast_to(np.arange(length, dtype=np.uint8)[:, None, None, None],
+                             (length, *hw, 3)).copy()
+    return SimpleNamespace(frames=frames, actions=rng.normal(size=(length, 7)).astype(np.float32),
+                           ee_pose=rng.normal(size=(length, 7)).astype(np.float32),
+                           prompt="put the red cube behind the blue cylinder",
+                           gesture={"pick_px": (10, 12), "place_px": (30, 20)})
+
+
+def test_samples_pad_with_the_last_action_and_mask_it():
+    ep = fake_episode(9, 0)
+    ds = PolicyDataset([ep, fake_episode(12, 1)], chunk=4, num_goals=3)
+    assert len(ds) == 9 + 12
+    item = ds[7]                                            # t = 7 of a 9-step episode
+    assert item["action_mask"].tolist() == [True, True, False, False]
+    acts = torch.as_tensor(ep.actions)
+    torch.testing.assert_close(item["actions"], acts[[7, 8, 8, 8]])
+    torch.testing.assert_close(item["ee_pose"], torch.as_tensor(ep.ee_pose[7]))
+    assert item["obs_image"].shape == (3, 32, 48) and int(item["obs_image"][0, 0, 0]) == 7
+    assert item["goal_frames"].shape == (3, 3, 32, 48) and item["goal_frames"].dtype == torch.uint8
+
+
+def test_goal_frames_come_one_per_group_and_batches_repeat():
+    ds = PolicyDataset([fake_episode(30, 0)], chunk=4, num_goals=3)
+    for s in range(10):
+        frame_ids = ds.item(0, torch.Generator().manual_seed(s))["goal_frames"][:, 0, 0, 0]
+        assert (frame_ids // 10).tolist() == [0, 1, 2]      # groups [0,10), [10,20), [20,30)
+    a = ds.sample(5, torch.Generator().manual_seed(2))
+    b = ds.sample(5, torch.Generator().manual_seed(2))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    even = PolicyDataset([fake_episode(30, 0)], chunk=4, num_goals=3, temporal_noise=False)
+    assert even[0]["goal_frames"][:, 0, 0, 0].tolist() == [0, 14, 29]
+
+
+def test_dataset_rejects_channels_first_frames():
+    ep = fake_episode(5, 0)
+    ep.frames = ep.frames.transpose(0, 3, 1, 2)
+    with pytest.raises(ValueError, match=r"\(L, H, W, 3\) uint8"):
+        PolicyDataset([ep])
+
+
+def test_gesture_image_marks_pick_red_and_place_green():
+    img = gesture_image((64, 96), (20, 30), (70, 10)).int()
+    r, g, b = img[:, 30, 20], img[:, 10, 70], img[:, 50, 50]
+    assert r[0] > 200 and r[1] < 150 and g[1] > 200 and g[0] < 150
+    assert b.tolist() == [255, 255, 255]
+    with pytest.raises(ValueError, match="outside"):
+        gesture_image((64, 96), (100, 3), (5, 5))
+
+
+def test_train_policy_saves_a_checkpoint_that_loads_back(tmp_path):
+    episodes = [fake_episode(10, s) for s in range(3)]
+    res = train_policy("diva", episodes, steps=4, run_dir=tmp_path / "diva", profile_name="ci",
+                       batch_size=4, progress=False, **TINY)
+    assert len(res.losses) == 4 and all(np.isfinite(res.losses))
+    model = load_policy(res.checkpoint)
+    torch.testing.assert_close(model.action_norm.mean, res.model.action_norm.mean)
+    ds = PolicyDataset(episodes, chunk=4, num_goals=3, temporal_noise=False)
+    b = ds.sample(2, torch.Generator().manual_seed(0))
+    args = (b["obs_image"], b["ee_pose"], b["goal_frames"])
+    torch.testing.assert_close(model.predict_chunk(*args), res.model.predict_chunk(*args))
+    assert np.isfinite(validation_l1(model, ds, batches=1, batch_size=2))
+    with pytest.raises(ValueError, match="dim: checkpoint has 32, expected 64"):
+        load_policy(res.checkpoint, expect={**model.config.to_dict(), "dim": 64})
+
+
+def test_dataset_reads_an_episode_folder_and_skips_ood(tmp_path):
+    from ttlib.data.episodes import Episode, episode_filename, save_episode, write_manifest
+
+    entries = []
+    for seed, ood in ((0, False), (1, False), (3_000_000, True)):
+        f = fake_episode(6, seed)
+        ep = Episode(frames=f.frames, actions=f.actions, ee_pose=f.ee_pose, gripper=np.ones(6, np.float32),
+                     finger_width=np.zeros(6, np.float32), block_poses=np.zeros((6, 4, 7), np.float32),
+                     prompt=f.prompt, deictic_prompt="put this there", task={}, scene={},
+                     gesture=f.gesture, camera={}, seed=seed, ood=ood, success={})
+        name = episode_filename(seed)
+        entries.append({"seed": seed, "file": name, "ood": ood, "sha256": save_episode(tmp_path / name, ep)})
+    write_manifest(tmp_path, {"episodes": entries})
+    ds = PolicyDataset.from_folder(tmp_path, chunk=4, num_goals=3)
+    assert len(ds.actions) == 2 and len(ds) == 12

@@ -1,0 +1,70 @@
+"""The KL autoencoder: shapes, the measured scale, the loss, and clear errors for bad frames."""
+import pytest
+import torch
+
+from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder, autoencoder_loss, train_autoencoder
+from ttlib.vdm.frames import frames_to_tensor, to_uint8
+
+SMALL = AutoencoderConfig(channels=(8, 16), decoder_blocks=1)
+
+
+def frames(n=6, seed=0):
+    return torch.randint(0, 256, (n, 3, 64, 96), generator=torch.Generator().manual_seed(seed),
+                         dtype=torch.uint8)
+
+
+def test_round_trip_shapes_for_images_and_videos():
+    torch.manual_seed(0)
+    ae = KLAutoencoder(SMALL).eval()
+    with torch.no_grad():
+        z = ae.encode(frames(4))
+        assert z.shape == (4, 4, 16, 24)
+        assert ae.decode(z).shape == (4, 3, 64, 96)
+        video = frames(6).reshape(2, 3, 3, 64, 96)
+        assert ae.encode(video).shape == (2, 3, 4, 16, 24)
+        assert ae.decode(ae.encode(video)).shape == video.shape
+        assert ae.encode(frames(2).float() / 255).shape == (2, 4, 16, 24)
+    assert to_uint8(ae.decode(z.detach())).dtype == torch.uint8
+
+
+def test_measured_scale_gives_unit_std_latents():
+    torch.manual_seed(0)
+    ae = KLAutoencoder(SMALL).eval()
+    f = frames(8)
+    scale = ae.measure_scale(f)
+    assert float(ae.scale_factor) == pytest.approx(scale)
+    assert "scale_factor" in ae.state_dict()
+    with torch.no_grad():
+        assert float(ae.encode(f).std()) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_loss_and_a_few_training_steps(tmp_path):
+    model, res = train_autoencoder(frames(8), steps=3, run_dir=tmp_path, cfg=SMALL, batch_size=2,
+                                   warmup_steps=0, val_frames=frames(2, seed=1), progress=False)
+    assert len(res.losses) == 3 and all(torch.isfinite(torch.tensor(res.losses)))
+    assert "val_psnr_db" in res.metrics and "l1" in res.metrics
+    from ttlib.train import load_checkpoint
+    ckpt = load_checkpoint(res.checkpoint)
+    assert float(ckpt["model"]["scale_factor"]) == pytest.approx(float(model.scale_factor))
+    loss, logs = autoencoder_loss(model, frames(2))
+    assert loss.ndim == 0 and set(logs) == {"l1", "kl"}
+
+
+def test_bad_frames_say_what_was_expected():
+    ae = KLAutoencoder(SMALL)
+    with pytest.raises(ValueError, match=r"3, 64, 96"):
+        ae.encode(torch.zeros(2, 3, 32, 48, dtype=torch.uint8))
+    with pytest.raises(ValueError, match="channel-last"):
+        ae.encode(torch.zeros(2, 64, 96, 3, dtype=torch.uint8))
+    with pytest.raises(ValueError, match="uint8"):
+        ae.encode(torch.zeros(2, 3, 64, 96, dtype=torch.int64))
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        ae.encode(torch.full((2, 3, 64, 96), 255.0))
+    with pytest.raises(ValueError, match="latents"):
+        ae.decode(torch.zeros(2, 4, 8, 12))
+    assert frames_to_tensor(torch.zeros(5, 64, 96, 3, dtype=torch.uint8)).shape == (5, 3, 64, 96)
+
+
+def test_profile_configs_build():
+    for name in ("ci", "laptop", "gpu"):
+        assert AutoencoderConfig.from_profile(name).latent_hw == (16, 24)

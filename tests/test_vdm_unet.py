@@ -1,0 +1,100 @@
+"""The video UNet: shapes, the alpha blender, and that temporal layers (and only they) mix frames."""
+import pytest
+import torch
+
+from ttlib.vdm.blocks import AlphaBlender, spatial_only
+from ttlib.vdm.time_ids import make_time_ids
+from ttlib.vdm.unet import (FirstFrameUNet, UNetConfig, VideoUNet, concat_first_frame,
+                            count_parameters, describe_shapes)
+
+TINY = UNetConfig(channels=(8, 16, 16), attention=(False, True, True), head_dim=8)
+
+
+def tiny_unet():
+    torch.manual_seed(0)
+    return VideoUNet(TINY).eval()
+
+
+def inputs(b=1, t=4, hw=(8, 12), ctx_len=5):
+    g = torch.Generator().manual_seed(1)
+    return (torch.randn(b, t, 8, *hw, generator=g), torch.zeros(b),
+            torch.randn(b, ctx_len, 384, generator=g), make_time_ids(b))
+
+
+def test_alpha_blender_starts_at_half():
+    blend = AlphaBlender()
+    assert float(blend.alpha) == pytest.approx(0.5)
+    s, t = torch.ones(3), torch.zeros(3)
+    assert torch.allclose(blend(s, t), torch.full((3,), 0.5))
+
+
+def test_every_blender_of_the_unet_starts_at_half():
+    blenders = [m for m in tiny_unet().modules() if isinstance(m, AlphaBlender)]
+    assert len(blenders) > 5
+    assert all(float(b.alpha) == pytest.approx(0.5) for b in blenders)
+
+
+def test_output_shape_and_describe_shapes():
+    model = tiny_unet()
+    x, c, ctx, ids = inputs(b=2, t=3)
+    with torch.no_grad():
+        out = model(x, c, ctx, ids)
+    assert out.shape == (2, 3, 4, 8, 12)
+    rows = describe_shapes(model, batch=1, num_frames=3, latent_hw=(8, 12), context_len=5)
+    names = [r[0] for r in rows]
+    assert names[:3] == ["time_embed", "conv_in", "down_blocks.0"] and "mid_block" in names
+    assert dict(rows)["mid_block"] == (3, 16, 2, 3)          # frames folded into the batch
+    assert rows[-1][1] == (1, 3, 4, 8, 12)
+    assert count_parameters(model) > 0
+
+
+def test_temporal_layers_mix_frames_and_alpha_one_keeps_frames_independent():
+    model = tiny_unet()
+    x, c, ctx, ids = inputs()
+    x2 = x.clone()
+    x2[:, 0] += 1.0                                           # change frame 0 only
+    with torch.no_grad():
+        a, b = model(x, c, ctx, ids), model(x2, c, ctx, ids)
+        assert (a[:, 1:] - b[:, 1:]).abs().max() > 1e-4       # the other frames noticed
+        with spatial_only(model):
+            a1, b1 = model(x, c, ctx, ids), model(x2, c, ctx, ids)
+    assert torch.allclose(a1[:, 1:], b1[:, 1:], atol=1e-6)    # an image model, frame by frame
+    assert (a1[:, 0] - b1[:, 0]).abs().max() > 1e-4
+    assert all(m.override is None for m in model.modules() if isinstance(m, AlphaBlender))
+
+
+def test_residuals_are_added_to_skips_and_middle():
+    model = tiny_unet()
+    x, c, ctx, ids = inputs()
+    zeros = [torch.zeros(4, ch, *hw) for ch, hw in zip(
+        model.skip_channels, [(8, 12)] * 2 + [(4, 6)] * 2 + [(2, 3)] * 2)]
+    with torch.no_grad():
+        base = model(x, c, ctx, ids)
+        same = model(x, c, ctx, ids, down_residuals=zeros, mid_residual=torch.zeros(4, 16, 2, 3))
+        moved = model(x, c, ctx, ids, mid_residual=torch.ones(4, 16, 2, 3))
+    assert torch.allclose(base, same) and not torch.allclose(base, moved)
+    with pytest.raises(ValueError, match="one per skip"):
+        model(x, c, ctx, ids, down_residuals=zeros[:-1])
+
+
+def test_first_frame_wrapper_and_bad_shapes():
+    model = tiny_unet()
+    net = FirstFrameUNet(model)
+    noisy, first = torch.randn(1, 4, 4, 8, 12), torch.randn(1, 4, 8, 12)
+    assert concat_first_frame(noisy, first).shape == (1, 4, 8, 8, 12)
+    with torch.no_grad():
+        assert net(noisy, torch.zeros(1), first, torch.randn(1, 5, 384), make_time_ids(1)).shape == noisy.shape
+    with pytest.raises(ValueError, match="first_latent"):
+        concat_first_frame(noisy, torch.randn(1, 4, 16, 24))
+    x, c, ctx, ids = inputs()
+    with pytest.raises(ValueError, match=r"\(B, T, 8, h, w\)"):
+        model(x[:, :, :4], c, ctx, ids)
+    with pytest.raises(ValueError, match="divisible"):
+        model(torch.randn(1, 2, 8, 6, 12), c, ctx, ids)
+    with pytest.raises(ValueError, match="context"):
+        model(x, c, torch.randn(1, 5, 100), ids)
+
+
+def test_profile_configs_build():
+    for name in ("ci", "laptop", "gpu"):
+        UNetConfig.from_profile(name)

@@ -1,0 +1,80 @@
+"""What DiVA and the ACT baselines share: the action and pose normalisers, the masked L1 loss,
+input checks, `predict_chunk` (back to the simulator's units) and the shape trace for the notebook.
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from .inputs import check_shape
+from .normalizer import ActionNormalizer
+from .settings import PolicyConfig
+
+
+def masked_l1(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """Mean |pred - target| over the valid steps of each chunk (mask [B, k], True = a real action)."""
+    err = (pred - target).abs()
+    if mask is None:
+        return err.mean()
+    m = mask.to(err.dtype)[..., None]
+    return (err * m).sum() / (m.sum() * err.shape[-1]).clamp_min(1.0)
+
+
+def policy_loss(model, batch: dict) -> tuple[torch.Tensor, dict]:
+    """L1 between predicted and demonstrated (normalised) actions; padded steps are ignored.
+
+    `model` may be wrapped (DistributedDataParallel): the forward pass goes through the wrapper.
+    """
+    net = model.module if hasattr(model, "module") else model
+    pred = model(*net.batch_inputs(batch))
+    target = net.action_norm.normalize(batch["actions"].float())
+    loss = masked_l1(pred.float(), target, batch.get("action_mask"))
+    return loss, {"l1": float(loss.detach())}
+
+
+class PolicyBase(nn.Module):
+    """What DiVA and the ACT baselines share: normalisers, the loss, chunk prediction, shape tracing."""
+
+    def _setup_common(self, cfg: PolicyConfig):
+        self.config = cfg
+        self.action_norm = ActionNormalizer(cfg.action_dim)
+        self.pose_norm = ActionNormalizer(cfg.pose_dim)    # poses are rescaled the same way
+        self._trace: list | None = None
+
+    def fit_normalizers(self, actions: torch.Tensor, poses: torch.Tensor) -> None:
+        """Set the action and pose mean/std from the training data (before training)."""
+        self.action_norm.fit(actions)
+        self.pose_norm.fit(poses)
+
+    def _note(self, name: str, x: torch.Tensor) -> torch.Tensor:
+        if self._trace is not None:
+            self._trace.append((name, tuple(x.shape)))
+        return x
+
+    def _check_obs(self, obs_image, ee_pose):
+        H, W = self.config.image_hw
+        check_shape("obs_image", obs_image, (None, 3, H, W))
+        check_shape("ee_pose", ee_pose, (None, self.config.pose_dim),
+                    " (end-effector xyz + quaternion xyzw)")
+        if ee_pose.shape[0] != obs_image.shape[0]:
+            raise ValueError(f"ee_pose has batch {ee_pose.shape[0]} but obs_image has {obs_image.shape[0]}")
+
+    def batch_inputs(self, batch: dict) -> tuple:
+        """The forward() arguments found in a training batch (a dict from PolicyDataset)."""
+        raise NotImplementedError
+
+    def forward_batch(self, batch: dict) -> torch.Tensor:
+        return self(*self.batch_inputs(batch))
+
+    def loss(self, batch: dict) -> tuple[torch.Tensor, dict]:
+        return policy_loss(self, batch)
+
+    @torch.no_grad()
+    def predict_chunk(self, *args, **kwargs) -> torch.Tensor:
+        """The next k actions in the simulator's units (B, k, 7), in eval mode."""
+        was_training = self.training
+        self.eval()
+        try:
+            return self.action_norm.unnormalize(self.forward(*args, **kwargs))
+        finally:
+            self.train(was_training)

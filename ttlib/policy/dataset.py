@@ -1,0 +1,113 @@
+"""Training samples for behaviour cloning, cut from recorded demonstrations.
+
+One sample is one moment t of one demonstration:
+    obs_image    the frame at t                               (3, H, W) uint8
+    ee_pose      the end-effector pose at t                   (7,)
+    actions      the k actions from t on, the last one repeated past the end     (k, 7)
+    action_mask  which of those k are real (False = padding)  (k,)
+    goal_frames  N frames of the whole demonstration, one per group (temporal noise)  (N, 3, H, W)
+    text_tokens, text_mask   (ACT + language) the instruction's MiniLM tokens
+    gesture_image            (ACT + gesture) the two recorded gesture points, drawn
+Past the end the robot should stop changing what it does, so padding repeats the last action; the
+mask keeps those steps out of the loss all the same.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .gesture_input import gesture_image
+from .goals import even_goal_indices, temporal_noise_goal_indices
+
+
+def _get(ep, name):
+    """A field of an episode: an Episode object (attributes) or a dict."""
+    return ep[name] if isinstance(ep, dict) else getattr(ep, name)
+
+
+class PolicyDataset:
+    def __init__(self, episodes: list, kind: str = "diva", chunk: int = 10, num_goals: int = 8,
+                 temporal_noise: bool = True, prompt_field: str = "prompt", text_len: int = 24):
+        if not episodes:
+            raise ValueError("PolicyDataset needs at least one episode")
+        self.kind, self.chunk, self.num_goals = kind, chunk, num_goals
+        self.temporal_noise = temporal_noise
+        self.frames, self.actions, self.poses = [], [], []
+        for ep in episodes:
+            frames = torch.as_tensor(np.asarray(_get(ep, "frames")))
+            if frames.dim() != 4 or frames.shape[-1] != 3 or frames.dtype != torch.uint8:
+                raise ValueError(f"episode frames must be (L, H, W, 3) uint8, got {tuple(frames.shape)} "
+                                 f"{frames.dtype}")
+            self.frames.append(frames.permute(0, 3, 1, 2).contiguous())          # (L, 3, H, W)
+            self.actions.append(torch.as_tensor(np.asarray(_get(ep, "actions")), dtype=torch.float32))
+            self.poses.append(torch.as_tensor(np.asarray(_get(ep, "ee_pose")), dtype=torch.float32))
+        # Every (episode, t) pair is one sample.
+        self.index = [(e, t) for e, a in enumerate(self.actions) for t in range(len(a))]
+        self.text_tokens = self.text_mask = self.gestures = None
+        if kind in ("act_vl", "act_vlg"):
+            from ttlib.text import encode_tokens
+
+            self.text_tokens, self.text_mask = encode_tokens([_get(ep, prompt_field) for ep in episodes],
+                                                             max_length=text_len)
+        if kind == "act_vlg":
+            hw = tuple(self.frames[0].shape[-2:])
+            self.gestures = [gesture_image(hw, _get(ep, "gesture")["pick_px"], _get(ep, "gesture")["place_px"])
+                             for ep in episodes]
+
+    @classmethod
+    def from_folder(cls, folder: str | Path, limit: int | None = None, ood: bool | None = False,
+                    **kwargs) -> "PolicyDataset":
+        """The episodes of a folder (episode_*.npz + manifest.json), via ttlib.data.episodes.
+        By default out-of-distribution scenes are left out: the policy never trains on them."""
+        from ttlib.data.episodes import load_folder
+
+        episodes = load_folder(folder, limit=limit, ood=ood)
+        if not episodes:
+            raise ValueError(f"{folder} lists no episodes with ood={ood}")
+        return cls(episodes, **kwargs)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def all_actions(self) -> torch.Tensor:
+        return torch.cat(self.actions)
+
+    def all_poses(self) -> torch.Tensor:
+        return torch.cat(self.poses)
+
+    def goal_indices(self, episode: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        L = len(self.frames[episode])
+        if self.temporal_noise:
+            return temporal_noise_goal_indices(L, self.num_goals, generator)
+        return even_goal_indices(L, self.num_goals)
+
+    def item(self, i: int, generator: torch.Generator | None = None) -> dict:
+        """Sample i; the goal frames' temporal noise is drawn from `generator`."""
+        e, t = self.index[i]
+        acts = self.actions[e]
+        steps = torch.arange(t, t + self.chunk)
+        out = {
+            "obs_image": self.frames[e][t],
+            "ee_pose": self.poses[e][t],
+            "actions": acts[steps.clamp(max=len(acts) - 1)],     # repeat the last action past the end
+            "action_mask": steps < len(acts),
+        }
+        if self.kind == "diva":
+            out["goal_frames"] = self.frames[e][self.goal_indices(e, generator)]
+        if self.text_tokens is not None:
+            out["text_tokens"], out["text_mask"] = self.text_tokens[e], self.text_mask[e]
+        if self.gestures is not None:
+            out["gesture_image"] = self.gestures[e]
+        return out
+
+    def __getitem__(self, i: int) -> dict:
+        return self.item(i)
+
+    def sample(self, batch_size: int, generator: torch.Generator | None = None) -> dict:
+        """A random batch (stacked dict); every draw comes from `generator`, so it repeats exactly.
+        This is the `sample(batch_size, generator)` callable that ttlib.train.fit accepts."""
+        idx = torch.randint(0, len(self), (batch_size,), generator=generator)
+        items = [self.item(int(i), generator) for i in idx]
+        return {k: torch.stack([it[k] for it in items]) for k in items[0]}

@@ -1,0 +1,84 @@
+"""The sizes of one policy (DiVA or an ACT baseline), as plain data that a checkpoint can store.
+
+`PolicyConfig.from_profile()` reads the `policy` section of the active profile (ttlib.config), so
+a notebook never writes a size by hand. The paper's sizes are `PolicyConfig.paper()`.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+KINDS = ("diva", "act_v", "act_vl", "act_vlg")
+
+
+@dataclass
+class PolicyConfig:
+    kind: str = "diva"                 # diva | act_v (vision) | act_vl (+ language) | act_vlg (+ gesture)
+    image_hw: tuple = (64, 96)         # frames the policy sees (the simulator's size)
+    chunk: int = 10                    # k: actions predicted (and executed open loop) per query
+    num_goals: int = 8                 # N: goal frames from the plan (DiVA only)
+    action_dim: int = 7
+    pose_dim: int = 7                  # end-effector xyz + quaternion xyzw
+    dim: int = 128                     # token width (paper: 512)
+    resnet_width: int = 16             # first ResNet stage's channels (paper's ImageNet ResNet: 64)
+    resnet_stem_stride: int = 2
+    resnet_maxpool: bool = False
+    resnet_strides: tuple = (1, 2, 2, 1)
+    norm: str = "group"
+    tokens: int = 16                   # TokenLearner tokens per image (paper: 16)
+    token_hidden: int = 64             # TokenLearner MLP hidden units (paper: 64)
+    spatial_pos: bool = True           # add 2D sinusoidal positions to feature maps before pooling
+    enc_layers: int = 4                # paper: 4
+    dec_layers: int = 7                # paper: 7
+    heads: int = 4
+    ffn: int = 256
+    dropout: float = 0.1
+    text_dim: int = 384                # MiniLM token states (ACT + language)
+    text_len: int = 24
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"unknown policy kind {self.kind!r}; expected one of {KINDS}")
+        self.image_hw = tuple(self.image_hw)
+        self.resnet_strides = tuple(self.resnet_strides)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PolicyConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"unknown PolicyConfig fields {sorted(unknown)}; known: {sorted(names)}")
+        return cls(**d)
+
+    @classmethod
+    def coerce(cls, config) -> "PolicyConfig":
+        """Accept a PolicyConfig, a dict, or None (the active profile's DiVA)."""
+        if config is None:
+            return cls.from_profile()
+        if isinstance(config, cls):
+            return config
+        if isinstance(config, dict):
+            return cls.from_dict(config)
+        raise TypeError(f"expected a PolicyConfig or a dict, got {type(config).__name__}")
+
+    @classmethod
+    def from_profile(cls, kind: str = "diva", profile_name: str | None = None, **overrides) -> "PolicyConfig":
+        """The model sizes of the `policy` section of a profile (training settings are skipped)."""
+        from ttlib.config import profile_dict
+
+        prof = profile_dict(profile_name)
+        names = {f.name for f in dataclasses.fields(cls)}
+        values = {k: v for k, v in prof["policy"].items() if k in names}
+        values.setdefault("image_hw", tuple(prof["sim"]["image_hw"]))
+        values.update(kind=kind, **overrides)
+        return cls(**values)
+
+    @classmethod
+    def paper(cls, kind: str = "diva") -> "PolicyConfig":
+        """The paper's DiVA: 256 x 384 frames, ImageNet ResNet-18 layout, width 512, N = 25."""
+        return cls(kind=kind, image_hw=(256, 384), num_goals=25, dim=512, resnet_width=64,
+                   resnet_stem_stride=2, resnet_maxpool=True, resnet_strides=(1, 2, 2, 2),
+                   heads=8, ffn=2048, norm="batch")

@@ -1,0 +1,112 @@
+"""Training a policy (DiVA or an ACT baseline) on recorded demonstrations, and loading it back.
+
+    res = train_policy("diva", episodes_dir, steps=2000, run_dir=RUNS / "diva")
+    policy = load_policy(res.checkpoint)
+
+The action and pose normalisers are fitted on the training episodes before the first step; they are
+buffers of the model, so the checkpoint carries them with the weights.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from .act import ACT
+from .base import policy_loss
+from .dataset import PolicyDataset
+from .diva import DiVA
+from .settings import PolicyConfig
+
+CHECKPOINT_KEY = "policy"   # where the PolicyConfig sits inside the checkpoint's config
+
+
+def make_policy(config: PolicyConfig | dict):
+    """The model a config describes: DiVA for kind 'diva', else the matching ACT baseline."""
+    cfg = PolicyConfig.coerce(config)
+    return DiVA(cfg) if cfg.kind == "diva" else ACT(cfg)
+
+
+def dataset_for(cfg: PolicyConfig, episodes, temporal_noise: bool = True,
+                limit: int | None = None) -> PolicyDataset:
+    """A PolicyDataset with the fields this kind of policy reads (episodes: a folder or a list)."""
+    if isinstance(episodes, (str, Path)):
+        return PolicyDataset.from_folder(episodes, limit=limit, kind=cfg.kind, chunk=cfg.chunk,
+                                         num_goals=cfg.num_goals, temporal_noise=temporal_noise,
+                                         text_len=cfg.text_len)
+    return PolicyDataset(list(episodes)[:limit], kind=cfg.kind, chunk=cfg.chunk, num_goals=cfg.num_goals,
+                         temporal_noise=temporal_noise, text_len=cfg.text_len)
+
+
+def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=None,
+                 profile_name: str | None = None, temporal_noise: bool = True, seed: int = 0,
+                 batch_size: int | None = None, lr: float | None = None,
+                 weight_decay: float | None = None, limit: int | None = None,
+                 progress: bool = True, **model_overrides):
+    """Train one policy with ttlib.train.fit; returns fit's TrainResult (res.model, res.losses, ...).
+
+    kind: 'diva', 'act_v', 'act_vl' or 'act_vlg'. episodes_dir: a folder of episodes (or a list of
+    loaded episodes; `limit` keeps the first few; OOD scenes are skipped). Sizes and unset training
+    settings come from the profile's `policy` section; keyword overrides change model sizes.
+    """
+    from ttlib.config import profile_dict
+    from ttlib.train import TrainConfig, fit
+
+    train_settings = profile_dict(profile_name)["policy"]
+    cfg = PolicyConfig.from_profile(kind, profile_name, **model_overrides)
+    data = dataset_for(cfg, episodes_dir, temporal_noise, limit)
+    model = make_policy(cfg)
+    model.fit_normalizers(data.all_actions(), data.all_poses())
+    tcfg = TrainConfig(
+        steps=train_settings["steps"] if steps is None else steps,
+        batch_size=batch_size or train_settings["batch_size"],
+        lr=lr or train_settings["lr"],
+        weight_decay=train_settings["weight_decay"] if weight_decay is None else weight_decay,
+        grad_clip=train_settings.get("grad_clip"), warmup_steps=train_settings.get("warmup_steps", 0),
+        seed=seed, desc=f"{kind} policy", progress=progress)
+    provenance = {CHECKPOINT_KEY: cfg.to_dict(), "temporal_noise": temporal_noise,
+                  "episodes": len(data.actions), "samples": len(data)}
+    return fit(model, policy_loss, data.sample, tcfg, run_dir=run_dir, config=provenance)
+
+
+def load_policy(path: str | Path, expect: PolicyConfig | dict | None = None):
+    """A trained policy from its checkpoint (weights and normalisers), in eval mode.
+
+    With `expect`, a checkpoint made with another configuration is refused with the differences.
+    """
+    from ttlib.train import load_checkpoint
+
+    ckpt = load_checkpoint(path)
+    stored = ckpt.get("config", {}).get(CHECKPOINT_KEY)
+    if stored is None:
+        raise ValueError(f"{path} is not a policy checkpoint (no '{CHECKPOINT_KEY}' in its config)")
+    cfg = PolicyConfig.from_dict(stored)
+    if expect is not None:
+        want = PolicyConfig.coerce(expect).to_dict()
+        diffs = [f"{k}: checkpoint has {stored.get(k)!r}, expected {v!r}"
+                 for k, v in want.items() if _plain(stored.get(k)) != _plain(v)]
+        if diffs:
+            raise ValueError(f"{path} holds another policy configuration:\n  " + "\n  ".join(diffs))
+    model = make_policy(cfg)
+    state = ckpt["ema"] if ckpt.get("ema") is not None else ckpt["model"]
+    model.load_state_dict(state)
+    return model.eval()
+
+
+def _plain(v):
+    return list(v) if isinstance(v, tuple) else v
+
+
+@torch.no_grad()
+def validation_l1(model, dataset: PolicyDataset, batches: int = 10, batch_size: int = 16,
+                  seed: int = 0) -> float:
+    """Mean L1 (normalised actions) over random held-out samples: the paper picks its checkpoint
+    by the lowest validation error."""
+    g = torch.Generator().manual_seed(seed)
+    was = model.training
+    model.eval()
+    total = 0.0
+    for _ in range(batches):
+        total += float(policy_loss(model, dataset.sample(batch_size, g))[0])
+    model.train(was)
+    return total / batches

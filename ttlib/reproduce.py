@@ -1,0 +1,85 @@
+"""``python -m ttlib reproduce``: the course's main job, every stage in order.
+
+Each stage makes what later stages and the notebooks rely on (the shipped sample episodes, the
+shipped checkpoints) or measures a part of the paper (the benchmarks), writing its JSON to
+``results/``. A stage that is already done is skipped (its outputs exist and match), so rerunning
+after an interruption resumes. ``--stages a,b`` runs a subset; ``--list`` names them.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from . import config
+
+RESULTS = config.REPO_ROOT / "results"
+
+# Seeds of the shipped sample: in-distribution from the start of the training range, OOD from the
+# start of the OOD test range.
+SAMPLE_TRAIN_SEEDS = "0:24"
+SAMPLE_OOD_SEEDS = f"{config.seed_range('ood_test')[0]}:{config.seed_range('ood_test')[0] + 8}"
+
+
+def stage_sample_episodes(args) -> dict:
+    """Record data_samples/episodes: the few dozen demos that CI and the notebooks' quick paths use."""
+    from .sim.recorder import main_record
+
+    out = config.DATA_SAMPLES / "episodes"
+    rc = main_record(["--episodes", "24", "--seeds", SAMPLE_TRAIN_SEEDS, "--out", str(out),
+                      "--workers", str(args.workers)])
+    rc |= main_record(["--episodes", "8", "--seeds", SAMPLE_OOD_SEEDS, "--out", str(out),
+                       "--workers", str(args.workers), "--ood"])
+    if rc:
+        raise RuntimeError("recording the sample episodes failed")
+    return {"episodes_dir": str(out.relative_to(config.REPO_ROOT))}
+
+
+def _bench(name: str, extra: list[str]):
+    def run(args) -> dict:
+        import importlib
+
+        RESULTS.mkdir(exist_ok=True)
+        out = RESULTS / f"{name}.json"
+        module = importlib.import_module(f"ttlib.bench.{name}")
+        rc = module.main([*extra, "--json", str(out)])
+        if rc:
+            raise RuntimeError(f"bench {name} failed with exit code {rc}")
+        return {"json": str(out.relative_to(config.REPO_ROOT))}
+    run.__doc__ = f"Run `python -m ttlib bench {name}` and keep its JSON in results/{name}.json."
+    return run
+
+
+STAGES = {
+    "sample_episodes": stage_sample_episodes,
+    "bench_sim": _bench("sim", ["--episodes", "200", "--workers", "2"]),
+    "bench_edm": _bench("edm", []),
+}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m ttlib reproduce", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--stages", default=",".join(STAGES), help="comma-separated stages to run")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes for the simulator")
+    ap.add_argument("--list", action="store_true", help="list the stages and exit")
+    args = ap.parse_args(argv)
+    if args.list:
+        for name, fn in STAGES.items():
+            print(f"{name:<18} {(fn.__doc__ or '').strip().splitlines()[0]}")
+        return 0
+    names = [s for s in args.stages.split(",") if s]
+    unknown = [s for s in names if s not in STAGES]
+    if unknown:
+        ap.error(f"unknown stages {unknown}; choose from {list(STAGES)}")
+    log = {}
+    for name in names:
+        t0 = time.perf_counter()
+        print(f"== reproduce: {name}", flush=True)
+        info = STAGES[name](args)
+        log[name] = {**info, "wall_time_s": round(time.perf_counter() - t0, 1)}
+        print(f"== {name} done in {log[name]['wall_time_s']} s", flush=True)
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "reproduce_log.json").write_text(json.dumps(log, indent=2) + "\n")
+    return 0

@@ -1,0 +1,85 @@
+"""One scripted demonstration: build the seed's scene, let the expert act, film every step.
+
+This is the unit of work of the recorder and of the benchmark: a pure function of (seed, ood,
+image size), so any worker process produces the same episode for the same seed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ttlib.data.episodes import Episode
+from ttlib.sim import metrics
+from ttlib.sim.expert import ScriptedExpert
+from ttlib.sim.scene import Scene
+from ttlib.sim.tasks import (Task, check_task, deictic_prompt, goal_position, regular_prompt,
+                             sample_episode_spec)
+from ttlib.sim.world import World
+
+SIM_VERSION = 1   # bump when the world, the expert or the episode contents change
+
+
+def recording_config(camera, control_hz: int, physics_hz: int, ood: bool | None) -> dict:
+    """What makes two recordings comparable: a folder holds episodes of one configuration only.
+
+    ``ood`` is the recording's OOD mode (None: by seed range; True / False: forced).
+    """
+    return {"sim_version": SIM_VERSION, "image_hw": [camera.height, camera.width],
+            "control_hz": int(control_hz), "physics_hz": int(physics_hz),
+            "camera": {"eye": [float(v) for v in camera.eye],
+                       "target": [float(v) for v in camera.target], "fov_y": float(camera.fov_y)},
+            "ood": ood}
+
+
+def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: Scene | None = None,
+                       task: Task | None = None, render: bool = True,
+                       config_ood: bool | None = None) -> tuple[Episode, str | None]:
+    """Run the expert on one scene; returns the episode and None, or the episode and why it failed.
+
+    ``ood=None``: the scene is OOD iff the seed lies in the ood_test range. A given ``scene`` and
+    ``task`` replace the seed's own (they are checked first: ValueError before anything runs).
+    A failure is an expert failure (a phase that did not converge, a missed or dropped block), or an
+    episode that misses the paper's success, or whose block does not end at its goal.
+    """
+    if scene is None or task is None:
+        s_scene, s_task = sample_episode_spec(seed, ood, world.camera)
+        scene, task = scene or s_scene, task or s_task
+    check_task(scene, task, world.camera)
+    goal = goal_position(scene, task, world.camera)
+    world.reset(scene)
+    expert = ScriptedExpert(scene, task, world.camera)
+    frames, actions, ee, grip, width, poses = [], [], [], [], [], []
+    while not expert.done:
+        obs = world.observation(render=render)
+        action = expert.act(obs)
+        if render:
+            frames.append(obs["frame"])
+        actions.append(action)
+        ee.append(obs["ee_pose"])
+        width.append(obs["finger_width"])
+        poses.append(obs["block_poses"])
+        grip.append(action[6])
+        world.step(action)
+    poses_arr = np.asarray(poses)
+    ok = metrics.episode_success(poses_arr, task.pick, goal, task.kind)
+    final = metrics.place_success(world.block_poses()[None, task.pick, :3], goal, task.kind)
+    failure = expert.failed
+    if failure is None and not ok["success"]:
+        failure = f"missed the paper's success ({ok})"
+    if failure is None and not final:
+        failure = "the block did not stay at its goal"
+    cam = world.camera
+    gs, gr = expert.grasp_step, expert.release_step
+    gesture = {"pick_frame": gs, "place_frame": gr,
+               "pick_px": None if gs is None else list(cam.project(poses_arr[gs, task.pick, :3])),
+               "place_px": None if gr is None else list(cam.project(poses_arr[gr, task.pick, :3]))}
+    h, w = cam.height, cam.width
+    ep = Episode(
+        frames=np.asarray(frames, dtype=np.uint8).reshape(-1, h, w, 3),
+        actions=np.asarray(actions, np.float32), ee_pose=np.asarray(ee, np.float32),
+        gripper=np.asarray(grip, np.float32), finger_width=np.asarray(width, np.float32),
+        block_poses=poses_arr.astype(np.float32), prompt=regular_prompt(scene, task, cam),
+        deictic_prompt=deictic_prompt(task), task=task.to_dict(), scene=scene.to_dict(),
+        gesture=gesture, camera=cam.to_dict(), seed=int(seed), ood=bool(scene.ood),
+        success={k: bool(v) for k, v in ok.items()}, goal=[float(v) for v in goal],
+        config=recording_config(cam, world.control_hz, world.physics_hz, config_ood))
+    return ep, failure
