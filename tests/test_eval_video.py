@@ -9,6 +9,15 @@ from ttlib.eval.video import (VideoFeatureNet, compare_videos, frechet_distance,
                               reorder_clips, ssim, train_feature_net, ttfd)
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """Tiny tensors: one thread is faster than two, and much faster on a shared, busy machine."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
 def videos(b=2, t=3, seed=0):
     g = torch.Generator().manual_seed(seed)
     base = torch.rand(b, t, 3, 1, 1, generator=g) * 0.5 + 0.25
@@ -63,5 +72,6 @@ def test_feature_net_shapes_order_labels_and_training():
     assert torch.equal(r[0], clips[0]) and torch.equal(r[1], clips[1].flip(0))
     net, res = train_feature_net(clips, relations=torch.tensor([0, 1, 2, 0, 1, 2]), steps=2,
                                  batch_size=4, progress=False, width=(8, 8, 16, 16), dim=16)
+
     assert len(res.losses) == 2 and net.relation_head.out_features == 3
     assert ttfd(net, clips, clips) == pytest.approx(0.0, abs=1e-6)

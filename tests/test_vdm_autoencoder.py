@@ -5,6 +5,15 @@ import torch
 from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder, autoencoder_loss, train_autoencoder
 from ttlib.vdm.frames import frames_to_tensor, to_uint8
 
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """Tiny tensors: one thread is faster than two, and much faster on a shared, busy machine."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
 SMALL = AutoencoderConfig(channels=(8, 16), decoder_blocks=1)
 
 
@@ -41,6 +50,7 @@ def test_measured_scale_gives_unit_std_latents():
 def test_loss_and_a_few_training_steps(tmp_path):
     model, res = train_autoencoder(frames(8), steps=3, run_dir=tmp_path, cfg=SMALL, batch_size=2,
                                    warmup_steps=0, val_frames=frames(2, seed=1), progress=False)
+
     assert len(res.losses) == 3 and all(torch.isfinite(torch.tensor(res.losses)))
     assert "val_psnr_db" in res.metrics and "l1" in res.metrics
     from ttlib.train import load_checkpoint

@@ -6,6 +6,16 @@ from ttlib.vdm.conditioning import (VideoConditioner, apply_dropout, conditionin
                                     normalize_context)
 from ttlib.vdm.time_ids import make_time_ids, noise_augment
 
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """Tiny tensors: one thread is faster than two, and much faster on a shared, busy machine."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
 FIRST = torch.randint(0, 256, (2, 3, 64, 96), generator=torch.Generator().manual_seed(0),
                       dtype=torch.uint8)
 
@@ -30,7 +40,9 @@ def test_vision_only_mode_has_one_token():
     v = VideoConditioner(mode="V", image_width=(8, 16, 32))
     ctx, mask = v(FIRST)
     assert ctx.shape == (2, 1, 384) and mask.all()
-    assert torch.allclose(normalize_context(ctx), ctx, atol=1e-5)
+    assert torch.allclose(ctx.mean(-1), torch.zeros(2, 1), atol=1e-5)
+    assert torch.allclose(normalize_context(torch.randn(2, 3, 384) * 5 + 2).var(-1, unbiased=False),
+                          torch.ones(2, 3), atol=1e-3)
 
 
 def test_bad_input_is_refused_clearly(vl):

@@ -7,6 +7,16 @@ from ttlib.vdm.time_ids import make_time_ids
 from ttlib.vdm.unet import (FirstFrameUNet, UNetConfig, VideoUNet, concat_first_frame,
                             count_parameters, describe_shapes)
 
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """Tiny tensors: one thread is faster than two, and much faster on a shared, busy machine."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
 TINY = UNetConfig(channels=(8, 16, 16), attention=(False, True, True), head_dim=8)
 
 
@@ -23,7 +33,7 @@ def inputs(b=1, t=4, hw=(8, 12), ctx_len=5):
 
 def test_alpha_blender_starts_at_half():
     blend = AlphaBlender()
-    assert float(blend.alpha) == pytest.approx(0.5)
+    assert float(blend.alpha.detach()) == pytest.approx(0.5)
     s, t = torch.ones(3), torch.zeros(3)
     assert torch.allclose(blend(s, t), torch.full((3,), 0.5))
 
@@ -31,7 +41,7 @@ def test_alpha_blender_starts_at_half():
 def test_every_blender_of_the_unet_starts_at_half():
     blenders = [m for m in tiny_unet().modules() if isinstance(m, AlphaBlender)]
     assert len(blenders) > 5
-    assert all(float(b.alpha) == pytest.approx(0.5) for b in blenders)
+    assert all(float(b.alpha.detach()) == pytest.approx(0.5) for b in blenders)
 
 
 def test_output_shape_and_describe_shapes():

@@ -7,14 +7,16 @@
 * guidance   -- classifier-free guidance, with a per-frame scale ramp
 * toy        -- exact denoisers (Gaussian, mixture), 2D toy data, sliced Wasserstein distance
 * nets       -- a toy MLP and a tiny UNet to train with
+* images     -- tabletop frames as training images
 """
+from .images import frames_to_tensor, load_tabletop_frames, tensor_to_images
 from .guidance import cfg_denoiser, guidance_ramp, guided
 from .nets import NoiseEmbedding, TinyUNet, ToyMLP
 from .noise import karras_sigmas, sample_log_normal_sigmas
 from .precond import EDMLoss, Precond, edm_loss
 from .samplers import euler_sample, euler_step, heun_sample, heun_step
 from .scalings import edm_loss_weight, edm_scalings, v_loss_weight, v_scalings
-from .toy import (TOY_2D, GaussianMixture, gaussian, moment_errors, ring_mixture, sample_toy,
+from .toy import (TOY_2D, GaussianMixture, SlicedWasserstein, gaussian, moment_errors, ring_mixture, sample_toy,
                   sliced_wasserstein, swiss_roll, two_moons)
 
 __all__ = [
@@ -24,6 +26,7 @@ __all__ = [
     "Precond", "edm_loss", "EDMLoss",
     "guided", "cfg_denoiser", "guidance_ramp",
     "GaussianMixture", "gaussian", "ring_mixture", "two_moons", "swiss_roll", "TOY_2D", "sample_toy",
-    "sliced_wasserstein", "moment_errors",
+    "sliced_wasserstein", "SlicedWasserstein", "moment_errors",
     "NoiseEmbedding", "ToyMLP", "TinyUNet",
+    "load_tabletop_frames", "frames_to_tensor", "tensor_to_images",
 ]

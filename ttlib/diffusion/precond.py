@@ -79,7 +79,8 @@ def edm_loss(denoiser, x0: torch.Tensor, sigmas: torch.Tensor, weight=None, nois
 class EDMLoss:
     """A ready ``loss_fn(model, batch)`` for :func:`ttlib.train.fit`: draw log-normal sigmas, weight 1/c_out^2.
 
-    model: a :class:`Precond`. batch: a tensor of clean samples, or a tuple whose first entry is.
+    model: a :class:`Precond` (or a DDP around one). batch: a tensor of clean samples, or a tuple
+    whose first entry is. The sigmas come from torch's global generator, which fit() seeds per step.
     Returns (loss, {"sigma_median": ...}).
     """
 
@@ -91,5 +92,6 @@ class EDMLoss:
     def __call__(self, model: Precond, batch):
         x0 = batch[0] if isinstance(batch, (tuple, list)) else batch
         sigmas = sample_log_normal_sigmas(x0.shape[0], self.p_mean, self.p_std, device=x0.device)
-        loss = edm_loss(model, x0, sigmas, weight=model.loss_weight)
+        precond = getattr(model, "module", model)  # under DistributedDataParallel, the wrapped Precond
+        loss = edm_loss(model, x0, sigmas, weight=precond.loss_weight)
         return loss, {"sigma_median": float(sigmas.median())}

@@ -32,6 +32,10 @@ class GaussianMixture:
         positive(self.weights, "weights")
         self.weights = self.weights / self.weights.sum()
         self.dim = d
+        # isotropic components (S_k = v_k I) get a faster path in denoise()
+        eye = torch.eye(d, dtype=torch.float64)
+        v = self.covs.diagonal(dim1=1, dim2=2).mean(1)
+        self._iso = v if torch.allclose(self.covs, v[:, None, None] * eye) else None
 
     @property
     def mean(self) -> torch.Tensor:
@@ -68,6 +72,8 @@ class GaussianMixture:
             s = s[0]
         s = per_sample(s, x)  # () or (B, 1)
         xd = x.double()
+        if self._iso is not None:
+            return self._denoise_isotropic(xd, s).to(x.dtype)
         eye = torch.eye(self.dim, dtype=torch.float64, device=x.device)
         # Each component, blurred by the noise: N(mu_k, S_k + sigma^2 I); shapes (K, d, d) or (B, K, d, d).
         var = self.covs.to(x.device) + (s[..., None, None] ** 2 if s.ndim else s**2) * eye
@@ -78,6 +84,16 @@ class GaussianMixture:
         resp = torch.softmax(log_lik + self.weights.log().to(x.device), dim=1)  # p(component | x)
         post_mean = self.means.to(x.device) + torch.einsum("kij,bkj->bki", self.covs.to(x.device), solved)
         return (resp[..., None] * post_mean).sum(1).to(x.dtype)
+
+    def _denoise_isotropic(self, x, s):
+        # The same formula when every S_k = v_k I: scalars instead of matrices (much faster).
+        v = self._iso.to(x.device) + s**2                                # (K,) or (B, K)
+        means = self.means.to(x.device)
+        dist2 = (x**2).sum(1, keepdim=True) - 2 * x @ means.T + (means**2).sum(1)  # |x - mu_k|^2
+        log_lik = -0.5 * (dist2 / v + self.dim * v.log())
+        resp = torch.softmax(log_lik + self.weights.log().to(x.device), dim=1)
+        shrink = resp * self._iso.to(x.device) / v                       # r_k S_k / (S_k + s^2)
+        return resp @ means + shrink.sum(1, keepdim=True) * x - shrink @ means
 
     __call__ = denoise
 
@@ -127,25 +143,41 @@ def sample_toy(name: str, n: int, generator=None) -> torch.Tensor:
     return TOY_2D[name](n, generator=generator)
 
 
-def sliced_wasserstein(a: torch.Tensor, b: torch.Tensor, n_proj: int = 128, generator=None) -> float:
-    """Sliced 2-Wasserstein distance between two point clouds (n, d) and (m, d).
+class SlicedWasserstein:
+    """Sliced 2-Wasserstein distance to a fixed reference cloud (n, d), its projections kept sorted.
 
-    Project both onto n_proj random directions; in 1D the optimal transport matches sorted points,
-    so W2 is the RMS gap between quantiles. Returns sqrt(mean over directions of W2^2).
+    Project onto n_proj random unit directions; in 1D optimal transport matches sorted points, so
+    W2 is the RMS gap between quantiles. ``sw(samples)`` = sqrt(mean over directions of W2^2).
+    Reusing one object compares many sample sets with the same directions, cheaply.
     """
+
+    def __init__(self, reference: torch.Tensor, n_proj: int = 128, generator=None):
+        if reference.ndim != 2:
+            raise ValueError(f"reference must be a point cloud (n, d), got {tuple(reference.shape)}")
+        if int(n_proj) != n_proj or n_proj < 1:
+            raise ValueError(f"n_proj must be a positive integer, got {n_proj!r}")
+        dirs = torch.randn(reference.shape[1], int(n_proj), generator=generator, dtype=torch.float64)
+        self.dirs = dirs / dirs.norm(dim=0, keepdim=True)
+        self.sorted_ref = (reference.double() @ self.dirs).sort(0).values
+
+    def __call__(self, samples: torch.Tensor) -> float:
+        if samples.ndim != 2 or samples.shape[1] != self.dirs.shape[0]:
+            raise ValueError(f"a and b must be point clouds (n, d) of the same d, got "
+                             f"{tuple(samples.shape)} against d={self.dirs.shape[0]}")
+        pa, pb = (samples.double() @ self.dirs).sort(0).values, self.sorted_ref
+        if pa.shape[0] != pb.shape[0]:  # compare at common quantile levels
+            m = min(pa.shape[0], pb.shape[0])
+            q = (torch.arange(m, dtype=torch.float64) + 0.5) / m
+            pa, pb = pa[(q * pa.shape[0]).long()], pb[(q * pb.shape[0]).long()]
+        return float(((pa - pb) ** 2).mean().sqrt())
+
+
+def sliced_wasserstein(a: torch.Tensor, b: torch.Tensor, n_proj: int = 128, generator=None) -> float:
+    """Sliced 2-Wasserstein distance between point clouds a (n, d) and b (m, d); see SlicedWasserstein."""
     if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1]:
         raise ValueError(f"a and b must be point clouds (n, d) of the same d, got {tuple(a.shape)}, "
                          f"{tuple(b.shape)}")
-    if int(n_proj) != n_proj or n_proj < 1:
-        raise ValueError(f"n_proj must be a positive integer, got {n_proj!r}")
-    dirs = torch.randn(a.shape[1], int(n_proj), generator=generator, dtype=torch.float64)
-    dirs = dirs / dirs.norm(dim=0, keepdim=True)
-    pa, pb = (a.double() @ dirs).sort(0).values, (b.double() @ dirs).sort(0).values
-    if pa.shape[0] != pb.shape[0]:  # compare at common quantile levels
-        m = min(pa.shape[0], pb.shape[0])
-        q = (torch.arange(m, dtype=torch.float64) + 0.5) / m
-        pa, pb = pa[(q * pa.shape[0]).long()], pb[(q * pb.shape[0]).long()]
-    return float(((pa - pb) ** 2).mean().sqrt())
+    return SlicedWasserstein(b, n_proj, generator)(a)
 
 
 def moment_errors(samples: torch.Tensor, mean, std) -> tuple[float, float]:

@@ -1,8 +1,10 @@
 """The fixed camera that films every episode, and the pinhole maths that maps 3D points to pixels.
 
-The camera stands across the table from the robot, looking down steeply (about 64 degrees), and
-frames the workspace tightly: at 64 x 96 a 5 cm block spans about 10 to 12 pixels, and the gripper
-stays in view while it carries a block (it leaves the top edge only above the far corners). Seen in its image:
+The camera stands across the table from the robot, 1.25 m from the middle of the workspace, looking
+down steeply (about 64 degrees) through a long lens (16 degrees vertical field of view), and frames
+the workspace tightly: at 64 x 96 a 5 cm block spans about 10 to 13 pixels, and the gripper stays in
+view while it carries a block (it leaves the top edge only above the far corners). The long lens
+keeps the arm, which comes much nearer to the camera than the blocks, from filling the picture. Seen in its image:
 
 * image right is world +y, image left is world -y;
 * "in front of" means nearer to the camera (world +x, lower in the image), "behind" further away
@@ -23,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-DEFAULT_EYE = (0.84, 0.0, 0.75)
+DEFAULT_EYE = (1.05, 0.0, 1.17)
 DEFAULT_TARGET = (0.50, 0.0, 0.05)
-DEFAULT_FOV_Y = 26.0      # vertical field of view, degrees (the horizontal one follows from W / H)
+DEFAULT_FOV_Y = 16.0      # vertical field of view, degrees (the horizontal one follows from W / H)
 
 
 def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:

@@ -16,6 +16,7 @@ from ttlib.sim.tasks import (Task, check_task, deictic_prompt, goal_position, re
 from ttlib.sim.world import World
 
 SIM_VERSION = 1   # bump when the world, the expert or the episode contents change
+IK_TOLERANCE = 0.005   # metres: an IK solution further than this from its target is a failure
 
 
 def recording_config(camera, control_hz: int, physics_hz: int, ood: bool | None) -> dict:
@@ -48,6 +49,7 @@ def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: 
     world.reset(scene)
     expert = ScriptedExpert(scene, task, world.camera)
     frames, actions, ee, grip, width, poses = [], [], [], [], [], []
+    worst_ik = 0.0
     while not expert.done:
         obs = world.observation(render=render)
         action = expert.act(obs)
@@ -59,10 +61,13 @@ def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: 
         poses.append(obs["block_poses"])
         grip.append(action[6])
         world.step(action)
+        worst_ik = max(worst_ik, world.robot.ik_error)
     poses_arr = np.asarray(poses)
     ok = metrics.episode_success(poses_arr, task.pick, goal, task.kind)
     final = metrics.place_success(world.block_poses()[None, task.pick, :3], goal, task.kind)
     failure = expert.failed
+    if failure is None and worst_ik > IK_TOLERANCE:
+        failure = f"IK could not reach a commanded pose ({100 * worst_ik:.1f} cm off)"
     if failure is None and not ok["success"]:
         failure = f"missed the paper's success ({ok})"
     if failure is None and not final:

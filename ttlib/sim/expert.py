@@ -1,7 +1,7 @@
 """The scripted expert that demonstrates every task: a fixed sequence of waypoints, closed loop.
 
 approach above the block -> descend -> close -> lift -> move above the goal -> descend -> open ->
-retreat. Each phase aims the end effector at a waypoint and emits the 7D action (see
+retreat (straight up, then back to the start pose, so the last frames show the result unhidden). Each phase aims the end effector at a waypoint and emits the 7D action (see
 ``ttlib.sim.robot``) that moves towards it at a bounded speed, re-reading the scene every step, so a
 nudged block or a small tracking error is corrected rather than accumulated:
 
@@ -29,11 +29,13 @@ from ttlib.sim.transforms import (euler_to_quat, quat_conjugate, quat_multiply, 
 
 HOVER_Z = 0.11          # end-effector height above the table before descending onto the block
 CARRY_Z = 0.13          # height while carrying (the block's bottom clears the other blocks)
-RETREAT_Z = 0.16
+RETREAT_Z = 0.12        # straight up to here after releasing, then back home
+HOME_POS = (0.38, 0.0, 0.14)   # the start pose's end-effector position (robot.HOME_JOINTS)
 GRASP_DZ = 0.004        # end effector this far above the block's centre when the fingers close
 RELEASE_DZ = 0.008      # the block's centre this far above its goal height when the fingers open
-FAST = 0.012            # metres per step in free space
-SLOW = 0.006            # metres per step near contact
+FAST = 0.014            # metres per step in free space
+SLOW = 0.007            # metres per step near contact
+HOMEWARD = 0.02         # metres per step on the way back home, hand empty
 SLOW_ZONE = 0.03        # switch to SLOW within this distance of a contact waypoint
 TURN = 0.15             # radians per step
 CLOSE_STEPS = 6
@@ -41,7 +43,8 @@ OPEN_STEPS = 4
 PHASE_TIMEOUT = 60      # steps: a phase that has not converged by then has failed
 MAX_STEPS = 160
 
-PHASES = ("approach", "descend", "close", "lift", "carry", "lower", "release", "retreat", "done")
+PHASES = ("approach", "descend", "close", "lift", "carry", "lower", "release", "retreat", "home",
+          "done")
 
 
 def grasp_yaw(block_quat, shape: str, reference_yaw: float = 0.0) -> float:
@@ -108,7 +111,7 @@ class ScriptedExpert:
         blocks = np.asarray(obs["block_poses"], float)
         block = blocks[self.task.pick]
         pos = ee[:3]
-        yaw_now = yaw_of(ee[3:7] if True else None)
+        yaw_now = yaw_of(ee[3:7])
         a = None
         for _ in range(len(PHASES)):   # a phase may finish at once and hand over to the next
             ph = self.phase
@@ -177,10 +180,16 @@ class ScriptedExpert:
             elif ph == "retreat":
                 tgt = np.r_[pos[:2], RETREAT_Z] if self.phase_steps == 0 else self._retreat_target
                 self._retreat_target = tgt
-                if abs(tgt[2] - pos[2]) < 0.01:
-                    self._next("done")
+                if tgt[2] - pos[2] < 0.01:
+                    self._next("home")
                     continue
                 a = action_towards(ee, tgt, self.yaw, GRIPPER_OPEN, FAST)
+            elif ph == "home":
+                tgt = np.asarray(HOME_POS)
+                if np.linalg.norm(tgt - pos) < 0.01 and abs(wrap_angle(yaw_now)) < 0.05:
+                    self._next("done")
+                    continue
+                a = action_towards(ee, tgt, 0.0, GRIPPER_OPEN, HOMEWARD)
             else:  # done
                 return action_towards(ee, pos, self.yaw, GRIPPER_OPEN, 0.0)
             break

@@ -40,6 +40,8 @@ ARM_JOINTS = tuple(range(7))
 FINGER_JOINTS = (9, 10)
 FINGER_MAX = 0.04                # each finger's travel, metres
 ARM_FORCES = (87.0,) * 4 + (12.0,) * 3
+IK_ITERATIONS = 6                # IK steps on the kinematic twin per control step (at most)
+ARM_POSITION_GAIN = 0.2          # pybullet's default (0.1) lags ~3 mm per 2 cm step; 0.4 oscillates
 FINGER_FORCE = 40.0
 FINGER_FRICTION = 1.5
 
@@ -106,14 +108,25 @@ def lite_panda_urdf() -> Path:
 
 
 class Panda:
-    """One Panda in one pybullet client: reset, read the end-effector pose, apply 7D actions."""
+    """One Panda in one pybullet client: reset, read the end-effector pose, apply 7D actions.
+
+    Inverse kinematics runs on a kinematic twin of the arm in a second, private DIRECT client:
+    pybullet's ``calculateInverseKinematics`` takes one damped least-squares step from the joint
+    angles it finds in the client (its ``maxNumIterations`` does not refine here: a 0.2 rad turn came
+    out 2.7 cm off), so it is iterated on the twin, whose joints may be reset freely, until the
+    twin's link 11 sits on the target. Resetting the real arm's joints instead would zero its
+    velocities and disturb the physics.
+    """
 
     def __init__(self, client: int, base=(0.0, 0.0, 0.0)):
         import pybullet as p
 
         self.p, self.client = p, client
-        self.body = p.loadURDF(str(lite_panda_urdf()), base, useFixedBase=True,
-                               flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client)
+        urdf = str(lite_panda_urdf())
+        self.body = p.loadURDF(urdf, base, useFixedBase=True, physicsClientId=client)
+        self.ik_client = p.connect(p.DIRECT)
+        self.ik_body = p.loadURDF(urdf, base, useFixedBase=True, physicsClientId=self.ik_client)
+        self.ik_error = 0.0
         for j in FINGER_JOINTS:
             p.changeDynamics(self.body, j, lateralFriction=FINGER_FRICTION, spinningFriction=0.05,
                              frictionAnchor=True, physicsClientId=client)
@@ -127,6 +140,14 @@ class Panda:
                                   physicsClientId=client)
         p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=client)
         self.reset()
+
+    def close(self) -> None:
+        if self.ik_client is not None:
+            try:
+                self.p.disconnect(physicsClientId=self.ik_client)
+            except Exception:
+                pass
+            self.ik_client = None
 
     def reset(self, joints=HOME_JOINTS, gripper: float = GRIPPER_OPEN) -> None:
         p = self.p
@@ -167,21 +188,48 @@ class Panda:
         tquat = quat_multiply(quat, euler_to_quat(a[3:6]))
         return tpos, tquat / np.linalg.norm(tquat), float(a[6])
 
+    def solve_ik(self, pos, quat, iterations: int = IK_ITERATIONS) -> tuple[list, float]:
+        """Joint angles (7) that put link 11 at a world pose, and the remaining position error (m).
+
+        The first step uses pybullet's null-space IK (joint limits, pulled towards the home pose, so
+        the elbow stays up); it stalls about a millimetre off, where the pull balances the error, so
+        the next steps are plain damped least squares from there, which converge to ~0.01 mm.
+        """
+        p, ik, body = self.p, self.ik_client, self.ik_body
+        q = list(self.joint_positions())
+        pos, quat = list(map(float, pos)), list(map(float, quat))
+        err = float("inf")
+        for it in range(iterations + 1):
+            for j, qj in zip(ARM_JOINTS, q):
+                p.resetJointState(body, j, qj, physicsClientId=ik)
+            st = p.getLinkState(body, EE_LINK, computeForwardKinematics=True, physicsClientId=ik)
+            err = float(np.linalg.norm(np.subtract(st[4], pos)))
+            if it == iterations or (err < 5e-5 and 1.0 - abs(float(np.dot(st[5], quat))) < 1e-7):
+                break
+            limits = {} if it else {"lowerLimits": _LOWER, "upperLimits": _UPPER,
+                                    "jointRanges": _RANGES,
+                                    "restPoses": list(HOME_JOINTS) + [0.02, 0.02]}
+            q = list(p.calculateInverseKinematics(body, EE_LINK, pos, quat, maxNumIterations=20,
+                                                  residualThreshold=1e-5, physicsClientId=ik,
+                                                  **limits)[:7])
+            q = [float(np.clip(v, lo, hi)) for v, lo, hi in zip(q, _LOWER, _UPPER)]
+        return q, err
+
     def command_pose(self, pos, quat, gripper: float) -> None:
-        """Solve IK for a world pose of link 11 and set the joint motors' targets."""
-        p = self.p
-        q = p.calculateInverseKinematics(
-            self.body, EE_LINK, list(map(float, pos)), list(map(float, quat)),
-            lowerLimits=_LOWER, upperLimits=_UPPER, jointRanges=_RANGES,
-            restPoses=list(HOME_JOINTS) + [0.02, 0.02], maxNumIterations=60,
-            residualThreshold=1e-5, physicsClientId=self.client)
+        """Solve IK for a world pose of link 11 and set the joint motors' targets.
+
+        ``ik_error`` keeps how far the best solution stays from the target (metres): millimetres
+        or less within reach, more when the pose is out of reach.
+        """
+        q, self.ik_error = self.solve_ik(pos, quat)
         self.target_pos, self.target_quat = np.asarray(pos, float), np.asarray(quat, float)
-        self._command_joints(list(q[:7]), self.finger_target(gripper))
+        self._command_joints(q, self.finger_target(gripper))
 
     def _command_joints(self, arm, width) -> None:
         p = self.p
         p.setJointMotorControlArray(self.body, list(ARM_JOINTS), p.POSITION_CONTROL,
                                     targetPositions=arm, forces=list(ARM_FORCES),
+                                    positionGains=[ARM_POSITION_GAIN] * len(ARM_JOINTS),
                                     physicsClientId=self.client)
         p.setJointMotorControlArray(self.body, list(FINGER_JOINTS), p.POSITION_CONTROL,
                                     targetPositions=[width, width], forces=[FINGER_FORCE] * 2,

@@ -18,7 +18,7 @@ origin, reaching along +x.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -83,7 +83,6 @@ class Scene:
     blocks: tuple[Block, ...]
     ood: bool = False
     seed: int | None = None
-    extra: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self):
         if len(self.blocks) != N_BLOCKS:

@@ -50,6 +50,8 @@ class World:
     def reset(self, scene: Scene) -> None:
         """Rebuild the world from nothing with this scene's blocks; the arm at its home pose."""
         p, c = self.p, self.client
+        if self.robot is not None:
+            self.robot.close()
         p.resetSimulation(physicsClientId=c)
         p.setPhysicsEngineParameter(fixedTimeStep=1.0 / self.physics_hz, numSolverIterations=60,
                                     deterministicOverlappingPairs=1, physicsClientId=c)
@@ -85,6 +87,8 @@ class World:
         return body
 
     def close(self) -> None:
+        if self.robot is not None:
+            self.robot.close()
         if self.client is not None:
             try:
                 self.p.disconnect(physicsClientId=self.client)
@@ -155,3 +159,17 @@ class World:
         if render:
             obs["frame"] = self.render()
         return obs
+
+
+class TabletopWorld(World):
+    """A :class:`World` already holding one seed's scene (``self.scene``, ``self.task``).
+
+    A shortcut for quick looks and setup checks: ``TabletopWorld(seed=0).render()``.
+    """
+
+    def __init__(self, seed: int = 0, ood: bool | None = None, **kwargs):
+        from ttlib.sim.tasks import sample_episode_spec
+
+        super().__init__(**kwargs)
+        scene, self.task = sample_episode_spec(seed, ood, self.camera)
+        self.reset(scene)
