@@ -4,7 +4,7 @@ import torch
 
 from ttlib.diffusion import (EDMLoss, Precond, TinyUNet, ToyMLP, cfg_denoiser, edm_loss,
                              edm_loss_weight, edm_scalings, gaussian, guidance_ramp, guided,
-                             sample_log_normal_sigmas, v_scalings)
+                             ring_mixture, sample_log_normal_sigmas, v_scalings)
 
 torch.set_num_threads(1)
 
@@ -74,21 +74,26 @@ def test_weighted_loss_of_the_exact_denoiser_is_one_at_every_sigma():
 
 
 def test_edm_loss_trains_a_toy_model():
+    # On the ring of Gaussians, F = 0 (D = c_skip x) scores 1.0 on the weighted loss and the exact
+    # denoiser about 0.75; a small MLP must get most of the way in a few hundred steps.
     torch.manual_seed(0)
-    model = Precond(ToyMLP(dim=2, hidden=32, depth=2), sigma_data=0.5)
+    mix = ring_mixture()
+    model = Precond(ToyMLP(dim=2, hidden=64, depth=3), sigma_data=mix.sigma_data)
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
     loss_fn = EDMLoss(p_mean=-1.2, p_std=1.2)
-    data = torch.randn(256, 2) * 0.5
     losses = []
-    for _ in range(150):
-        loss, info = loss_fn(model, (data,))
+    for _ in range(300):
+        loss, info = loss_fn(model, (mix.sample(256),))
         opt.zero_grad()
         loss.backward()
         opt.step()
         losses.append(loss.item())
     assert "sigma_median" in info
-    # Gaussian data: the best possible weighted loss is 1 (see above); a small net gets close.
-    assert sum(losses[-30:]) / 30 < 1.3
+    y = mix.sample(20_000, torch.Generator().manual_seed(1))
+    s = sample_log_normal_sigmas(20_000, -1.2, 1.2, generator=torch.Generator().manual_seed(2))
+    ideal = edm_loss(mix, y, s, weight=model.loss_weight).item()
+    assert 0.7 < ideal < 0.8
+    assert sum(losses[-50:]) / 50 < ideal + 0.1
 
 
 def test_bad_input_to_the_loss_and_wrapper():

@@ -241,3 +241,28 @@ def test_act_ignores_text_padding_and_needs_its_inputs():
         model(b["obs_image"], b["ee_pose"])
     with pytest.raises(ValueError, match="gesture_image"):
         ACT(tiny("act_vlg"))(b["obs_image"], b["ee_pose"], b["text_tokens"], b["text_mask"])
+
+
+def test_shared_plans_are_encoded_once_with_the_same_result():
+    """goal_group: samples that share a plan get the same goal tokens as encoding each one."""
+    cfg = tiny()
+    model = DiVA(cfg).eval()
+    b = batch_for(cfg, B=4)
+    b["goal_frames"] = b["goal_frames"][[0, 0, 1, 1]]          # two plans, two samples each
+    group = torch.tensor([5, 5, 9, 9])
+    with torch.no_grad():
+        plain = model(b["obs_image"], b["ee_pose"], b["goal_frames"])
+        shared = model(b["obs_image"], b["ee_pose"], b["goal_frames"], goal_group=group)
+    assert torch.allclose(plain, shared, atol=1e-5)
+
+
+def test_dataset_groups_samples_by_plan():
+    from ttlib.data.episodes import load_folder, sample_episodes_dir
+    from ttlib.policy.dataset import PolicyDataset
+
+    eps = load_folder(sample_episodes_dir(), limit=3)
+    ds = PolicyDataset(eps, kind="diva", chunk=10, num_goals=4)
+    ds.samples_per_plan = 4
+    batch = ds.sample(8, torch.Generator().manual_seed(0))
+    assert batch["goal_group"].tolist() == [0, 0, 0, 0, 1, 1, 1, 1]
+    assert torch.equal(batch["goal_frames"][0], batch["goal_frames"][3])

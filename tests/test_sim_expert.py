@@ -7,7 +7,7 @@ from ttlib.sim import robot
 from ttlib.sim.demo import run_expert_episode
 from ttlib.sim.expert import grasp_yaw
 from ttlib.sim.scene import make_scene
-from ttlib.sim.tasks import Task, goal_position, make_task
+from ttlib.sim.tasks import Task, make_task
 from ttlib.sim.transforms import euler_to_quat, quat_to_euler
 from ttlib.sim.world import World
 

@@ -80,12 +80,12 @@ _PROFILES: dict[str, dict] = {
         "sim": {"image_hw": (64, 96), "control_hz": 10, "physics_hz": 240,
                 "sample_episodes": 8, "bench_episodes": 10, "workers": 2},
         "edm": {  # notebook 01 and `bench edm` (sizes only; the method is in ttlib.diffusion)
-            "toy_hidden": 64, "toy_depth": 3, "toy_steps": 300, "toy_batch": 256,
-            "toy_lr": 3e-3, "toy_eval_samples": 4000, "step_counts": (3, 6, 12, 18),
-            "noise_demo_steps": 200,
-            "image_hw": (16, 24), "image_channels": (16, 32), "image_episodes": 4, "image_every": 2,
-            "image_steps": 40, "image_batch": 16, "image_lr": 2e-3, "image_sample_steps": 12,
-            "image_grid": 8,
+            "toy_hidden": 64, "toy_depth": 3, "toy_steps": 600, "toy_batch": 256,
+            "toy_lr": 3e-3, "toy_eval_samples": 4000, "step_counts": (4, 8, 18, 35),
+            "noise_demo_steps": 400,
+            "image_hw": (16, 24), "image_channels": (16, 32), "image_episodes": 8, "image_every": 2,
+            "image_steps": 200, "image_batch": 16, "image_lr": 2e-3, "image_sample_steps": 12,
+            "image_grid": 8, "image_threads": 1,   # 1: CI shares its cores; 0: all this machine has
             "bench_samples": 20_000, "bench_train_steps": 500,
         },
         "vdm": {   # video model (notebooks 02-04): sizes chosen for fp32 on 2 CPU cores
@@ -106,7 +106,11 @@ _PROFILES: dict[str, dict] = {
             "enc_layers": 2, "dec_layers": 2, "heads": 4, "ffn": 128, "dropout": 0.0,
             "steps": 60, "batch_size": 8, "lr": 1e-3, "weight_decay": 1e-4, "grad_clip": 1.0,
         },
-        "rollout": {},
+        "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
+            "max_steps": 250, "stop_after_success": 5, "workers": 2,
+            "bench_episodes": 2,   # a smoke run: 2 scenes per test set
+            "video_fps": 10,
+        },
     },
     "laptop": {
         "device": "cpu",
@@ -114,11 +118,11 @@ _PROFILES: dict[str, dict] = {
                 "sample_episodes": 32, "bench_episodes": 200, "workers": 2},
         "edm": {
             "toy_hidden": 128, "toy_depth": 3, "toy_steps": 3000, "toy_batch": 512,
-            "toy_lr": 2e-3, "toy_eval_samples": 20_000, "step_counts": (3, 6, 12, 18, 35, 64),
+            "toy_lr": 2e-3, "toy_eval_samples": 20_000, "step_counts": (4, 8, 12, 18, 35, 64),
             "noise_demo_steps": 1500,
-            "image_hw": (32, 48), "image_channels": (24, 48, 96), "image_episodes": 32,
-            "image_every": 1, "image_steps": 1500, "image_batch": 32, "image_lr": 1e-3,
-            "image_sample_steps": 18, "image_grid": 16,
+            "image_hw": (32, 48), "image_channels": (16, 32, 64), "image_episodes": 32,
+            "image_every": 1, "image_steps": 800, "image_batch": 32, "image_lr": 1e-3,
+            "image_sample_steps": 18, "image_grid": 16, "image_threads": 0,
             "bench_samples": 100_000, "bench_train_steps": 3000,
         },
         "vdm": {
@@ -137,9 +141,14 @@ _PROFILES: dict[str, dict] = {
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
             "chunk": 10, "num_goals": 8, "dim": 128, "resnet_width": 16, "tokens": 16,
             "enc_layers": 4, "dec_layers": 7, "heads": 4, "ffn": 256, "dropout": 0.1,
-            "steps": 3000, "batch_size": 8, "lr": 3e-4, "weight_decay": 1e-4, "grad_clip": 1.0,
+            "steps": 3000, "batch_size": 16, "samples_per_plan": 4, "lr": 3e-4, "weight_decay": 1e-4,
+            "grad_clip": 1.0, "ckpt_every": 250,
         },
-        "rollout": {},
+        "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
+            "max_steps": 250, "stop_after_success": 5, "workers": 2,
+            "bench_episodes": 50,   # per test set: ~6 min a method on 2 workers (~7 s per 250-step episode)
+            "video_fps": 10,
+        },
     },
     "gpu": {
         "device": "cuda",
@@ -147,11 +156,11 @@ _PROFILES: dict[str, dict] = {
                 "sample_episodes": 32, "bench_episodes": 200, "workers": 2},
         "edm": {
             "toy_hidden": 256, "toy_depth": 4, "toy_steps": 10_000, "toy_batch": 2048,
-            "toy_lr": 1e-3, "toy_eval_samples": 100_000, "step_counts": (3, 6, 12, 18, 35, 64, 128),
+            "toy_lr": 1e-3, "toy_eval_samples": 100_000, "step_counts": (4, 8, 12, 18, 35, 64, 128),
             "noise_demo_steps": 5000,
             "image_hw": (64, 96), "image_channels": (64, 128, 256), "image_episodes": 32,
             "image_every": 1, "image_steps": 20_000, "image_batch": 64, "image_lr": 2e-4,
-            "image_sample_steps": 35, "image_grid": 16,
+            "image_sample_steps": 35, "image_grid": 16, "image_threads": 0,
             "bench_samples": 1_000_000, "bench_train_steps": 10_000,
         },
         "vdm": {
@@ -172,7 +181,11 @@ _PROFILES: dict[str, dict] = {
             "enc_layers": 4, "dec_layers": 7, "heads": 8, "ffn": 2048, "dropout": 0.1,
             "steps": 20000, "batch_size": 32, "lr": 1e-4, "weight_decay": 1e-4, "grad_clip": 1.0,
         },
-        "rollout": {},
+        "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
+            "max_steps": 250, "stop_after_success": 5, "workers": 2,
+            "bench_episodes": 100,   # the paper's 100 held-out scenes per test set
+            "video_fps": 10,
+        },
     },
 }
 PROFILE_NAMES = tuple(_PROFILES)

@@ -51,9 +51,66 @@ def _bench(name: str, extra: list[str]):
     return run
 
 
+TRAIN_EPISODES = {"ci": 24, "laptop": 400, "gpu": 900}   # the paper trains DiVA on 900 demos
+TRAIN_SEEDS = "100:2000"   # training range; the sample uses 0:24
+
+
+def stage_record_train(args) -> dict:
+    """Record the training demonstrations into runs/data/train (not shipped; resumes)."""
+    from .sim.recorder import main_record
+
+    n = TRAIN_EPISODES[config.profile_name()]
+    out = config.RUNS / "data" / "train"
+    if main_record(["--episodes", str(n), "--seeds", TRAIN_SEEDS, "--out", str(out),
+                    "--workers", str(args.workers)]):
+        raise RuntimeError("recording the training episodes failed")
+    return {"episodes": n, "dir": str(out)}
+
+
+def export_checkpoint(run_ckpt: Path, target: Path) -> Path:
+    """Copy a training checkpoint without its optimizer state (a third of the size) for shipping,
+    with its provenance JSON."""
+    import shutil
+
+    import torch
+
+    from .train import load_checkpoint, save_checkpoint
+
+    ckpt = load_checkpoint(run_ckpt)
+    slim = {**ckpt, "optimizer": None}
+    if slim.get("ema") is not None:          # ship the averaged weights only
+        slim["model"], slim["ema"] = slim["ema"], None
+    target.parent.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(target, slim)
+    shutil.copyfile(run_ckpt.with_suffix(".json"), target.with_suffix(".json"))
+    del torch
+    return target
+
+
+def _train_policy_stage(kind: str):
+    def run(args) -> dict:
+        from .policy.training import train_policy
+        from .train import update_metrics
+
+        run_dir = config.RUNS / "policy" / kind
+        res = train_policy(kind, config.RUNS / "data" / "train", run_dir=run_dir)
+        target = config.DATA_SAMPLES / "checkpoints" / kind / "checkpoint.pt"
+        export_checkpoint(res.checkpoint, target)
+        update_metrics(target, {"final_loss_mean_100": sum(res.losses[-100:]) / max(1, len(res.losses[-100:])),
+                                "train_wall_time_s": res.wall_time_s})
+        return {"checkpoint": str(target.relative_to(config.REPO_ROOT)), "wall_time_s": res.wall_time_s}
+    run.__doc__ = f"Train the {kind} policy on runs/data/train; ship it to data_samples/checkpoints/{kind}."
+    return run
+
+
 STAGES = {
     "sample_episodes": stage_sample_episodes,
     "bench_sim": _bench("sim", ["--episodes", "200", "--workers", "2"]),
+    "record_train": stage_record_train,
+    "train_diva": _train_policy_stage("diva"),
+    "train_act_v": _train_policy_stage("act_v"),
+    "train_act_vl": _train_policy_stage("act_vl"),
+    "train_act_vlg": _train_policy_stage("act_vlg"),
     "bench_edm": _bench("edm", []),
 }
 

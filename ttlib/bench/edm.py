@@ -35,8 +35,7 @@ SAMPLERS = {
     "heun_churn_35": (heun_sample, 35, CHURN),
     "euler_70": (euler_sample, 70, {}),
 }
-N_PROJ = 256
-TARGETS = "Heun |mean|,|std| error <= 5% at 18 steps, <= 2% at 35; Heun 18 closer (SW) than Euler 35"
+N_PROJ = 128
 
 
 def evaluate(denoiser, mix, n_samples: int, seed: int, progress: bool = True) -> dict:
@@ -104,6 +103,9 @@ def main(argv=None) -> int:
     p.add_argument("--json", type=Path, help="write the results here")
     p.add_argument("--samples", type=int, default=cfg.bench_samples,
                    help=f"samples per sampler (profile: {cfg.bench_samples})")
+    p.add_argument("--trained-samples", type=int, default=None,
+                   help="samples per sampler for the trained model (default: a fifth of --samples; "
+                        "its own errors are larger, so fewer samples resolve them)")
     p.add_argument("--train-steps", type=int, default=cfg.bench_train_steps,
                    help=f"training steps of the toy model; 0 skips it (profile: {cfg.bench_train_steps})")
     p.add_argument("--seed", type=int, default=0)
@@ -112,6 +114,17 @@ def main(argv=None) -> int:
     if args.samples < 100:
         p.error("--samples must be at least 100")
     progress = not args.no_progress
+    # Small tensors: one thread is faster than two that fight other processes for the cores.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _run(args, progress)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run(args, progress: bool) -> int:
+    trained_samples = args.trained_samples or max(100, args.samples // 5)
     t0 = time.perf_counter()
     mix = ring_mixture(k=8, radius=1.0, std=0.1)
     results = {"exact_mixture": evaluate(mix, mix, args.samples, args.seed, progress)}
@@ -122,14 +135,15 @@ def main(argv=None) -> int:
             return model(x.float(), sigma.float()).to(x.dtype)
 
         with torch.no_grad():
-            results["trained_toy"] = evaluate(denoiser, mix, args.samples, args.seed, progress)
+            results["trained_toy"] = evaluate(denoiser, mix, trained_samples, args.seed, progress)
         train_info = {"steps": args.train_steps, "final_loss": round(sum(res.losses[-50:]) /
                       len(res.losses[-50:]), 4), "train_seconds": round(res.wall_time_s, 1)}
     else:
         train_info = None
     results["meta"] = {
         "data": "ring of 8 Gaussians, radius 1, std 0.1 (sigma_data %.4f)" % mix.sigma_data,
-        "samples": args.samples, "reference_samples": 4 * args.samples, "n_proj": N_PROJ,
+        "samples": {"exact_mixture": args.samples, "trained_toy": trained_samples},
+        "reference_samples": "4 x samples", "n_proj": N_PROJ,
         "schedule": "karras_sigmas(steps, 0.002, 80, rho=7)", "churn": CHURN, "seed": args.seed,
         "trained_toy": train_info, "profile": config.profile_name(),
         "wall_seconds": round(time.perf_counter() - t0, 1),
@@ -139,8 +153,9 @@ def main(argv=None) -> int:
     for section in ("exact_mixture",):
         for text, ok in check_targets(results[section]):
             print(f"  [{'ok' if ok else 'MISSED'}] {section}: {text}")
-    print(f"({args.samples} samples per sampler, Monte-Carlo noise ~{100 / args.samples ** 0.5:.2f}% "
-          f"of the std; {results['meta']['wall_seconds']} s)")
+    print(f"(exact_mixture: {args.samples} samples per sampler, Monte-Carlo noise ~"
+          f"{100 / args.samples ** 0.5:.2f}% of the std; trained_toy: {trained_samples}, ~"
+          f"{100 / trained_samples ** 0.5:.2f}%; {results['meta']['wall_seconds']} s)")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=2) + "\n")

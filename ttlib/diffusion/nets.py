@@ -12,7 +12,7 @@ class NoiseEmbedding(nn.Module):
     """c_noise (B,) -> (B, dim): sines and cosines at geometric frequencies, so the net can tell
     nearby noise levels apart (c_noise = ln(sigma)/4 spans only a few units)."""
 
-    def __init__(self, dim: int = 32, max_freq: float = 100.0):
+    def __init__(self, dim: int = 32, max_freq: float = 16.0):
         super().__init__()
         if dim % 2:
             raise ValueError(f"dim must be even, got {dim}")
@@ -25,12 +25,20 @@ class NoiseEmbedding(nn.Module):
 
 
 class ToyMLP(nn.Module):
-    """F for points (B, dim): the noise embedding joins the input, then a SiLU MLP."""
+    """F for points (B, dim): the input's Fourier features and the noise embedding, then a SiLU MLP.
 
-    def __init__(self, dim: int = 2, hidden: int = 128, depth: int = 3, emb_dim: int = 32):
+    A plain MLP on two coordinates learns sharp functions (thin modes) very slowly, its "spectral
+    bias"; sines and cosines of each coordinate at a few frequencies (up to input_max_freq) let it
+    draw them in hundreds of steps instead of many thousands.
+    """
+
+    def __init__(self, dim: int = 2, hidden: int = 128, depth: int = 3, emb_dim: int = 32,
+                 input_freqs: int = 8, input_max_freq: float = 16.0):
         super().__init__()
         self.embed = NoiseEmbedding(emb_dim)
-        layers, width = [], dim + emb_dim
+        freqs = torch.exp(torch.linspace(0, math.log(input_max_freq), input_freqs))
+        self.register_buffer("input_freqs", freqs, persistent=False)
+        layers, width = [], dim * (1 + 2 * input_freqs) + emb_dim
         for _ in range(depth):
             layers += [nn.Linear(width, hidden), nn.SiLU()]
             width = hidden
@@ -38,7 +46,9 @@ class ToyMLP(nn.Module):
         self.mlp = nn.Sequential(*layers)
 
     def forward(self, x_in: torch.Tensor, c_noise: torch.Tensor) -> torch.Tensor:
-        return self.mlp(torch.cat([x_in, self.embed(c_noise).to(x_in.dtype)], 1))
+        angle = (x_in[:, :, None] * self.input_freqs.to(x_in.dtype)).flatten(1)
+        features = [x_in, angle.sin(), angle.cos(), self.embed(c_noise).to(x_in.dtype)]
+        return self.mlp(torch.cat(features, 1))
 
 
 class ResBlock(nn.Module):

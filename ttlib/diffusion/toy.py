@@ -158,18 +158,22 @@ class SlicedWasserstein:
             raise ValueError(f"n_proj must be a positive integer, got {n_proj!r}")
         dirs = torch.randn(reference.shape[1], int(n_proj), generator=generator, dtype=torch.float64)
         self.dirs = dirs / dirs.norm(dim=0, keepdim=True)
-        self.sorted_ref = (reference.double() @ self.dirs).sort(0).values
+        self.sorted_ref = self._project(reference)
 
     def __call__(self, samples: torch.Tensor) -> float:
         if samples.ndim != 2 or samples.shape[1] != self.dirs.shape[0]:
             raise ValueError(f"a and b must be point clouds (n, d) of the same d, got "
                              f"{tuple(samples.shape)} against d={self.dirs.shape[0]}")
-        pa, pb = (samples.double() @ self.dirs).sort(0).values, self.sorted_ref
-        if pa.shape[0] != pb.shape[0]:  # compare at common quantile levels
-            m = min(pa.shape[0], pb.shape[0])
+        pa, pb = self._project(samples), self.sorted_ref
+        if pa.shape[1] != pb.shape[1]:  # compare at common quantile levels
+            m = min(pa.shape[1], pb.shape[1])
             q = (torch.arange(m, dtype=torch.float64) + 0.5) / m
-            pa, pb = pa[(q * pa.shape[0]).long()], pb[(q * pb.shape[0]).long()]
+            pa, pb = pa[:, (q * pa.shape[1]).long()], pb[:, (q * pb.shape[1]).long()]
         return float(((pa - pb) ** 2).mean().sqrt())
+
+    def _project(self, points):
+        # (n_proj, n), each row sorted: sorting along the contiguous axis is several times faster
+        return (self.dirs.T @ points.double().T).sort(1).values
 
 
 def sliced_wasserstein(a: torch.Tensor, b: torch.Tensor, n_proj: int = 128, generator=None) -> float:

@@ -107,7 +107,34 @@ class PolicyDataset:
 
     def sample(self, batch_size: int, generator: torch.Generator | None = None) -> dict:
         """A random batch (stacked dict); every draw comes from `generator`, so it repeats exactly.
-        This is the `sample(batch_size, generator)` callable that ttlib.train.fit accepts."""
-        idx = torch.randint(0, len(self), (batch_size,), generator=generator)
-        items = [self.item(int(i), generator) for i in idx]
-        return {k: torch.stack([it[k] for it in items]) for k in items[0]}
+        This is the `sample(batch_size, generator)` callable that ttlib.train.fit accepts.
+
+        With ``samples_per_plan = g > 1`` the batch holds ``batch_size / g`` episodes, g timesteps of
+        each sharing one draw of goal frames, and ``goal_group`` says which samples share a plan: DiVA
+        then encodes each plan's goal frames once, which is most of a training step's cost.
+        """
+        g = max(1, int(getattr(self, "samples_per_plan", 1)))
+        if g == 1 or self.kind != "diva":
+            idx = torch.randint(0, len(self), (batch_size,), generator=generator)
+            items = [self.item(int(i), generator) for i in idx]
+            return {k: torch.stack([it[k] for it in items]) for k in items[0]}
+        items, groups = [], []
+        anchors = torch.randint(0, len(self), ((batch_size + g - 1) // g,), generator=generator)
+        for a, i in enumerate(anchors):
+            e, _ = self.index[int(i)]
+            goals = self.goal_indices(e, generator)
+            ts = torch.randint(0, len(self.actions[e]), (g,), generator=generator)
+            for t in ts:
+                items.append(self._item_at(e, int(t), goals))
+                groups.append(a)
+        items, groups = items[:batch_size], groups[:batch_size]
+        out = {k: torch.stack([it[k] for it in items]) for k in items[0]}
+        out["goal_group"] = torch.tensor(groups)
+        return out
+
+    def _item_at(self, e: int, t: int, goals: torch.Tensor) -> dict:
+        acts = self.actions[e]
+        steps = torch.arange(t, t + self.chunk)
+        return {"obs_image": self.frames[e][t], "ee_pose": self.poses[e][t],
+                "actions": acts[steps.clamp(max=len(acts) - 1)], "action_mask": steps < len(acts),
+                "goal_frames": self.frames[e][goals]}

@@ -76,9 +76,13 @@ class DiVA(PolicyBase):
                     f" (N = {N} goal frames; pick them with ttlib.policy.goals)")
 
     def forward(self, obs_image: torch.Tensor, ee_pose: torch.Tensor,
-                goal_frames: torch.Tensor | None = None, goal_tokens: torch.Tensor | None = None
-                ) -> torch.Tensor:
-        """-> (B, k, 7) normalised actions. Give goal_frames, or goal_tokens from encode_goals."""
+                goal_frames: torch.Tensor | None = None, goal_tokens: torch.Tensor | None = None,
+                goal_group: torch.Tensor | None = None) -> torch.Tensor:
+        """-> (B, k, 7) normalised actions. Give goal_frames, or goal_tokens from encode_goals.
+
+        ``goal_group`` (B,) marks samples that share one plan (the same goal frames): each plan is
+        then encoded once and its tokens shared, which is what makes training affordable on a CPU.
+        """
         self._check_obs(obs_image, ee_pose)
         B = obs_image.shape[0]
         if goal_tokens is None:
@@ -87,7 +91,13 @@ class DiVA(PolicyBase):
             self._check_goals(goal_frames)
             if goal_frames.shape[0] != B:
                 raise ValueError(f"goal_frames has batch {goal_frames.shape[0]} but obs_image has {B}")
-            goal_tokens = self.encode_goals(goal_frames)
+            if goal_group is None:
+                goal_tokens = self.encode_goals(goal_frames)
+            else:
+                _, inverse = torch.unique(goal_group, return_inverse=True)
+                first = torch.full((int(inverse.max()) + 1,), B, dtype=torch.long, device=inverse.device)
+                first = first.scatter_reduce(0, inverse, torch.arange(B, device=inverse.device), "amin")
+                goal_tokens = self.encode_goals(goal_frames[first])[inverse]
         n_goal_tokens = self.config.num_goals * self.config.tokens
         check_shape("goal_tokens", goal_tokens, (B, n_goal_tokens, self.config.dim))
 
@@ -103,4 +113,4 @@ class DiVA(PolicyBase):
         return self._note("actions (normalised)", self.heads(out))
 
     def batch_inputs(self, batch: dict) -> tuple:
-        return batch["obs_image"], batch["ee_pose"], batch["goal_frames"]
+        return batch["obs_image"], batch["ee_pose"], batch["goal_frames"], None, batch.get("goal_group")

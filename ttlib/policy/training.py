@@ -55,6 +55,7 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     train_settings = profile_dict(profile_name)["policy"]
     cfg = PolicyConfig.from_profile(kind, profile_name, **model_overrides)
     data = dataset_for(cfg, episodes_dir, temporal_noise, limit)
+    data.samples_per_plan = int(train_settings.get("samples_per_plan", 1))
     model = make_policy(cfg)
     model.fit_normalizers(data.all_actions(), data.all_poses())
     tcfg = TrainConfig(
@@ -63,9 +64,11 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
         lr=lr or train_settings["lr"],
         weight_decay=train_settings["weight_decay"] if weight_decay is None else weight_decay,
         grad_clip=train_settings.get("grad_clip"), warmup_steps=train_settings.get("warmup_steps", 0),
-        seed=seed, desc=f"{kind} policy", progress=progress)
+        ckpt_every=train_settings.get("ckpt_every", 0), seed=seed, desc=f"{kind} policy",
+        progress=progress)
     provenance = {CHECKPOINT_KEY: cfg.to_dict(), "temporal_noise": temporal_noise,
-                  "episodes": len(data.actions), "samples": len(data)}
+                  "episodes": len(data.actions), "samples": len(data),
+                  "samples_per_plan": data.samples_per_plan}
     return fit(model, policy_loss, data.sample, tcfg, run_dir=run_dir, config=provenance)
 
 

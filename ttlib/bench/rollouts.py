@@ -1,0 +1,190 @@
+"""Benchmark of closed-loop rollouts: the paper's Table 3 (pick / place, in distribution / OOD).
+
+``python -m ttlib bench rollouts --methods M[,M...] [--episodes N] [--seeds A:B] [--ood-seeds C:D]
+[--workers W] [--json FILE] [--checkpoints DIR]``
+
+Methods: ``expert``, ``diva-oracle``, ``act-v``, ``act-vl``, ``act-vlg`` (see ttlib.eval.rollout).
+
+Seeds. By default the in-distribution scenes are the first N seeds of ``config.seed_range("test")``
+and the OOD scenes the first N of ``config.seed_range("ood_test")`` (OOD by their range, four
+identical blocks). ``--seeds A:B`` gives both test sets from one range, as ``bench sim`` does: the
+first N seeds of A:B once as in-distribution scenes (``ood=False``) and once as OOD scenes
+(``ood=True``: the same seeds, the same layouts wherever the OOD task needs no resampling).
+``--ood-seeds C:D`` takes the OOD scenes from their own range instead. Every method runs on the same
+scenes, and every seed counts: a scene whose expert demonstration fails still counts for
+diva-oracle (its plan is that demonstration; ``demo_failures`` lists them).
+
+Checkpoints: ``DIR/<kind>/checkpoint.pt`` with kinds diva, act_v, act_vl, act_vlg; by default DIR is
+``data_samples/checkpoints``. A missing one is an error that names the reproduce stage making it,
+reported before anything runs.
+
+JSON::
+
+    {"rows": {method: {"in_distribution": {"pick": p, "place": p, "episodes": n},
+                       "ood": {...}, "seconds_per_episode": s, "wall_seconds": w, ...}},
+     "seconds_per_episode": s, ...}
+
+``place`` is the paper's overall success (pick and place). ``seconds_per_episode`` is the mean time
+one worker spends on one episode (the expert demonstration of diva-oracle / act-vlg included), so
+with W workers a method takes about N * 2 * s / W seconds.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+BENCH_METHODS = ("expert", "diva-oracle", "act-v", "act-vl", "act-vlg")
+LABELS = {"expert": "Scripted expert (upper bound)", "act-v": "ACT (V.: Vision-only)",
+          "act-vl": "ACT (V.+Lang.)", "act-vlg": "ACT (V.+Lang.+Gesture)",
+          "diva-oracle": "DiVA on oracle plans (GT video)"}
+
+
+def parse_methods(text: str) -> list[str]:
+    """``"expert,act-v"`` -> a list of known benchmark methods (ValueError naming the unknown ones)."""
+    methods = [m.strip() for m in text.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in BENCH_METHODS]
+    if not methods or unknown:
+        raise ValueError(f"unknown methods {unknown or text!r}; choose from {','.join(BENCH_METHODS)}")
+    return list(dict.fromkeys(methods))
+
+
+def choose_seeds(episodes: int, seeds: range | None = None, ood_seeds: range | None = None):
+    """(seeds, ood flags) of both test sets, in-distribution first (see the module docstring)."""
+    from ttlib import config
+
+    def first(r, n):
+        chosen = list(r)[:n]
+        if len(chosen) < n:
+            raise ValueError(f"the seed range {r.start}:{r.stop} holds {len(chosen)} seeds, "
+                             f"fewer than --episodes {n}")
+        return chosen
+
+    if seeds is None:
+        ind = first(range(*config.seed_range("test")), episodes)
+        ood = first(ood_seeds or range(*config.seed_range("ood_test")), episodes)
+    else:
+        ind = first(seeds, episodes)
+        ood = first(ood_seeds, episodes) if ood_seeds is not None else ind
+    return ind + ood, [False] * len(ind) + [True] * len(ood)
+
+
+def method_row(results: list[dict], wall: float) -> dict:
+    """One row of the table: rates per test set, timing, and what went wrong where."""
+    from ttlib.eval.rollout import summarize
+
+    ind = [r for r in results if not r["ood"]]
+    ood = [r for r in results if r["ood"]]
+    n = max(len(results), 1)
+    return {"in_distribution": summarize(ind), "ood": summarize(ood),
+            "seconds_per_episode": sum(r["seconds"] for r in results) / n,
+            "demo_seconds_per_episode": sum(r["demo_seconds"] for r in results) / n,
+            "policy_seconds_per_episode": sum(r["policy_seconds"] for r in results) / n,
+            "mean_steps": sum(r["steps"] for r in results) / n, "wall_seconds": wall,
+            "policy_failures": sorted([r["seed"], r["ood"], r["reason"]] for r in results
+                                      if r["reason"].startswith(("policy failed", "no gesture"))),
+            "demo_failures": sorted([r["seed"], r["ood"], r["demo_failure"]] for r in results
+                                    if r["demo_failure"])}
+
+
+def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: int = 2,
+        checkpoints_dir=None, progress: bool = True, max_steps: int | None = None) -> dict:
+    """Run every method on both test sets; returns the JSON result."""
+    from ttlib import config
+    from ttlib.eval.rollout import POLICY_KIND, default_checkpoint, resolve_checkpoint, run_rollouts
+
+    ckpts = {}
+    for m in methods:                       # every checkpoint is checked before anything runs
+        kind = POLICY_KIND.get(m)
+        ckpts[m] = None if kind is None else resolve_checkpoint(m, default_checkpoint(kind, checkpoints_dir))
+    all_seeds, flags = choose_seeds(episodes, seeds, ood_seeds)
+    rows, t_all, eps = {}, time.perf_counter(), []
+    for m in methods:
+        t0 = time.perf_counter()
+        results = run_rollouts(m, all_seeds, flags, workers=workers, checkpoint=ckpts[m],
+                               progress=progress, max_steps=max_steps)
+        rows[m] = method_row(results, time.perf_counter() - t0)
+        eps += results
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = None
+    return {"rows": rows, "seconds_per_episode": sum(r["seconds"] for r in eps) / max(len(eps), 1),
+            "wall_seconds": time.perf_counter() - t_all, "workers": int(workers),
+            "episodes_per_set": int(episodes), "max_steps": int(max_steps or config.profile().rollout.max_steps),
+            "in_distribution_seeds": _span([s for s, f in zip(all_seeds, flags) if not f]),
+            "ood_seeds": _span([s for s, f in zip(all_seeds, flags) if f]),
+            "checkpoints": {m: None if p is None else str(p) for m, p in ckpts.items()},
+            "profile": config.profile_name(), "cpu_count": os.cpu_count(),
+            "load_average_1min_at_end": load}
+
+
+def _span(seeds: list[int]) -> str:
+    return f"{min(seeds)}:{max(seeds) + 1}" if seeds else ""
+
+
+def table(res: dict) -> str:
+    """The result as the paper's Table 3: success rates in percent, in-distribution / OOD."""
+    lines = ["| Goal-conditioning | Pick (%) | Place (%) | episodes |", "|---|---|---|---|"]
+    for m, row in res["rows"].items():
+        a, b = row["in_distribution"], row["ood"]
+        lines.append(f"| {LABELS.get(m, m)} | {100 * a['pick']:.0f}/{100 * b['pick']:.0f} | "
+                     f"{100 * a['place']:.0f}/{100 * b['place']:.0f} | {a['episodes']}/{b['episodes']} |")
+    lines.append("")
+    lines.append(f"in-distribution / OOD; place = pick and place. {res['seconds_per_episode']:.1f} s per "
+                 f"episode per worker, {res['workers']} workers, {res['wall_seconds']:.0f} s in all")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from ttlib import config
+
+    roll = config.profile().rollout
+    ap = argparse.ArgumentParser(prog="python -m ttlib bench rollouts",
+                                 description=__doc__.split("\n")[0])
+    ap.add_argument("--methods", required=True, help=f"comma-separated, of {','.join(BENCH_METHODS)}")
+    ap.add_argument("--episodes", type=int, default=roll.bench_episodes,
+                    help="N: scenes per test set (in distribution and OOD each)")
+    ap.add_argument("--seeds", default=None,
+                    help="seed range A:B for both test sets (OOD: the same seeds with ood=True); "
+                         "default: the test range, and the ood_test range for OOD")
+    ap.add_argument("--ood-seeds", default=None, help="seed range C:D of the OOD scenes instead")
+    ap.add_argument("--workers", type=int, default=roll.workers)
+    ap.add_argument("--max-steps", type=int, default=None, help=f"default {roll.max_steps}")
+    ap.add_argument("--json", default=None, help="also write the result here")
+    ap.add_argument("--checkpoints", default=None,
+                    help="folder holding <kind>/checkpoint.pt (default data_samples/checkpoints)")
+    return ap
+
+
+def main(argv=None) -> int:
+    from ttlib import config
+
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    if args.episodes < 1 or args.workers < 1 or (args.max_steps is not None and args.max_steps < 1):
+        ap.error("--episodes, --workers and --max-steps must be at least 1")
+    try:
+        methods = parse_methods(args.methods)
+        seeds = config.parse_seeds(args.seeds) if args.seeds else None
+        ood_seeds = config.parse_seeds(args.ood_seeds) if args.ood_seeds else None
+        res = run(methods, args.episodes, seeds, ood_seeds, args.workers, args.checkpoints,
+                  max_steps=args.max_steps)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(table(res))
+    for m, row in res["rows"].items():
+        for seed, ood, why in row["policy_failures"]:
+            print(f"  {m} {'OOD' if ood else 'in'} seed {seed}: {why}")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

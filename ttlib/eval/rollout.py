@@ -1,0 +1,565 @@
+"""Closed-loop rollouts: a policy acts in the tabletop world and the paper's rules score it.
+
+From the paper's appendix ("Simulation Experiment Details"): the policy's action chunk (k = 10) is
+executed open loop before the policy is queried again; an episode runs for at most 250 control
+steps and ends 5 steps after the first step of overall success (pick and place). Success is
+measured by :mod:`ttlib.sim.metrics` on the picked block's recorded trajectory, against the goal
+of the test scene's task (:func:`ttlib.sim.tasks.goal_position`).
+
+A *policy runner* is anything with
+
+* ``reset(scene, task, first_frame, info)``: a new episode begins (``info`` is an
+  :class:`EpisodeInfo`: the prompts, the goal, the camera and, for methods that need it, the
+  scripted expert's demonstration of this very scene);
+* ``act(obs) -> (k, 7)`` actions, executed open loop (``obs`` is ``World.observation()``);
+* optional attributes ``demo`` (``None``, ``"gesture"`` or ``"frames"``: what of the expert's own
+  demonstration ``reset`` needs), ``needs_frames`` (whether ``obs`` must carry the camera frame),
+  ``name``, and a ``warm_up()`` method that loads what the first episode would otherwise wait for.
+
+:func:`make_runner` builds the course's runners by method name (:data:`METHODS`):
+
+=============  ===================================================================================
+expert         the scripted expert, closed loop (one action per query): the ceiling of the table
+diva-oracle    DiVA given N ground-truth goal frames, evenly spaced through the expert's
+               demonstration of the same scene (the "oracle plan")
+diva-plan      DiVA given N frames of an imagined plan, ``plan_fn(first_frame, prompt, gesture)``
+act-v          ACT on vision (and the gripper pose) only
+act-vl         + the regular prompt (OOD scenes: with absolute adjectives, "the left green cube")
+act-vlg        + the gesture image drawn from the expert demonstration's recorded gesture points
+=============  ===================================================================================
+
+:func:`rollout_episode` runs one scene; :func:`run_rollouts` runs many in worker processes (one
+simulator and one copy of the policy each).
+"""
+from __future__ import annotations
+
+import logging
+import pickle
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+MAX_STEPS = 250            # the paper's rollout length (control steps)
+STOP_AFTER_SUCCESS = 5     # the paper ends an episode this many steps after the first success
+
+METHODS = ("expert", "diva-oracle", "diva-plan", "act-v", "act-vl", "act-vlg")
+POLICY_KIND = {"diva-oracle": "diva", "diva-plan": "diva", "act-v": "act_v", "act-vl": "act_vl",
+               "act-vlg": "act_vlg"}
+# The `python -m ttlib reproduce` stage that trains (and ships) each kind's checkpoint.
+TRAIN_STAGE = {"diva": "train_diva", "act_v": "train_act_v", "act_vl": "train_act_vl",
+               "act_vlg": "train_act_vlg"}
+
+
+class RolloutFailure(Exception):
+    """Raised by a runner when an episode cannot go on (no plan, no gesture): it ends as a failure
+    with this message as its reason, instead of crashing a whole benchmark."""
+
+
+# -- what a runner is told about its episode ------------------------------------------------------
+@dataclass
+class EpisodeInfo:
+    """Everything about a test scene that a method may be given besides the live observation."""
+
+    seed: int
+    ood: bool
+    prompt: str                # the regular prompt (OOD: with position adjectives)
+    deictic_prompt: str        # "put this to there"
+    goal: np.ndarray           # (3,) where the picked block should end up
+    camera: object             # ttlib.sim.camera.Camera
+    demo: object = None        # the expert's Episode of this scene, when the method asked for it
+    demo_failure: str | None = None
+
+    @property
+    def gesture(self) -> dict | None:
+        """The expert demo's recorded gesture points ``{"pick_px", "place_px"}`` (None: no demo)."""
+        if self.demo is None:
+            return None
+        return {k: self.demo.gesture.get(k) for k in ("pick_px", "place_px")}
+
+
+def require_gesture(info: EpisodeInfo) -> tuple:
+    """(pick_px, place_px) of the demo, or RolloutFailure when the expert never grasped/released."""
+    g = info.gesture
+    if g is None or g["pick_px"] is None or g["place_px"] is None:
+        raise RolloutFailure(f"no gesture points: the expert demo of seed {info.seed} did not "
+                             f"grasp and release ({info.demo_failure})")
+    return tuple(g["pick_px"]), tuple(g["place_px"])
+
+
+# -- runners --------------------------------------------------------------------------------------
+class ExpertRunner:
+    """The scripted expert through the rollout loop: checks the loop and bounds the table from above."""
+
+    name, demo, needs_frames = "expert", None, False
+
+    def reset(self, scene, task, first_frame, info: EpisodeInfo) -> None:
+        from ttlib.sim.expert import ScriptedExpert
+
+        self.expert = ScriptedExpert(scene, task, info.camera)
+
+    def act(self, obs: dict) -> np.ndarray:
+        return self.expert.act(obs)[None]           # one action per query: closed loop
+
+
+class PolicyRunner:
+    """A trained policy (DiVA or ACT): frames and poses to tensors, the chunk back to NumPy."""
+
+    demo, needs_frames = None, True
+    extra_inputs: dict = {}                         # what a kind adds to forward(), set by reset
+
+    def __init__(self, model, name: str, device: str = "cpu"):
+        self.model, self.name, self.device = model.to(device).eval(), name, device
+        self.config = model.config
+
+    def _check_camera(self, info: EpisodeInfo) -> None:
+        """The policy only works at the frame size it was trained on: say so before acting."""
+        hw = (info.camera.height, info.camera.width)
+        if tuple(self.config.image_hw) != hw:
+            raise ValueError(f"the {self.config.kind} policy was trained on {self.config.image_hw} "
+                             f"frames but the world renders {hw}")
+
+    def _obs_tensors(self, obs: dict):
+        import torch
+
+        frame = torch.from_numpy(np.ascontiguousarray(obs["frame"])).permute(2, 0, 1)[None]
+        pose = torch.as_tensor(np.asarray(obs["ee_pose"], np.float32))[None]
+        return frame.to(self.device), pose.to(self.device)
+
+    def reset(self, scene, task, first_frame, info: EpisodeInfo) -> None:
+        self._check_camera(info)
+
+    def act(self, obs: dict) -> np.ndarray:
+        frame, pose = self._obs_tensors(obs)
+        return self.model.predict_chunk(frame, pose, **self.extra_inputs)[0].float().cpu().numpy()
+
+
+class DiVARunner(PolicyRunner):
+    """DiVA with goal frames from the expert's own demonstration (``plan_fn=None``: the oracle
+    plan) or from ``plan_fn(first_frame, prompt, gesture) -> (T, H, W, 3) uint8`` (an imagined
+    plan). The goal tokens are encoded once per episode: the plan does not change while acting."""
+
+    def __init__(self, model, name: str, plan_fn: Callable | None = None,
+                 plan_prompt: str = "deictic_prompt", device: str = "cpu"):
+        super().__init__(model, name, device)
+        self.plan_fn, self.plan_prompt = plan_fn, plan_prompt
+        self.demo = "frames" if plan_fn is None else "gesture"
+
+    def plan_frames(self, first_frame, info: EpisodeInfo) -> np.ndarray:
+        """The video plan: the demo's frames, or what plan_fn imagines from the first frame."""
+        if self.plan_fn is None:
+            return np.asarray(info.demo.frames)
+        pick, place = require_gesture(info)
+        frames = np.asarray(self.plan_fn(first_frame, getattr(info, self.plan_prompt),
+                                         {"pick_px": pick, "place_px": place}))
+        H, W = self.config.image_hw
+        if frames.ndim != 4 or frames.shape[1:] != (H, W, 3) or frames.dtype != np.uint8:
+            raise ValueError(f"plan_fn must return (T, {H}, {W}, 3) uint8 frames, got "
+                             f"{frames.shape} {frames.dtype}")
+        return frames
+
+    def reset(self, scene, task, first_frame, info: EpisodeInfo) -> None:
+        import torch
+
+        from ttlib.policy.goals import even_goal_indices
+
+        super().reset(scene, task, first_frame, info)
+        frames = self.plan_frames(first_frame, info)
+        idx = even_goal_indices(len(frames), self.config.num_goals).numpy()
+        goals = torch.from_numpy(np.ascontiguousarray(frames[idx])).permute(0, 3, 1, 2)[None]
+        with torch.no_grad():
+            tokens = self.model.encode_goals(goals.to(self.device))
+        self.extra_inputs = {"goal_tokens": tokens}
+
+
+class ACTRunner(PolicyRunner):
+    """An ACT baseline: vision only, + the regular prompt, + the gesture image (act_v/vl/vlg)."""
+
+    def __init__(self, model, name: str, device: str = "cpu"):
+        super().__init__(model, name, device)
+        self.demo = "gesture" if model.config.kind == "act_vlg" else None
+
+    def warm_up(self) -> None:
+        """Load the text encoder now, so the first episode's time is not the encoder's load time."""
+        if self.model.use_text:
+            from ttlib.text import encode_tokens
+
+            encode_tokens(["warm up"], max_length=self.config.text_len)
+
+    def reset(self, scene, task, first_frame, info: EpisodeInfo) -> None:
+        super().reset(scene, task, first_frame, info)
+        extra = {}
+        if self.model.use_text:
+            from ttlib.text import encode_tokens
+
+            tokens, mask = encode_tokens([info.prompt], max_length=self.config.text_len)
+            extra.update(text_tokens=tokens.to(self.device), text_mask=mask.to(self.device))
+        if self.model.use_gesture:
+            from ttlib.policy.gesture_input import gesture_image
+
+            pick, place = require_gesture(info)
+            extra["gesture_image"] = gesture_image(self.config.image_hw, pick, place)[None].to(self.device)
+        self.extra_inputs = extra
+
+
+# -- building runners by name ---------------------------------------------------------------------
+def check_method(method: str) -> str:
+    if method not in METHODS:
+        raise ValueError(f"unknown rollout method {method!r}; expected one of {METHODS}")
+    return method
+
+
+def default_checkpoint(kind: str, checkpoints_dir=None) -> Path:
+    """``data_samples/checkpoints/<kind>/checkpoint.pt`` (or the same under ``checkpoints_dir``)."""
+    from ttlib import config
+
+    root = Path(checkpoints_dir) if checkpoints_dir is not None else config.DATA_SAMPLES / "checkpoints"
+    return root / kind / "checkpoint.pt"
+
+
+def resolve_checkpoint(method: str, checkpoint=None, checkpoints_dir=None) -> Path | None:
+    """The checkpoint a method loads (None for the expert); FileNotFoundError saying how to make it."""
+    kind = POLICY_KIND.get(check_method(method))
+    if kind is None:
+        return None
+    path = Path(checkpoint) if checkpoint is not None else default_checkpoint(kind, checkpoints_dir)
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"method {method!r} needs a trained {kind} policy, but there is no checkpoint at {path}. "
+            f"Make it with `python -m ttlib reproduce --stages {TRAIN_STAGE[kind]}`, or pass the "
+            f"checkpoint of your own train_policy({kind!r}, ..., run_dir=DIR) run (DIR/checkpoint.pt)")
+    return path
+
+
+def make_runner(method: str, checkpoint=None, *, plan_fn: Callable | None = None,
+                plan_prompt: str = "deictic_prompt", checkpoints_dir=None, device: str = "cpu"):
+    """A policy runner by method name (see the module docstring), its checkpoint loaded once.
+
+    ``checkpoint``: a path (default ``data_samples/checkpoints/<kind>/checkpoint.pt``). A checkpoint
+    of another kind of policy is refused. ``diva-plan`` needs ``plan_fn``; ``plan_prompt`` names the
+    :class:`EpisodeInfo` prompt it is given (``"deictic_prompt"`` or ``"prompt"``).
+    """
+    check_method(method)
+    if method == "expert":
+        return ExpertRunner()
+    if method == "diva-plan" and plan_fn is None:
+        raise ValueError("method 'diva-plan' needs plan_fn(first_frame, prompt, gesture) -> frames")
+    if plan_fn is not None and method != "diva-plan":
+        raise ValueError(f"plan_fn is for method 'diva-plan', not {method!r}")
+    if plan_prompt not in ("deictic_prompt", "prompt"):
+        raise ValueError(f"plan_prompt is 'deictic_prompt' or 'prompt', got {plan_prompt!r}")
+    from ttlib.policy import load_policy
+
+    path = resolve_checkpoint(method, checkpoint, checkpoints_dir)
+    model = load_policy(path)
+    kind = POLICY_KIND[method]
+    if model.config.kind != kind:
+        raise ValueError(f"{path} holds a {model.config.kind} policy; method {method!r} needs {kind}")
+    if kind == "diva":
+        return DiVARunner(model, method, plan_fn, plan_prompt, device)
+    return ACTRunner(model, method, device)
+
+
+# -- one episode ----------------------------------------------------------------------------------
+def make_world():
+    """A simulator with the active profile's camera size and control / physics rates."""
+    from ttlib import config
+    from ttlib.sim.world import World
+
+    sim = config.profile().sim
+    return World(image_hw=tuple(sim.image_hw), control_hz=sim.control_hz, physics_hz=sim.physics_hz)
+
+
+def episode_info(world, scene, task, seed: int, demo: str | None) -> EpisodeInfo:
+    """The test scene's prompts and goal, plus the expert's demonstration when the method needs it
+    (run first, on the same scene; ``demo="gesture"`` skips filming it)."""
+    from ttlib.sim.tasks import deictic_prompt, goal_position, regular_prompt
+
+    cam = world.camera
+    info = EpisodeInfo(seed=int(seed), ood=bool(scene.ood), prompt=regular_prompt(scene, task, cam),
+                       deictic_prompt=deictic_prompt(task), goal=goal_position(scene, task, cam),
+                       camera=cam)
+    if demo is not None:
+        from ttlib.sim.demo import run_expert_episode
+
+        info.demo, info.demo_failure = run_expert_episode(world, seed, scene=scene, task=task,
+                                                          render=demo == "frames")
+    return info
+
+
+def check_chunk(chunk) -> tuple[np.ndarray, str | None]:
+    """The chunk as (k, 7) float, and None, or why it cannot be executed (not finite).
+
+    A wrong shape is a bug in the runner (ValueError); a NaN or inf is a policy failing, which
+    ends the episode as a failure instead of crashing the run.
+    """
+    a = np.asarray(chunk, dtype=np.float64)
+    if a.ndim == 1:
+        a = a[None]
+    if a.ndim != 2 or a.shape[1] != 7 or a.shape[0] < 1:
+        raise ValueError(f"a runner returns a (k, 7) action chunk, got shape {np.shape(chunk)}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        rows = sorted(set(np.nonzero(bad)[0].tolist()))
+        return a, f"non-finite action values in chunk rows {rows} (of {len(a)})"
+    return a, None
+
+
+class SuccessWatch:
+    """Follows the picked block's trajectory step by step and says when the episode should stop."""
+
+    def __init__(self, start_xyz, goal, kind: str, stop_after: int = STOP_AFTER_SUCCESS):
+        self.traj = [np.asarray(start_xyz, float)]
+        self.goal, self.kind, self.stop_after = goal, kind, stop_after
+        self.first_success: int | None = None       # steps executed when success first held
+
+    def add(self, xyz) -> None:
+        from ttlib.sim import metrics
+
+        self.traj.append(np.asarray(xyz, float))
+        if self.first_success is None and metrics.success(np.asarray(self.traj), self.goal,
+                                                          self.kind)["success"]:
+            self.first_success = len(self.traj) - 1
+
+    @property
+    def done(self) -> bool:
+        return self.first_success is not None and len(self.traj) - 1 >= self.first_success + self.stop_after
+
+    def scores(self) -> dict:
+        from ttlib.sim import metrics
+
+        return metrics.success(np.asarray(self.traj), self.goal, self.kind)
+
+
+def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int = MAX_STEPS,
+                    record_video: bool = False, world=None,
+                    stop_after_success: int = STOP_AFTER_SUCCESS) -> dict:
+    """Run one test scene with a policy runner and score it with the paper's rules.
+
+    ``ood=None``: OOD iff the seed lies in the ood_test range (as when recording). Returns
+    ``{seed, ood, pick, place, success, steps, reason, first_success, ...}``, where ``place`` is the
+    place rule alone and ``success`` is pick and place; ``trajectory`` is the picked block's
+    (steps + 1, 3) path; ``frames`` (steps + 1, H, W, 3) when ``record_video``. A chunk that is not
+    finite, or a :class:`RolloutFailure` from the runner, ends the episode as a failure with the
+    reason, never an exception.
+    """
+    from ttlib import config
+    from ttlib.sim.tasks import sample_episode_spec
+
+    if max_steps < 1:
+        raise ValueError(f"max_steps must be at least 1, got {max_steps}")
+    own_world = world is None
+    world = world or make_world()
+    t0 = time.perf_counter()
+    try:
+        scene, task = sample_episode_spec(seed, ood, world.camera)
+        config.seed_everything(int(seed))          # any randomness in a plan repeats per seed
+        t_demo = time.perf_counter()
+        info = episode_info(world, scene, task, seed, getattr(runner, "demo", None))
+        t_demo = time.perf_counter() - t_demo
+        world.reset(scene)
+        obs = world.observation(render=True)
+        frames = [obs["frame"]] if record_video else None
+        watch = SuccessWatch(obs["block_poses"][task.pick, :3], info.goal, task.kind, stop_after_success)
+        policy_s, reason = 0.0, None
+        want_frames = bool(getattr(runner, "needs_frames", True))
+        try:
+            runner.reset(scene, task, obs["frame"], info)
+        except RolloutFailure as e:
+            reason = str(e)
+        steps = 0
+        while reason is None and steps < max_steps and not watch.done:
+            q0 = time.perf_counter()
+            try:
+                chunk, bad = check_chunk(runner.act(obs))
+            except RolloutFailure as e:
+                chunk, bad = None, str(e)
+            policy_s += time.perf_counter() - q0
+            if bad:
+                reason = f"policy failed at step {steps}: {bad}"
+                log.warning("seed %s: %s", seed, reason)
+                break
+            for action in chunk:
+                world.step(action)
+                steps += 1
+                poses = world.block_poses()
+                watch.add(poses[task.pick, :3])
+                if record_video:
+                    frames.append(world.render())
+                if steps >= max_steps or watch.done:
+                    break
+            obs = world.observation(render=want_frames)
+        score = watch.scores()
+        if reason is None:
+            reason = (f"succeeded at step {watch.first_success}" if score["success"]
+                      else f"no success within {max_steps} steps")
+        out = {"seed": int(seed), "ood": bool(scene.ood), "method": getattr(runner, "name", None),
+               "pick": bool(score["pick"]), "place": bool(score["place"]),
+               "success": bool(score["success"]), "steps": steps, "reason": reason,
+               "first_success": watch.first_success, "relation": task.relation,
+               "prompt": info.prompt, "demo_failure": info.demo_failure,
+               "trajectory": np.asarray(watch.traj, np.float32),
+               "seconds": time.perf_counter() - t0, "demo_seconds": t_demo, "policy_seconds": policy_s}
+        if record_video:
+            out["frames"] = np.asarray(frames, dtype=np.uint8)
+        return out
+    finally:
+        if own_world:
+            world.close()
+
+
+# -- many episodes, in parallel --------------------------------------------------------------------
+def write_video(frames, stem, fmt: str = "gif", fps: float = 10) -> list[str]:
+    """Write an episode's frames as ``stem.gif`` and / or ``stem.npy``; returns the paths."""
+    from ttlib.widgets.video import gif_bytes
+
+    if fmt not in ("gif", "npy", "both"):
+        raise ValueError(f"video format is 'gif', 'npy' or 'both', got {fmt!r}")
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = []
+    if fmt in ("gif", "both"):
+        stem.with_suffix(".gif").write_bytes(gif_bytes(frames, fps=fps))
+        paths.append(str(stem.with_suffix(".gif")))
+    if fmt in ("npy", "both"):
+        np.save(stem.with_suffix(".npy"), np.asarray(frames, np.uint8), allow_pickle=False)
+        paths.append(str(stem.with_suffix(".npy")))
+    return paths
+
+
+class EpisodeWorker:
+    """One simulator and one runner, reused episode after episode (in a worker process or here)."""
+
+    def __init__(self, spec: dict, runner=None):
+        self.spec = spec
+        self.runner = runner or make_runner(spec["method"], spec["checkpoint"], plan_fn=spec["plan_fn"],
+                                            plan_prompt=spec["plan_prompt"])
+        self.world = make_world()
+        warm_up = getattr(self.runner, "warm_up", None)
+        if warm_up is not None:
+            warm_up()
+
+    def run(self, job: tuple) -> dict:
+        seed, ood = job
+        s = self.spec
+        record = s["video_dir"] is not None or s["keep_frames"]
+        res = rollout_episode(self.runner, seed, ood, s["max_steps"], record, self.world,
+                              s["stop_after_success"])
+        if s["video_dir"] is not None:
+            tag = "ood" if res["ood"] else "in"
+            res["video"] = write_video(res["frames"], Path(s["video_dir"]) / f"{s['method']}_{seed}_{tag}",
+                                       s["video_format"], s["video_fps"])
+            if not s["keep_frames"]:
+                del res["frames"]
+        return res
+
+    def close(self) -> None:
+        self.world.close()
+
+
+_WORKER: EpisodeWorker | None = None
+
+
+def _init_worker(spec: dict) -> None:
+    """Pool initializer: one thread for torch (the cores belong to the pool), one worker each."""
+    global _WORKER
+    import torch
+
+    torch.set_num_threads(1)
+    _WORKER = EpisodeWorker(spec)
+
+
+def _run_job(job: tuple) -> tuple[int, dict]:
+    i, seed, ood = job
+    return i, _WORKER.run((seed, ood))
+
+
+def _ood_flags(seeds: list, ood) -> list:
+    """One OOD flag per seed: a single bool / None for all, or a sequence as long as the seeds."""
+    if ood is None or isinstance(ood, (bool, np.bool_)):
+        return [None if ood is None else bool(ood)] * len(seeds)
+    flags = list(ood)
+    if len(flags) != len(seeds):
+        raise ValueError(f"ood has {len(flags)} flags for {len(seeds)} seeds")
+    return [None if f is None else bool(f) for f in flags]
+
+
+def run_rollouts(method: str, seeds, ood=None, workers: int = 2, checkpoint=None,
+                 video_dir=None, progress: bool = True, *, max_steps: int | None = None,
+                 plan_fn: Callable | None = None, plan_prompt: str = "deictic_prompt",
+                 keep_frames: bool = False, video_format: str = "gif") -> list[dict]:
+    """Roll out ``method`` on each seed; returns one :func:`rollout_episode` dict per seed, in order.
+
+    ``ood``: True / False / None (by seed range) for all seeds, or one flag per seed (so in- and
+    out-of-distribution scenes share one pool). ``workers > 1``: spawned worker processes, each
+    with its own simulator, one torch thread, and the checkpoint loaded once; a ``plan_fn`` must
+    then be a module-level function (it is pickled). ``video_dir``: each episode's video is written
+    there (``<method>_<seed>_<in|ood>.gif``); ``keep_frames`` returns the frames too.
+    Everything is checked here first (method, checkpoint, plan_fn) so bad input fails at once.
+    """
+    import multiprocessing as mp
+
+    from tqdm.auto import tqdm
+
+    from ttlib import config
+
+    seeds = [int(s) for s in seeds]
+    flags = _ood_flags(seeds, ood)
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    roll = config.profile().rollout
+    spec = {"method": check_method(method), "checkpoint": resolve_checkpoint(method, checkpoint),
+            "plan_fn": plan_fn, "plan_prompt": plan_prompt,
+            "max_steps": int(max_steps or roll.max_steps), "stop_after_success": roll.stop_after_success,
+            "video_dir": None if video_dir is None else str(video_dir), "keep_frames": bool(keep_frames),
+            "video_format": video_format, "video_fps": roll.video_fps}
+    runner = make_runner(method, spec["checkpoint"], plan_fn=plan_fn, plan_prompt=plan_prompt)
+    jobs = [(i, s, f) for i, (s, f) in enumerate(zip(seeds, flags))]
+    workers = min(int(workers), max(1, len(jobs)))
+    results: list = [None] * len(jobs)
+    bar = tqdm(total=len(jobs), desc=f"rollouts {method}", unit="ep", disable=not progress)
+
+    def collect(i, res):
+        results[i] = res
+        bar.update(1)
+        done = [r for r in results if r is not None]
+        bar.set_postfix(success=f"{sum(r['success'] for r in done)}/{len(done)}")
+
+    try:
+        if workers == 1:
+            worker = EpisodeWorker(spec, runner)
+            try:
+                for i, s, f in jobs:
+                    collect(i, worker.run((s, f)))
+            finally:
+                worker.close()
+        else:
+            del runner                              # validated; each worker loads its own
+            _check_picklable(plan_fn)
+            with mp.get_context("spawn").Pool(workers, _init_worker, (spec,)) as pool:
+                for i, res in pool.imap_unordered(_run_job, jobs):
+                    collect(i, res)
+    finally:
+        bar.close()
+    return results
+
+
+def _check_picklable(plan_fn) -> None:
+    if plan_fn is None:
+        return
+    try:
+        pickle.dumps(plan_fn)
+    except (pickle.PicklingError, TypeError, AttributeError) as e:
+        raise ValueError(f"plan_fn cannot be sent to worker processes ({e}): make it a module-level "
+                         f"function, or run with workers=1") from None
+
+
+def summarize(results: list[dict]) -> dict:
+    """Pick and overall place (pick and place) rates of a list of episodes, as the paper's table."""
+    n = len(results)
+    return {"pick": sum(r["pick"] for r in results) / max(n, 1),
+            "place": sum(r["success"] for r in results) / max(n, 1), "episodes": n}
