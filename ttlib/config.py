@@ -121,7 +121,7 @@ _PROFILES: dict[str, dict] = {
             "toy_lr": 2e-3, "toy_eval_samples": 20_000, "step_counts": (4, 8, 12, 18, 35, 64),
             "noise_demo_steps": 1500,
             "image_hw": (32, 48), "image_channels": (16, 32, 64), "image_episodes": 32,
-            "image_every": 1, "image_steps": 800, "image_batch": 32, "image_lr": 1e-3,
+            "image_every": 1, "image_steps": 600, "image_batch": 32, "image_lr": 1e-3,
             "image_sample_steps": 18, "image_grid": 16, "image_threads": 0,
             "bench_samples": 100_000, "bench_train_steps": 3000,
         },

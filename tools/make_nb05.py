@@ -1,0 +1,212 @@
+import sys
+sys.path.insert(0, "tools")
+from nbbuild import write
+
+C = []
+md = lambda s: C.append(("md", s))
+code = lambda s: C.append(("code", s))
+
+md(r"""
+# 05 · DiVA: from a video plan to robot actions
+
+A video plan is only useful if something turns it into actions. The paper's **DiVA** (Diffusion
+Video to Action) is a behaviour-cloning transformer: it looks at the live camera frame and the
+end-effector pose, cross-attends to the frames of the plan, and outputs a **chunk** of $k = 10$
+actions that the robot executes open loop before asking again (paper: "Video-Conditioned Behavioral
+Cloning" and "DiVA Model Implementation Details").
+
+The pieces, each built in `ttlib.policy`:
+
+1. a **ResNet-18** (written by the course, trained from scratch) turns a 64 x 96 frame into an
+   8 x 12 feature map, as the paper's ResNet does for 256 x 384;
+2. **TokenLearner** shrinks each map's 96 vectors to 16 tokens;
+3. the goal frames get **sinusoidal temporal encodings** (where in the plan they are);
+4. an **encoder** (self-attention over the observation's tokens + a pose token, cross-attention to the
+   goal tokens) and a **decoder** over $k$ fixed sinusoidal queries, then one MLP head per action;
+5. an **L1 loss** on normalised actions. Training uses ground-truth goal frames, with **temporal noise**.
+
+At the end the policy runs in the tabletop world in closed loop, given the ground-truth frames of the
+scene's demonstration as its plan (the *oracle plan*); notebook 06 swaps in imagined plans.
+""")
+code(r"""
+import numpy as np
+import torch
+import matplotlib.pyplot as plt
+import pandas as pd
+from IPython.display import display
+
+from ttlib import checks, config
+from ttlib.data import episodes
+from ttlib.policy import (DiVA, PolicyConfig, PolicyDataset, TokenLearner, count_parameters,
+                          describe_shapes, even_goal_indices, temporal_noise_goal_indices, train_policy)
+from ttlib.widgets.video import filmstrip, videos_html
+
+P = config.profile()
+torch.manual_seed(0)
+print("profile:", P.name, "| policy sizes:", P.policy)
+sample = episodes.load_folder(episodes.sample_episodes_dir(), ood=False)
+print(len(sample), "in-distribution sample episodes")
+""")
+md(r"""
+## 1 · The architecture as a table of shapes
+
+One forward pass of this profile's DiVA on a batch of two training samples, stage by stage:
+""")
+code(r"""
+cfg = PolicyConfig.from_profile("diva")
+ds = PolicyDataset(sample, kind="diva", chunk=cfg.chunk, num_goals=cfg.num_goals)
+batch = ds.sample(2, torch.Generator().manual_seed(0))
+model = DiVA(cfg)
+model.fit_normalizers(ds.all_actions(), ds.all_poses())
+display(pd.DataFrame(describe_shapes(model, batch), columns=["stage", "shape"]))
+print(f"{count_parameters(model) / 1e6:.2f} M parameters")
+""")
+md(r"""
+## 2 · TokenLearner
+
+TokenLearner (Ryoo et al.; v1.1, as RT-1 uses it) learns *where to look*. For features
+$X \in \mathbb{R}^{hw \times C}$, a small MLP scores every position once per token:
+
+$$A = \operatorname{softmax}_{\text{positions}}\big(\mathrm{MLP}(\mathrm{LayerNorm}(X))^\top\big) \in \mathbb{R}^{S \times hw},
+\qquad T = A\,X \in \mathbb{R}^{S \times C}.$$
+
+Each row of $A$ sums to one, so each token is a weighted average of the (un-normalised) features.
+
+**Exercise 1.** Write the forward pass, given the module's `norm` (LayerNorm) and `score` (the MLP
+to $S$ scores). Return the tokens and the attention maps.
+""")
+code(r"""
+def tokenlearner_forward(features, norm, score):
+    '''features [B, h*w, C] -> (tokens [B, S, C], attention [B, S, h*w]).'''
+    ### BEGIN SOLUTION
+    logits = score(norm(features))            # [B, h*w, S]
+    attn = logits.transpose(1, 2).softmax(-1)   # softmax over positions
+    return attn @ features, attn
+    ### END SOLUTION
+""")
+code(r"""
+tl = TokenLearner(dim=32, num_tokens=16, hidden=64)
+cases = [(torch.randn(2, 96, 32), tl.norm, tl.score), (torch.randn(1, 6, 32) * 5, tl.norm, tl.score)]
+with torch.no_grad():
+    checks.check(tokenlearner_forward, lambda f, n, s: tl(f), cases, name="tokenlearner_forward")
+""")
+code(r"""
+# Where does an (untrained, then trained) TokenLearner look? Its 16 maps on one frame.
+def show_maps(model, frame, title):
+    with torch.no_grad():
+        model.eval()
+        obs = torch.as_tensor(frame).permute(2, 0, 1)[None]
+        g = batch["goal_frames"][:1]
+        model(obs, batch["ee_pose"][:1], g)
+    maps = model.last_attention["obs"][0].view(-1, 8, 12)
+    fig, axes = plt.subplots(2, 9, figsize=(13, 2.4))
+    axes[0, 0].imshow(frame); axes[1, 0].imshow(frame)
+    for i, ax in enumerate(axes[:, 1:].flat):
+        ax.imshow(frame); ax.imshow(maps[i].numpy(), cmap="magma", alpha=0.6, extent=(0, 96, 64, 0))
+    for ax in axes.flat: ax.axis("off")
+    fig.suptitle(title)
+
+frame = sample[0].frames[len(sample[0]) // 3]
+show_maps(model, frame, "untrained: 16 attention maps over the 8 x 12 feature grid")
+""")
+md(r"""
+## 3 · Goal frames with temporal noise
+
+The plan a video model imagines always has the same number of frames, while demonstrations differ in
+length. DiVA trains on $N$ ground-truth frames of the demonstration; with **temporal noise** it cuts
+the demonstration of length $L$ into $N$ equal groups $[\lfloor iL/N \rfloor, \lfloor (i+1)L/N \rfloor)$
+and draws one frame uniformly from each, so it never relies on a goal frame sitting at an exact time.
+
+**Exercise 2.** Write `noisy_goal_indices(length, n, generator)`: one uniform draw per group, sorted
+(assume `length >= n`). Use `torch.rand(n, generator=generator)` for the draws, in group order.
+""")
+code(r"""
+def noisy_goal_indices(length, n, generator=None):
+    '''N frame indices, one drawn uniformly from each of N equal groups of [0, length).'''
+    ### BEGIN SOLUTION
+    bounds = torch.div(torch.arange(n + 1) * length, n, rounding_mode="floor")
+    u = torch.rand(n, generator=generator)
+    return (bounds[:-1] + (u * (bounds[1:] - bounds[:-1])).long()).clamp(max=length - 1)
+    ### END SOLUTION
+""")
+code(r"""
+# Each side gets its own generator with the same seed, so both see the same random numbers.
+seeded = lambda fn: (lambda L, n, seed: fn(L, n, torch.Generator().manual_seed(seed)))
+cases = [(80, 8, 0), (97, 8, 1), (55, 4, 2), (10, 10, 3)]
+checks.check(seeded(noisy_goal_indices), seeded(temporal_noise_goal_indices), cases, name="noisy_goal_indices")
+""")
+code(r"""
+ep = sample[1]
+L, N = len(ep), cfg.num_goals
+g = torch.Generator().manual_seed(0)
+fig, ax = plt.subplots(figsize=(8, 1.8))
+for r in range(6):
+    ax.scatter(temporal_noise_goal_indices(L, N, g), [r] * N, s=15, c="C1")
+ax.scatter(even_goal_indices(L, N), [-1] * N, s=25, c="C0", label="evenly spaced (test time)")
+for b in torch.div(torch.arange(N + 1) * L, N, rounding_mode="floor"): ax.axvline(b, c="grey", lw=0.5)
+ax.set_yticks([]); ax.set_xlabel("frame"); ax.legend(loc="upper right", fontsize=7)
+ax.set_title("six draws with temporal noise (orange), one per group")
+filmstrip(ep.frames, indices=even_goal_indices(L, N).tolist(), titles=[f"goal {i}" for i in range(N)]);
+""")
+md(r"""
+## 4 · Training
+
+`train_policy` builds the dataset (every timestep of every demonstration is a sample: the frame, the
+pose, the next $k$ actions, $N$ goal frames with temporal noise) and trains with `ttlib.train.fit`.
+The loss is L1 between predicted and demonstrated actions, each normalised by the training data's
+mean and standard deviation. Here a short run on the shipped sample; `python -m ttlib reproduce
+--stages record_train,train_diva` trains the laptop model on 400 demonstrations.
+""")
+code(r"""
+steps = 40 if P.name == "ci" else 400
+res = train_policy("diva", sample, steps=steps, progress=True)
+res.plot(title=f"DiVA ({P.name} profile), {steps} steps");
+""")
+code(r"""
+from pathlib import Path
+shipped = config.DATA_SAMPLES / "checkpoints" / "diva" / "checkpoint.pt"
+if shipped.exists():
+    import json
+    info = json.loads(shipped.with_suffix(".json").read_text())
+    from ttlib.policy import load_policy
+    trained = load_policy(shipped)
+    print("shipped DiVA:", info["train_config"]["steps"], "steps,", round(info["wall_time_s"] / 60, 1), "min")
+    plt.figure(figsize=(5, 3)); plt.plot(torch.load(shipped, weights_only=True)["losses"], lw=0.5)
+    plt.yscale("log"); plt.title("shipped DiVA's training loss"); plt.xlabel("step")
+    show_maps(trained, frame, "trained: the maps pick out the arm and the blocks")
+else:
+    trained = res.model
+    print("no shipped checkpoint yet: using the model just trained")
+""")
+md(r"""
+## 5 · Closed loop, with the oracle plan
+
+`ttlib.eval.rollout` runs a policy in the world: query a chunk, execute its 10 actions open loop, query
+again, for up to 250 steps, stopping 5 steps after the first success (the paper's protocol). The
+oracle plan is $N$ evenly spaced frames of the scene's own expert demonstration.
+""")
+code(r"""
+from ttlib.eval.rollout import make_runner, rollout_episode
+
+runner = make_runner("diva-oracle", checkpoint=shipped) if shipped.exists() else None
+test0, ood0 = config.seed_range("test")[0], config.seed_range("ood_test")[0]
+videos, captions = [], []
+if runner is not None:
+    n = 1 if P.name == "ci" else 3
+    for seed, ood in [(test0 + i, False) for i in range(n)] + [(ood0 + i, True) for i in range(n)]:
+        r = rollout_episode(runner, seed, ood=ood, max_steps=60 if P.name == "ci" else 250, record_video=True)
+        videos.append(r["frames"]); captions.append(f"{'OOD ' if ood else ''}seed {seed}: {r['prompt']} -> "
+                                                    f"pick {r['pick']}, place {r['success']}")
+    display(videos_html(videos, captions, fps=10, scale=2))
+""")
+md(r"""
+The full measurement is a benchmark:
+
+```
+python -m ttlib bench rollouts --methods expert,diva-oracle --episodes 100
+```
+
+It prints the paper's Table 3 layout (pick / place, in distribution / OOD). The ACT baselines
+(`act-v`, `act-vl`, `act-vlg`) use the same encoder family without the video plan.
+""")
+write("solutions/05_diva_tokenlearner.ipynb", C)
