@@ -6,7 +6,7 @@ from ttlib.diffusion import (EDMLoss, Precond, TinyUNet, ToyMLP, cfg_denoiser, e
                              edm_loss_weight, edm_scalings, gaussian, guidance_ramp, guided,
                              ring_mixture, sample_log_normal_sigmas, v_scalings)
 
-torch.set_num_threads(1)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 class Zero(torch.nn.Module):

@@ -8,7 +8,7 @@ import torch
 from ttlib.diffusion import (euler_sample, euler_step, gaussian, heun_sample, heun_step,
                              karras_sigmas, moment_errors, ring_mixture)
 
-torch.set_num_threads(1)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def exact_ode_endpoint(x, var, sigma_max):

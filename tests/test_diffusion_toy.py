@@ -7,7 +7,7 @@ import torch
 from ttlib.diffusion import (GaussianMixture, gaussian, moment_errors, ring_mixture, sample_toy,
                              sliced_wasserstein)
 
-torch.set_num_threads(1)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_gaussian_posterior_mean():

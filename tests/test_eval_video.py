@@ -9,13 +9,7 @@ from ttlib.eval.video import (VideoFeatureNet, compare_videos, frechet_distance,
                               reorder_clips, ssim, train_feature_net, ttfd)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Tiny tensors: one thread is faster than two, and much faster on a shared, busy machine."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def videos(b=2, t=3, seed=0):

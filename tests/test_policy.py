@@ -7,13 +7,7 @@ from ttlib.policy import (ACT, ActionNormalizer, DiVA, PolicyConfig, ResNet18, T
 from ttlib.policy.goals import group_bounds
 from ttlib.policy.positions import sinusoidal_1d, sinusoidal_2d
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny models run fastest on one thread, and far faster when other jobs share the cores."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 TINY = dict(image_hw=(32, 48), num_goals=3, chunk=4, dim=32, resnet_width=4, tokens=4,

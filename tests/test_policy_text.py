@@ -9,12 +9,7 @@ from ttlib.text import TEXT_DIM, encode_tokens
 from test_policy_training import TINY, fake_episode
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_encode_tokens_pads_to_a_fixed_length_with_a_mask():

@@ -12,12 +12,7 @@ TINY = dict(image_hw=(32, 48), num_goals=3, chunk=4, dim=32, resnet_width=4, tok
             token_hidden=16, enc_layers=1, dec_layers=1, heads=2, ffn=64, dropout=0.0)
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def fake_episode(length, seed, hw=(32, 48)):

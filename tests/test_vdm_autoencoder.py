@@ -6,13 +6,7 @@ from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder, autoencoder_
 from ttlib.vdm.frames import frames_to_tensor, to_uint8
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Tiny tensors: one thread is faster than two, and much faster on a shared, busy machine."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 SMALL = AutoencoderConfig(channels=(8, 16), decoder_blocks=1)
 

@@ -7,13 +7,7 @@ from ttlib.vdm.conditioning import (VideoConditioner, apply_dropout, conditionin
 from ttlib.vdm.time_ids import make_time_ids, noise_augment
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Tiny tensors: one thread is faster than two, and much faster on a shared, busy machine."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 FIRST = torch.randint(0, 256, (2, 3, 64, 96), generator=torch.Generator().manual_seed(0),

@@ -8,13 +8,7 @@ from ttlib.vdm.unet import (FirstFrameUNet, UNetConfig, VideoUNet, concat_first_
                             count_parameters, describe_shapes)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Tiny tensors: one thread is faster than two, and much faster on a shared, busy machine."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 TINY = UNetConfig(channels=(8, 16, 16), attention=(False, True, True), head_dim=8)
