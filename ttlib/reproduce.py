@@ -112,19 +112,28 @@ STAGES = {
     "train_act_vl": _train_policy_stage("act_vl"),
     "train_act_vlg": _train_policy_stage("act_vlg"),
     "bench_edm": _bench("edm", []),
+    "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle", "--episodes", "100",
+                                          "--workers", "2"]),
 }
+# What `reproduce` runs by default, in order. The ACT baselines train with `--stages train_act_v,...`
+# (about 40 minutes each here) until the rollout table that needs them lands.
+DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "train_diva",
+                  "bench_rollouts"]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m ttlib reproduce", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--stages", default=",".join(STAGES), help="comma-separated stages to run")
+    ap.add_argument("--stages", default=",".join(DEFAULT_STAGES),
+                    help=f"comma-separated stages to run (default: {','.join(DEFAULT_STAGES)})")
     ap.add_argument("--workers", type=int, default=2, help="worker processes for the simulator")
     ap.add_argument("--list", action="store_true", help="list the stages and exit")
     args = ap.parse_args(argv)
     if args.list:
         for name, fn in STAGES.items():
-            print(f"{name:<18} {(fn.__doc__ or '').strip().splitlines()[0]}")
+            mark = "*" if name in DEFAULT_STAGES else " "
+            print(f"{mark} {name:<18} {(fn.__doc__ or '').strip().splitlines()[0]}")
+        print("(* runs by default)")
         return 0
     names = [s for s in args.stages.split(",") if s]
     unknown = [s for s in names if s not in STAGES]
