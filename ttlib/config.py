@@ -141,7 +141,7 @@ _PROFILES: dict[str, dict] = {
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
             "chunk": 10, "num_goals": 8, "dim": 128, "resnet_width": 16, "tokens": 16,
             "enc_layers": 4, "dec_layers": 7, "heads": 4, "ffn": 256, "dropout": 0.1,
-            "steps": 2500, "batch_size": 16, "samples_per_plan": 4, "lr": 3e-4, "weight_decay": 1e-4,
+            "steps": 4000, "batch_size": 16, "samples_per_plan": 4, "lr": 3e-4, "weight_decay": 1e-4,
             "grad_clip": 1.0, "ckpt_every": 250,
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
