@@ -46,6 +46,6 @@ def test_tuples_are_compared_item_by_item():
 
 def test_check_value(capsys):
     assert checks.check_value(0.5, 0.5, name="p")
-    assert checks.check_value(stub.__call__ if False else (lambda: stub(0)), 1.0) is False
+    assert checks.check_value(lambda: stub(0), 1.0) is False
     with pytest.raises(AssertionError, match="p"):
         checks.check_value(0.4, 0.5, name="p")

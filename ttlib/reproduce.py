@@ -72,8 +72,6 @@ def export_checkpoint(run_ckpt: Path, target: Path) -> Path:
     with its provenance JSON."""
     import shutil
 
-    import torch
-
     from .train import load_checkpoint, save_checkpoint
 
     ckpt = load_checkpoint(run_ckpt)
@@ -83,7 +81,6 @@ def export_checkpoint(run_ckpt: Path, target: Path) -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(target, slim)
     shutil.copyfile(run_ckpt.with_suffix(".json"), target.with_suffix(".json"))
-    del torch
     return target
 
 

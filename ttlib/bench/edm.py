@@ -14,15 +14,15 @@ between samplers are not Monte-Carlo luck.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import torch
 
 from ttlib import config
-from ttlib.diffusion import (EDMLoss, Precond, ToyMLP, euler_sample, heun_sample, karras_sigmas,
-                             moment_errors, ring_mixture, SlicedWasserstein)
+from ttlib.bench import write_json
+from ttlib.diffusion import (EDMLoss, Precond, SlicedWasserstein, ToyMLP, euler_sample, heun_sample,
+                             karras_sigmas, moment_errors, ring_mixture)
 
 # name -> (sampler, steps, extra arguments). Churn: EDM's window [0.05, 50] with a mild S_churn.
 CHURN = {"s_churn": 3.0, "s_tmin": 0.05, "s_tmax": 50.0, "s_noise": 1.0}
@@ -157,8 +157,7 @@ def _run(args, progress: bool) -> int:
           f"{100 / args.samples ** 0.5:.2f}% of the std; trained_toy: {trained_samples}, ~"
           f"{100 / trained_samples ** 0.5:.2f}%; {results['meta']['wall_seconds']} s)")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=2) + "\n")
+        write_json(args.json, results)
         print(f"wrote {args.json}")
     return 0
 

@@ -31,11 +31,11 @@ with W workers a method takes about N * 2 * s / W seconds.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
-from pathlib import Path
+
+from ttlib.bench import write_json
 
 BENCH_METHODS = ("expert", "diva-oracle", "act-v", "act-vl", "act-vlg")
 LABELS = {"expert": "Scripted expert (upper bound)", "act-v": "ACT (V.: Vision-only)",
@@ -181,8 +181,7 @@ def main(argv=None) -> int:
         for seed, ood, why in row["policy_failures"]:
             print(f"  {m} {'OOD' if ood else 'in'} seed {seed}: {why}")
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
+        write_json(args.json, res)
     return 0
 
 

@@ -20,12 +20,12 @@ of one rendered frame; ``episodes_per_min`` counts all 2N episodes over the wall
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import os
 import sys
 import time
-from pathlib import Path
+
+from ttlib.bench import write_json
 
 
 def _bench_one(job):
@@ -125,8 +125,7 @@ def main(argv=None) -> int:
         for seed, why in res[key]["expert_failures"]:
             print(f"  {key} seed {seed}: {why}")
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
+        write_json(args.json, res)
     return 0
 
 
