@@ -100,6 +100,7 @@ _PROFILES: dict[str, dict] = {
             "sampler": {"steps": 8, "guidance": (1.0, 3.0)},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 30, "batch_size": 8},
+            "bench_episodes": 2,
         },
         "policy": {  # DiVA and the ACT baselines (ttlib.policy): tiny, trains for real in seconds
             "chunk": 10, "num_goals": 4, "dim": 64, "resnet_width": 8, "tokens": 16,
@@ -137,12 +138,15 @@ _PROFILES: dict[str, dict] = {
             "sampler": {"steps": 25, "guidance": (1.0, 3.0)},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 1000, "batch_size": 16},
+            "bench_episodes": 10,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic)
         },
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
             "chunk": 10, "num_goals": 8, "dim": 128, "resnet_width": 16, "tokens": 16,
             "enc_layers": 4, "dec_layers": 7, "heads": 4, "ffn": 256, "dropout": 0.1,
-            "steps": 4000, "batch_size": 16, "samples_per_plan": 4, "lr": 3e-4, "weight_decay": 1e-4,
-            "grad_clip": 1.0, "ckpt_every": 250,
+            # 8 timesteps share each plan's goal frames: twice the samples of batch 16 for 1.4x the
+            # cost. Warm-up then cosine decay: the last, small steps are what make the actions precise.
+            "steps": 3000, "batch_size": 32, "samples_per_plan": 8, "lr": 5e-4, "weight_decay": 1e-4,
+            "grad_clip": 1.0, "ckpt_every": 250, "warmup_steps": 200, "schedule": "cosine",
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
             "max_steps": 250, "stop_after_success": 5, "workers": 2,

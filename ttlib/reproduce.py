@@ -100,6 +100,70 @@ def _train_policy_stage(kind: str):
     return run
 
 
+MOTION_EPISODES = {"ci": 8, "laptop": 300, "gpu": 1000}
+MOTION_SEEDS = "500000:501000"   # training range, apart from the demonstrations' seeds
+
+
+def stage_record_motion(args) -> dict:
+    """Record runs/data/motion: generic arm motion, pushes and drops (the video model's stage 0)."""
+    from .sim.recorder import main_record
+
+    n = MOTION_EPISODES[config.profile_name()]
+    out = config.RUNS / "data" / "motion"
+    if main_record(["--kind", "motion", "--episodes", str(n), "--seeds", MOTION_SEEDS, "--out", str(out),
+                    "--workers", str(args.workers)]):
+        raise RuntimeError("recording the motion episodes failed")
+    return {"episodes": n, "dir": str(out)}
+
+
+def _ship(run_ckpt: Path, name: str, metrics: dict) -> str:
+    from .train import update_metrics
+
+    target = config.DATA_SAMPLES / "checkpoints" / name / "checkpoint.pt"
+    export_checkpoint(run_ckpt, target)
+    update_metrics(target, metrics)
+    return str(target.relative_to(config.REPO_ROOT))
+
+
+def stage_train_vdm_autoencoder(args) -> dict:
+    """Train the video model's autoencoder on demo + motion frames; ship data_samples/checkpoints/vdm_autoencoder."""
+    from .data.episodes import load_folder
+    from .vdm.training import train_autoencoder_on
+
+    eps = load_folder(config.RUNS / "data" / "train", ood=False) + load_folder(config.RUNS / "data" / "motion")
+    model, res = train_autoencoder_on(eps, run_dir=config.RUNS / "vdm" / "autoencoder")
+    return {"checkpoint": _ship(res.checkpoint, "vdm_autoencoder", {"train_wall_time_s": res.wall_time_s}),
+            "wall_time_s": res.wall_time_s}
+
+
+def _train_vdm_stage(stage: str, mode: str, data: str, init: str | None):
+    def run(args) -> dict:
+        from .vdm.sampling import checkpoint_path
+        from .vdm.training import load_autoencoder, train_video_stage
+
+        ae = load_autoencoder(checkpoint_path("vdm_autoencoder"))
+        init_ckpt = checkpoint_path(init) if init else None
+        name = "vdm_stage0" if stage == "stage0" else f"vdm_{mode}"
+        res = train_video_stage(stage, config.RUNS / "data" / data, ae, mode=mode, init=init_ckpt,
+                                run_dir=config.RUNS / "vdm" / name)
+        last = res.losses[-100:]
+        return {"checkpoint": _ship(res.checkpoint, name, {"train_wall_time_s": res.wall_time_s,
+                                                           "final_loss_mean_100": sum(last) / max(1, len(last))}),
+                "wall_time_s": res.wall_time_s}
+    run.__doc__ = (f"Train the video model's {stage} ({mode}) on runs/data/{data}"
+                   + (f", from {init}" if init else "") + ".")
+    return run
+
+
+def stage_train_vdm_features(args) -> dict:
+    """Train the course's video feature net (for the Frechet distance) on ground-truth training clips."""
+    from .vdm.features import train_course_feature_net
+
+    res = train_course_feature_net(config.RUNS / "data" / "train", run_dir=config.RUNS / "vdm" / "features")
+    return {"checkpoint": _ship(res.checkpoint, "vdm_features", {"train_wall_time_s": res.wall_time_s}),
+            "wall_time_s": res.wall_time_s}
+
+
 STAGES = {
     "sample_episodes": stage_sample_episodes,
     "bench_sim": _bench("sim", ["--episodes", "200", "--workers", "2"]),
@@ -109,13 +173,21 @@ STAGES = {
     "train_act_vl": _train_policy_stage("act_vl"),
     "train_act_vlg": _train_policy_stage("act_vlg"),
     "bench_edm": _bench("edm", []),
+    "record_motion": stage_record_motion,
+    "train_vdm_autoencoder": stage_train_vdm_autoencoder,
+    "train_vdm_stage0": _train_vdm_stage("stage0", "V", "motion", None),
+    "train_vdm_V": _train_vdm_stage("stage1", "V", "train", "vdm_stage0"),
+    "train_vdm_VL": _train_vdm_stage("stage1", "VL", "train", "vdm_stage0"),
+    "train_vdm_features": stage_train_vdm_features,
+    "bench_vdm": _bench("vdm", []),
     "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle", "--episodes", "100",
                                           "--workers", "2"]),
 }
 # What `reproduce` runs by default, in order. The ACT baselines train with `--stages train_act_v,...`
 # (about 40 minutes each here) until the rollout table that needs them lands.
-DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "train_diva",
-                  "bench_rollouts"]
+DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_motion",
+                  "train_vdm_autoencoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
+                  "train_vdm_features", "bench_vdm", "train_diva", "bench_rollouts"]
 
 
 def main(argv=None) -> int:

@@ -1,4 +1,4 @@
-"""Record scripted demonstrations into an episode folder, in parallel, resumably, deterministically.
+"""Record scripted episodes into an episode folder, in parallel, resumably, deterministically.
 
 ``record(episodes=N, seeds=range(A, B), out=DIR, workers=W)`` fills DIR with the episodes of the
 first N seeds of A:B whose expert run succeeds, one file ``episode_<seed:07d>.npz`` each, and a
@@ -22,6 +22,11 @@ failed and why). The CLI is ``python -m ttlib data record --episodes N --seeds A
 * **OOD**: ``ood=None`` (the default, no ``--ood`` flag) makes a scene OOD exactly when its seed lies
   in ``config.seed_range("ood_test")``; ``ood=True`` (``--ood``) makes every scene OOD, and
   ``ood=False`` none. The mode is part of the folder's configuration.
+* **Kinds**: ``kind="demo"`` (the default) records the expert's pick-and-place demonstrations;
+  ``kind="motion"`` (``--kind motion``) records generic motion for the video model's stage 0
+  (``ttlib.sim.motion``: the arm wanders, pushes, drops and places blocks, with no prompt). The kind
+  is part of the configuration, so motion episodes never land in a folder of demonstrations (or the
+  other way round). Motion seeds come from the training range, e.g. ``--seeds 500000:500400``.
 """
 from __future__ import annotations
 
@@ -35,6 +40,7 @@ from ttlib.data.episodes import (FORMAT, MANIFEST, episode_filename, file_sha256
                                  read_manifest, save_episode, write_manifest)
 
 _WORLD = None   # one simulator per worker process
+KINDS = ("demo", "motion")
 
 
 def _worker_world(image_hw, control_hz: int = 10, physics_hz: int = 240):
@@ -52,13 +58,21 @@ def _worker_world(image_hw, control_hz: int = 10, physics_hz: int = 240):
 
 
 def _record_one(job):
-    """Worker: run one seed and, if it succeeded, write its file. Returns a small report."""
-    from ttlib.sim.demo import run_expert_episode
+    """Worker: run one seed and, if it succeeded, write its file. Returns a small report.
 
+    The folder's configuration says which kind of episode to run (a motion folder's has ``kind``).
+    """
     seed, ood, cfg, out = job
     world = _worker_world(cfg["image_hw"], cfg["control_hz"], cfg["physics_hz"])
     t0, r0, f0 = time.perf_counter(), world.render_seconds, world.frames_rendered
-    ep, failure = run_expert_episode(world, seed, ood=ood, config_ood=ood)
+    if cfg.get("kind", "demo") == "motion":
+        from ttlib.sim.motion import run_motion_episode
+
+        ep, failure = run_motion_episode(world, seed, ood=ood, config_ood=ood)
+    else:
+        from ttlib.sim.demo import run_expert_episode
+
+        ep, failure = run_expert_episode(world, seed, ood=ood, config_ood=ood)
     report = {"seed": seed, "failure": failure, "length": len(ep),
               "seconds": time.perf_counter() - t0, "render_seconds": world.render_seconds - r0,
               "frames": world.frames_rendered - f0, "ood": ep.ood, "prompt": ep.prompt,
@@ -70,19 +84,47 @@ def _record_one(job):
     return report
 
 
-def default_config(image_hw=None, ood: bool | None = None) -> dict:
-    """The recording configuration a folder is checked against."""
+def check_kind(kind: str) -> str:
+    if kind not in KINDS:
+        raise ValueError(f"--kind must be one of {KINDS}, got {kind!r}")
+    return kind
+
+
+def default_config(image_hw=None, ood: bool | None = None, kind: str = "demo") -> dict:
+    """The recording configuration a folder is checked against.
+
+    A demonstration folder's is unchanged from before kinds existed (so its folders stay valid); a
+    motion folder's adds ``kind`` and ``motion_version``.
+    """
     from ttlib import config
     from ttlib.sim.camera import Camera
     from ttlib.sim.demo import recording_config
 
+    check_kind(kind)
     sim = config.profile().sim
     hw = tuple(int(v) for v in (image_hw if image_hw is not None else sim.image_hw))
-    return {"format": FORMAT, **recording_config(Camera(hw), sim.control_hz, sim.physics_hz, ood)}
+    make = recording_config
+    if kind == "motion":
+        from ttlib.sim.motion import motion_recording_config as make
+    return {"format": FORMAT, **make(Camera(hw), sim.control_hz, sim.physics_hz, ood)}
 
 
-def _valid_existing(out: Path, manifest: dict | None) -> dict[int, dict]:
-    """Episodes already in the folder that are whole: {seed: manifest entry}."""
+def _config_mismatch(theirs: dict | None, cfg: dict) -> str:
+    """The refusal for a folder of another configuration, naming the kinds when those differ."""
+    kinds = ((theirs or {}).get("kind", "demo"), cfg.get("kind", "demo"))
+    why = (f" ({kinds[0]} episodes: {kinds[1]} episodes never share a folder with them)"
+           if kinds[0] != kinds[1] else "")
+    return (f"holds episodes recorded with another configuration{why}:\n  theirs: {theirs}\n  "
+            f"this:   {cfg}\nrecord into another folder, or pass --overwrite (overwrite=True) to "
+            f"delete them and start again")
+
+
+def _valid_existing(out: Path, manifest: dict | None, cfg: dict) -> dict[int, dict]:
+    """Episodes already in the folder that are whole: {seed: manifest entry}.
+
+    ValueError for an unlisted file of another configuration (a folder whose manifest is gone):
+    it is someone's data, so it is neither kept as ours nor deleted.
+    """
     listed = {int(e["seed"]): e for e in (manifest or {}).get("episodes", [])}
     found = {}
     for path in sorted(out.glob("episode_*.npz")):
@@ -100,14 +142,19 @@ def _valid_existing(out: Path, manifest: dict | None) -> dict[int, dict]:
         except ValueError:
             path.unlink()
             continue
+        theirs = {"format": FORMAT, **ep.config}
+        if theirs != cfg:
+            raise ValueError(f"{out} (file {path.name}) " + _config_mismatch(theirs, cfg))
         found[seed] = {"seed": seed, "file": path.name, "sha256": sha, "ood": ep.ood,
                        "length": len(ep), "prompt": ep.prompt, "task": ep.task}
     return found
 
 
 def record(episodes: int, seeds, out, workers: int = 1, overwrite: bool = False,
-           ood: bool | None = None, image_hw=None, progress: bool = True) -> dict:
-    """Record ``episodes`` successful demonstrations from ``seeds`` (a range) into folder ``out``.
+           ood: bool | None = None, image_hw=None, progress: bool = True, kind: str = "demo") -> dict:
+    """Record ``episodes`` successful episodes from ``seeds`` (a range) into folder ``out``.
+
+    ``kind``: ``"demo"`` (expert demonstrations) or ``"motion"`` (generic motion, stage 0).
 
     Returns a summary: ``recorded`` (seeds written now), ``kept`` (seeds already there), ``failed``
     (``[(seed, reason)]`` met now), ``missing`` (how many the seed range could not supply), and
@@ -125,7 +172,7 @@ def record(episodes: int, seeds, out, workers: int = 1, overwrite: bool = False,
 
         seeds = config.parse_seeds(seeds)
     seeds = range(seeds.start, seeds.stop) if isinstance(seeds, range) else list(seeds)
-    cfg = default_config(image_hw, ood)
+    cfg = default_config(image_hw, ood, check_kind(kind))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for stale in out.glob(".episode_*.tmp-*"):
@@ -133,16 +180,13 @@ def record(episodes: int, seeds, out, workers: int = 1, overwrite: bool = False,
     manifest = read_manifest(out)
     if manifest is not None and manifest.get("config") != cfg:
         if not overwrite:
-            raise ValueError(
-                f"{out} holds episodes recorded with another configuration:\n  theirs: "
-                f"{manifest.get('config')}\n  this:   {cfg}\nrecord into another folder, or pass "
-                f"--overwrite (overwrite=True) to delete them and start again")
+            raise ValueError(f"{out} " + _config_mismatch(manifest.get("config"), cfg))
     if overwrite and (manifest is not None or any(out.glob("episode_*.npz"))):
         for path in out.glob("episode_*.npz"):
             path.unlink()
         (out / MANIFEST).unlink(missing_ok=True)
         manifest = None
-    done = _valid_existing(out, manifest)
+    done = _valid_existing(out, manifest, cfg)
     failed = {int(f["seed"]): f["reason"] for f in (manifest or {}).get("failed", [])}
     state = {"config": cfg, "episodes": done, "failed": failed}
 
@@ -186,7 +230,8 @@ def record(episodes: int, seeds, out, workers: int = 1, overwrite: bool = False,
                 else:
                     state["failed"][s] = rep["failure"]
                     new_failures.append((s, rep["failure"]))
-                    bar.write(f"seed {s}: expert failed ({rep['failure']}); trying the next seed")
+                    who = "expert" if kind == "demo" else "motion episode"
+                    bar.write(f"seed {s}: {who} failed ({rep['failure']}); trying the next seed")
                 save_manifest()
         save_manifest()
     finally:
@@ -204,7 +249,8 @@ def record(episodes: int, seeds, out, workers: int = 1, overwrite: bool = False,
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m ttlib data record",
-                                 description="Record scripted demonstrations into an episode folder.")
+                                 description="Record scripted demonstrations (or generic motion, "
+                                             "--kind motion) into an episode folder.")
     ap.add_argument("--episodes", type=int, required=True, help="how many successful episodes")
     ap.add_argument("--seeds", required=True,
                     help="seed range A:B (half-open); failed seeds are skipped, the next ones used")
@@ -215,6 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--overwrite", action="store_true",
                     help="delete a folder of another configuration and record it again")
     ap.add_argument("--image-hw", default=None, help="frame size HxW (default: the profile's)")
+    ap.add_argument("--kind", choices=KINDS, default="demo",
+                    help="demo: expert pick-and-place demonstrations (default); motion: generic "
+                         "motion for the video model's stage 0 (wander, push, drop, place)")
     return ap
 
 
@@ -232,7 +281,8 @@ def main_record(argv=None) -> int:
             raise SystemExit(f"--image-hw must look like 64x96, got {args.image_hw!r}") from None
     try:
         summary = record(args.episodes, config.parse_seeds(args.seeds), args.out, args.workers,
-                         overwrite=args.overwrite, ood=True if args.ood else None, image_hw=hw)
+                         overwrite=args.overwrite, ood=True if args.ood else None, image_hw=hw,
+                         kind=args.kind)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -1,0 +1,124 @@
+"""The video model's clips, loss, stages, checkpoints and sampling (tiny sizes, CPU, seconds)."""
+import numpy as np
+import pytest
+import torch
+
+from ttlib.data.episodes import load_folder, sample_episodes_dir
+from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder
+from ttlib.vdm.clips import ClipDataset, clip_indices, may_flip
+from ttlib.vdm.model import VideoModel, video_loss
+from ttlib.vdm.sampling import check_first_frame, generate
+from ttlib.vdm.training import init_weights, load_video_model, train_video_stage
+
+TINY_UNET = {"channels": (8, 16), "attention": (False, True), "head_dim": 8}
+
+
+@pytest.fixture(scope="module")
+def episodes():
+    return load_folder(sample_episodes_dir(), ood=False, limit=4)
+
+
+@pytest.fixture(scope="module")
+def ae():
+    torch.manual_seed(0)
+    model = KLAutoencoder(AutoencoderConfig(channels=(8, 16), decoder_blocks=1))
+    return model.eval().requires_grad_(False)
+
+
+def tiny_model(mode="VL"):
+    torch.manual_seed(0)
+    return VideoModel(unet=TINY_UNET, mode=mode, image_width=(8, 16, 16), num_frames=4)
+
+
+def test_clip_indices_cover_the_episode():
+    idx = clip_indices(77, 8)
+    assert idx[0] == 0 and idx[-1] == 76 and len(idx) == 8
+    assert torch.all(idx[1:] > idx[:-1])
+    g = torch.Generator().manual_seed(0)
+    for _ in range(20):
+        j = clip_indices(77, 8, jitter=True, generator=g)
+        assert j[0] == 0 and j[-1] == 76 and torch.all(j[1:] >= j[:-1])
+        assert torch.all((j - idx).abs() <= 6)          # within half a gap (76 / 7 / 2 ~ 5.4)
+    with pytest.raises(ValueError, match="too short"):
+        clip_indices(5, 8)
+
+
+def test_prompts_naming_a_side_are_never_flipped():
+    assert may_flip("put the red cube behind the blue cylinder")
+    assert not may_flip("put the red cube to the left of the blue cylinder")
+    assert not may_flip("stack the right magenta cube on top of the grey cube")
+    assert may_flip("")   # motion clips have no prompt
+
+
+def test_clip_dataset_batches(episodes, ae):
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False)
+    b = ds.sample(3, torch.Generator().manual_seed(0))
+    assert b["latents"].shape == (3, 4, 4, 16, 24)
+    assert b["first_frames"].shape == (3, 3, 64, 96) and b["first_frames"].dtype == torch.uint8
+    assert b["first_latent"].shape == (3, 4, 16, 24)
+    assert len(b["prompts"]) == 3
+    # The latent of a clip's first frame is the first frame's own latent (flipped with it).
+    c = ds.clip(0, flip=True)
+    expect = ae.encode(c["frames"][:1])[0]
+    assert torch.allclose(c["latents"][0], expect, atol=2e-2)
+    # the same generator gives the same batch
+    b2 = ds.sample(3, torch.Generator().manual_seed(0))
+    assert torch.equal(b["latents"], b2["latents"])
+
+
+def test_loss_is_finite_and_trains_every_part(episodes, ae):
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False)
+    model = tiny_model("VL")
+    loss, logs = video_loss(model, ds.sample(2, torch.Generator().manual_seed(1)), cond_dropout=0.0)
+    assert torch.isfinite(loss) and loss > 0
+    loss.backward()
+    enc = model.conditioner.image_encoder.proj.weight.grad
+    assert enc is not None and enc.abs().sum() > 0            # the image token learns with the UNet
+
+
+def test_stage0_weights_start_stage1(tmp_path, episodes, ae, monkeypatch):
+    monkeypatch.setenv("TT_PROFILE", "ci")
+    r0 = train_video_stage("stage0", episodes, ae, run_dir=tmp_path / "s0", steps=2, progress=False)
+    stored = torch.load(r0.checkpoint, weights_only=False)["config"]
+    assert stored["video_model"]["mode"] == "V" and stored["stage"] == "stage0"
+    vl = VideoModel.from_profile("VL")
+    init_weights(vl, r0.checkpoint)
+    base = load_video_model(r0.checkpoint)
+    for (k, a), b in zip(vl.state_dict().items(), base.state_dict().values()):
+        assert torch.equal(a, b), k
+    with pytest.raises(ValueError, match="another video-model configuration"):
+        load_video_model(r0.checkpoint, expect={"mode": "VL"})
+    with pytest.raises(ValueError, match="stage"):
+        train_video_stage("stage2", episodes, ae)
+
+
+def test_generate_returns_a_plan_that_starts_at_the_frame(episodes, ae):
+    model = tiny_model("VL").eval()
+    ep = episodes[0]
+    video = generate(ep.frames[0], ep.prompt, steps=2, seed=3, model=model, autoencoder=ae)
+    assert video.shape == (4, 64, 96, 3) and video.dtype == np.uint8
+    assert np.array_equal(video[0], ep.frames[0])
+    again = generate(ep.frames[0], ep.prompt, steps=2, seed=3, model=model, autoencoder=ae)
+    assert np.array_equal(video, again)                       # seeded
+
+
+def test_generate_refuses_bad_input(episodes, ae):
+    model = tiny_model("VL").eval()
+    frame = episodes[0].frames[0]
+    with pytest.raises(ValueError, match="uint8"):
+        generate(frame.astype(np.float32), "put it there", model=model, autoencoder=ae)
+    with pytest.raises(ValueError, match=r"\(64, 96, 3\)"):
+        generate(frame[:32], "put it there", model=model, autoencoder=ae)
+    with pytest.raises(ValueError, match="non-empty prompt"):
+        generate(frame, "  ", model=model, autoencoder=ae)
+    with pytest.raises(ValueError, match="gesture"):
+        generate(frame, "put it there", model=model, autoencoder=ae, gesture=((1, 2), (3, 4)))
+    assert check_first_frame(frame, (64, 96)).shape == (1, 3, 64, 96)
+
+
+def test_vision_only_model_ignores_the_prompt(episodes, ae):
+    model = tiny_model("V").eval()
+    frame = episodes[0].frames[0]
+    a = generate(frame, None, steps=2, model=model, autoencoder=ae)
+    b = generate(frame, "anything at all", steps=2, model=model, autoencoder=ae)
+    assert np.array_equal(a, b)

@@ -1,0 +1,213 @@
+"""Benchmark of the video model (notebook 02): reconstructions, imagined plans against the real
+ones, and whether the plans do what was asked.
+
+``python -m ttlib bench vdm [--episodes N] [--seeds A:B] [--ood-seeds C:D] [--steps S] [--json FILE]``
+
+Scenes: the first N seeds of the test range (in distribution) and of the OOD test range, unless
+``--seeds`` / ``--ood-seeds`` say otherwise; each scene's expert demonstration is recorded here, in
+this process, and is the ground truth (a seed whose expert fails is skipped and listed).
+
+* ``autoencoder_psnr``: encode -> decode of every 4th frame of the in-distribution test episodes.
+* ``variants``: PSNR, SSIM and TTFD (the course's Frechet distance, never comparable to published
+  FVD) of each model's plans against the ground-truth clips, in-distribution scenes, regular
+  prompts; ``copy_first_frame`` repeats the live frame T times (a model that imagines nothing).
+* ``judge``: the alignment judge validated on the ground truth (``gt_aligned``) and on videos
+  paired with another episode's intent (``mismatched_aligned``).
+* ``alignment``: the share of plans the judge calls aligned, per model, test set and prompt kind.
+  Models without a prompt (stage 0, V) make one plan per scene, reported under both prompt keys.
+* ``seconds_per_plan``: one V+L plan (``--steps`` Heun steps with guidance) on this machine.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+import torch
+
+from ttlib.bench import write_json
+
+VARIANTS = ("stage0", "V", "VL")
+CHECKPOINTS = {"stage0": "vdm_stage0", "V": "vdm_V", "VL": "vdm_VL"}
+
+
+def record_scenes(seeds: list[int], ood: bool, progress: bool = True):
+    """The expert's episodes of these seeds (in this process); returns (episodes, failed seeds)."""
+    from tqdm.auto import tqdm
+
+    from ttlib import config
+    from ttlib.sim.demo import run_expert_episode
+    from ttlib.sim.world import World
+
+    world = World(image_hw=config.profile().sim.image_hw)
+    eps, failed = [], []
+    try:
+        for s in tqdm(seeds, desc=f"ground truth ({'OOD' if ood else 'in-dist'})", disable=not progress,
+                      leave=False):
+            ep, failure = run_expert_episode(world, s, ood=ood)
+            (failed.append([s, failure]) if failure else eps.append(ep))
+    finally:
+        world.close()
+    return eps, failed
+
+
+def plans_for(model, ae, episodes, prompt_field: str | None, steps: int, progress: bool = True):
+    """One plan per episode (T, H, W, 3) uint8, stacked (N, T, H, W, 3)."""
+    from tqdm.auto import tqdm
+
+    from ttlib.vdm.sampling import generate
+
+    out = []
+    for ep in tqdm(episodes, desc=f"plans {model.mode} {prompt_field or ''}", disable=not progress,
+                   leave=False):
+        prompt = getattr(ep, prompt_field) if prompt_field else None
+        out.append(generate(ep.frames[0], prompt, steps=steps, seed=int(ep.seed), model=model,
+                            autoencoder=ae))
+    return np.stack(out)
+
+
+def _chw(videos: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(videos).permute(0, 1, 4, 2, 3).contiguous()
+
+
+def aligned_rate(videos: np.ndarray, episodes) -> float:
+    from ttlib.eval.alignment import intent_of, judge
+
+    if not len(episodes):
+        return float("nan")
+    return float(np.mean([judge(v, intent_of(ep)).aligned for v, ep in zip(videos, episodes)]))
+
+
+def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
+        progress: bool = True) -> dict:
+    from ttlib import config
+    from ttlib.eval.alignment import validate_judge
+    from ttlib.eval.video import compare_videos, ttfd
+    from ttlib.vdm.autoencoder import reconstruction_psnr
+    from ttlib.vdm.features import gt_clip, load_feature_net
+    from ttlib.vdm.sampling import checkpoint_path, default_autoencoder, default_model
+    from ttlib.vdm.training import episode_frames
+
+    v = config.profile_dict()["vdm"]
+    steps = steps or v["sampler"]["steps"]
+    paths = {k: checkpoint_path(name) for k, name in CHECKPOINTS.items()}   # fail early, with the stage
+    feat_path = checkpoint_path("vdm_features")
+    ae = default_autoencoder()
+    models = {k: default_model(CHECKPOINTS[k]) for k in VARIANTS}
+    features = load_feature_net(feat_path)
+
+    ind_seeds = list(seeds or range(*config.seed_range("test")))[:episodes]
+    ood_list = list(ood_seeds or range(*config.seed_range("ood_test")))[:episodes]
+    ind, failed_ind = record_scenes(ind_seeds, False, progress)
+    ood, failed_ood = record_scenes(ood_list, True, progress)
+    T = v["frames"]
+    gt = {"in_distribution": np.stack([gt_clip(e, T) for e in ind]),
+          "ood": np.stack([gt_clip(e, T) for e in ood])}
+
+    result = {"autoencoder_psnr": reconstruction_psnr(ae, episode_frames(ind, 4))}
+    t0 = time.perf_counter()
+    plans = {"copy_first_frame": {"in_distribution": {"none": np.repeat(gt["in_distribution"][:, :1], T, 1)},
+                                  "ood": {"none": np.repeat(gt["ood"][:, :1], T, 1)}}}
+    n_plans = 0
+    for k in VARIANTS:
+        plans[k] = {}
+        for name, eps in (("in_distribution", ind), ("ood", ood)):
+            kinds = ("prompt", "deictic_prompt") if models[k].mode == "VL" else (None,)
+            plans[k][name] = {kind or "none": plans_for(models[k], ae, eps, kind, steps, progress)
+                              for kind in kinds}
+            n_plans += len(kinds) * len(eps)
+    gen_seconds = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    from ttlib.vdm.sampling import generate
+    generate(ind[0].frames[0], ind[0].prompt, steps=steps, model=models["VL"], autoencoder=ae)
+    result["seconds_per_plan"] = time.perf_counter() - t1
+
+    real = _chw(gt["in_distribution"])
+    variants = {}
+    for k in ("copy_first_frame", *VARIANTS):
+        p = plans[k]["in_distribution"]
+        videos = p.get("prompt", p.get("none"))
+        cmp = compare_videos(_chw(videos), real)
+        variants[k] = {"psnr": cmp["psnr_db"], "ssim": cmp["ssim"], "fd": ttfd(features, _chw(videos), real)}
+    result["variants"] = variants
+    result["judge"] = validate_judge(ind + ood, frames_per_video=T)
+    alignment = {}
+    for k in ("copy_first_frame", *VARIANTS):
+        alignment[k] = {}
+        for name, eps in (("in_distribution", ind), ("ood", ood)):
+            p = plans[k][name]
+            reg = aligned_rate(p.get("prompt", p.get("none")), eps)
+            dei = aligned_rate(p.get("deictic_prompt", p.get("none")), eps)
+            alignment[k][name] = {"regular": reg, "deictic": dei}
+    result["alignment"] = alignment
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = None
+    result.update({"episodes": len(ind), "ood_episodes": len(ood), "sampler_steps": steps,
+                   "plans": n_plans, "generation_seconds": gen_seconds,
+                   "expert_failures": failed_ind + failed_ood, "profile": config.profile_name(),
+                   "checkpoints": {k: str(p) for k, p in paths.items()},
+                   "torch_threads": torch.get_num_threads(), "load_average_1min_at_end": load})
+    return result
+
+
+def report(res: dict) -> str:
+    lines = [f"autoencoder PSNR {res['autoencoder_psnr']:.2f} dB (held-out frames)",
+             f"one V+L plan: {res['seconds_per_plan']:.2f} s ({res['sampler_steps']} Heun steps, guidance)",
+             "", "| plans vs ground truth | PSNR (dB) | SSIM | TTFD |", "|---|---|---|---|"]
+    for k, m in res["variants"].items():
+        lines.append(f"| {k} | {m['psnr']:.2f} | {m['ssim']:.3f} | {m['fd']:.3f} |")
+    j = res["judge"]
+    lines += ["", f"judge: ground truth aligned {j['gt_aligned']:.3f} (target >= 0.98), "
+                  f"mismatched aligned {j['mismatched_aligned']:.3f} (target <= 0.05)", "",
+              "| aligned with the intent | in-dist regular | in-dist deictic | OOD regular | OOD deictic |",
+              "|---|---|---|---|---|"]
+    for k, a in res["alignment"].items():
+        i, o = a["in_distribution"], a["ood"]
+        lines.append(f"| {k} | {i['regular']:.2f} | {i['deictic']:.2f} | {o['regular']:.2f} | {o['deictic']:.2f} |")
+    lines.append(f"\n{res['episodes']} + {res['ood_episodes']} scenes, {res['plans']} plans in "
+                 f"{res['generation_seconds']:.0f} s")
+    return "\n".join(lines)
+
+
+def _range(text: str | None):
+    if text is None:
+        return None
+    from ttlib.config import parse_seeds
+
+    return parse_seeds(text)
+
+
+def main(argv=None) -> int:
+    from ttlib import config
+
+    ap = argparse.ArgumentParser(prog="python -m ttlib bench vdm", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--episodes", type=int, default=config.profile_dict()["vdm"].get("bench_episodes", 10),
+                    help="scenes per test set (default: the profile's)")
+    ap.add_argument("--seeds", help="in-distribution scenes A:B (default: the test range)")
+    ap.add_argument("--ood-seeds", help="OOD scenes C:D (default: the OOD test range)")
+    ap.add_argument("--steps", type=int, help="Heun steps per plan (default: the profile's, 25)")
+    ap.add_argument("--json", help="write the result to this file")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    if args.episodes < 1:
+        ap.error("--episodes must be >= 1")
+    try:
+        res = run(args.episodes, _range(args.seeds), _range(args.ood_seeds), args.steps,
+                  progress=not args.no_progress)
+    except (FileNotFoundError, ValueError) as err:
+        print(f"bench vdm: {err}", file=sys.stderr)
+        return 2
+    print(report(res))
+    if args.json:
+        write_json(args.json, res)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

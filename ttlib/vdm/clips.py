@@ -1,0 +1,125 @@
+"""Training clips for the video model, cut from recorded episodes.
+
+A clip is T frames of one episode, subsampled uniformly over the whole episode, so every clip shows
+the whole task from the first frame to the result (This&That subsamples each demonstration to 14
+frames; the course's default is 8):
+
+    indices = round(linspace(0, L - 1, T))          first and last frame always included
+
+With ``jitter`` the inner frames move at random within their share of the episode (the first and the
+last stay put): one episode then yields many slightly different clips of the same motion, which a
+few hundred episodes need.
+
+Horizontal flips (p = 0.45, This&That's rate) double the scenes the model sees. A flip swaps the
+image's left and right, so a prompt that says "left" or "right" would become false: those clips are
+never flipped. "front" and "behind" run along the image's vertical axis and survive a flip.
+
+The diffusion model works on latents, so the dataset encodes every frame once with the frozen
+autoencoder (and the flipped frames of flippable episodes too) and keeps the latents; only the first
+frame, which gets fresh noise augmentation in every batch, is encoded again per sample.
+"""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import torch
+
+from .frames import frames_to_tensor
+
+FLIP_P = 0.45
+_SIDE_WORDS = re.compile(r"\b(left|right)\b", re.IGNORECASE)
+
+
+def clip_indices(length: int, num_frames: int, jitter: bool = False,
+                 generator: torch.Generator | None = None) -> torch.Tensor:
+    """T frame indices spread over an episode of ``length`` frames (first and last included)."""
+    if num_frames < 2:
+        raise ValueError(f"a clip needs at least 2 frames, got {num_frames}")
+    if length < num_frames:
+        raise ValueError(f"an episode of {length} frames is too short for a {num_frames}-frame clip")
+    idx = torch.linspace(0, length - 1, num_frames)
+    if jitter:  # move each inner index within +-half a gap; the ends stay
+        gap = (length - 1) / (num_frames - 1)
+        shift = (torch.rand(num_frames, generator=generator) - 0.5) * gap
+        shift[0] = shift[-1] = 0.0
+        idx = idx + shift
+    idx = idx.round().long().clamp(0, length - 1)
+    return torch.cummax(idx, 0).values   # never step backwards in time
+
+
+def may_flip(prompt: str) -> bool:
+    """False for prompts that name a side (left / right): a mirrored clip would contradict them."""
+    return not _SIDE_WORDS.search(prompt or "")
+
+
+@torch.no_grad()
+def encode_frames(autoencoder, frames: torch.Tensor, batch_size: int = 64) -> torch.Tensor:
+    """(L, 3, H, W) uint8 -> scaled latent means (L, 4, h, w), float16 to halve the memory."""
+    out = [autoencoder.encode(frames[i:i + batch_size]).to(torch.float16)
+           for i in range(0, len(frames), batch_size)]
+    return torch.cat(out)
+
+
+class ClipDataset:
+    """``sample(batch, generator)`` -> a dict for :func:`ttlib.vdm.training.video_loss`:
+
+    latents       (B, T, 4, h, w) float  the clip's frames in latent space (the diffusion target)
+    first_frames  (B, 3, H, W) uint8     the clip's first frame (for the image token of the context)
+    first_latent  (B, 4, h, w) float     the first frame noise-augmented (0.1) and encoded
+    prompts       list of B strings      the instruction ("" for stage-0 motion clips)
+    flipped       (B,) bool
+    """
+
+    def __init__(self, episodes: list, autoencoder, num_frames: int = 8, prompt_field: str = "prompt",
+                 flip_p: float = FLIP_P, jitter: bool = True, noise_aug_strength: float = 0.1,
+                 progress: bool = True):
+        from tqdm.auto import tqdm
+
+        if not episodes:
+            raise ValueError("ClipDataset needs at least one episode")
+        if not 0.0 <= flip_p <= 1.0:
+            raise ValueError(f"flip_p must be in [0, 1], got {flip_p}")
+        self.autoencoder = autoencoder.eval().requires_grad_(False)
+        self.num_frames, self.flip_p, self.jitter = int(num_frames), float(flip_p), bool(jitter)
+        self.noise_aug_strength = float(noise_aug_strength)
+        self.frames, self.latents, self.flipped_latents, self.prompts = [], [], [], []
+        for ep in tqdm(episodes, desc="encoding clips", disable=not progress, leave=False):
+            frames = frames_to_tensor(np.asarray(_get(ep, "frames")))        # (L, 3, H, W) uint8
+            prompt = _get(ep, prompt_field) or ""
+            self.frames.append(frames)
+            self.prompts.append(prompt)
+            self.latents.append(encode_frames(self.autoencoder, frames))
+            flippable = flip_p > 0 and may_flip(prompt)
+            self.flipped_latents.append(encode_frames(self.autoencoder, frames.flip(-1)) if flippable
+                                        else None)
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def clip(self, e: int, flip: bool = False, generator: torch.Generator | None = None,
+             jitter: bool | None = None) -> dict:
+        """Clip of episode e: its frame indices, latents and frames (flipped if asked and allowed)."""
+        jitter = self.jitter if jitter is None else jitter
+        idx = clip_indices(len(self.frames[e]), self.num_frames, jitter, generator)
+        flip = flip and self.flipped_latents[e] is not None
+        lat = (self.flipped_latents[e] if flip else self.latents[e])[idx].float()
+        frames = self.frames[e][idx]
+        return {"index": idx, "latents": lat, "frames": frames.flip(-1) if flip else frames,
+                "prompt": self.prompts[e], "flipped": flip}
+
+    @torch.no_grad()
+    def sample(self, batch_size: int, generator: torch.Generator | None = None) -> dict:
+        eps = torch.randint(0, len(self), (batch_size,), generator=generator)
+        flips = torch.rand(batch_size, generator=generator) < self.flip_p
+        clips = [self.clip(int(e), bool(f), generator) for e, f in zip(eps, flips)]
+        first = torch.stack([c["frames"][0] for c in clips])
+        first_latent = self.autoencoder.encode(first, noise_aug_strength=self.noise_aug_strength,
+                                               generator=generator)
+        return {"latents": torch.stack([c["latents"] for c in clips]), "first_frames": first,
+                "first_latent": first_latent, "prompts": [c["prompt"] for c in clips],
+                "flipped": torch.tensor([c["flipped"] for c in clips])}
+
+
+def _get(ep, name):
+    return ep[name] if isinstance(ep, dict) else getattr(ep, name)

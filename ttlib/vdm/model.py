@@ -1,0 +1,104 @@
+"""The whole video model as one module: the conditioner, the preconditioned UNet, and its settings.
+
+    context, mask = conditioner(first_frames, prompts)        (B, L+1, 384): text tokens ; image token
+    D(x; sigma)   = c_skip x + c_out F(c_in x, c_noise, first_latent, context, time_ids)
+
+The EDM variant is SVD's (notebook 01's terms): v-scalings, which fix sigma_data = 1 because the
+autoencoder's ``scale_factor`` gives the latents unit variance, c_noise = ln(sigma) / 4 as EDM's,
+and log-normal training sigmas with SVD_Xtend's P_mean = 0.7, P_std = 1.6: a video is more
+redundant than an image, so more of the training goes to high noise, where the motion is decided.
+
+The autoencoder is not part of this module: it is trained first and frozen, and its latents are the
+model's data (see ``clips``). ``VideoModel.settings`` records everything a checkpoint must agree on.
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from ttlib.diffusion.precond import Precond
+
+from .conditioning import VideoConditioner, apply_dropout, conditioning_dropout
+from .time_ids import make_time_ids
+from .unet import FirstFrameUNet, UNetConfig, VideoUNet
+
+P_MEAN, P_STD = 0.7, 1.6        # SVD_Xtend's training noise distribution (ln sigma ~ N(0.7, 1.6^2))
+
+
+class VideoModel(nn.Module):
+    def __init__(self, unet: UNetConfig | dict | None = None, image_hw=(64, 96), mode: str = "VL",
+                 text_len: int = 24, image_width=(32, 64, 128), num_frames: int = 8, fps: int = 7,
+                 motion_bucket_id: int = 200, noise_aug_strength: float = 0.1):
+        super().__init__()
+        ucfg = unet if isinstance(unet, UNetConfig) else UNetConfig(**(unet or {}))
+        self.settings = {"unet": ucfg.to_dict(), "image_hw": list(image_hw), "mode": mode,
+                         "text_len": int(text_len), "image_width": list(image_width),
+                         "num_frames": int(num_frames), "fps": fps, "motion_bucket_id": motion_bucket_id,
+                         "noise_aug_strength": noise_aug_strength}
+        self.conditioner = VideoConditioner(image_hw, mode, text_len, tuple(image_width))
+        self.denoiser = Precond(FirstFrameUNet(VideoUNet(ucfg)), sigma_data=1.0, scaling="v")
+
+    @classmethod
+    def from_settings(cls, s: dict) -> "VideoModel":
+        return cls(unet=s["unet"], image_hw=s["image_hw"], mode=s["mode"], text_len=s["text_len"],
+                   image_width=s["image_width"], num_frames=s["num_frames"], fps=s["fps"],
+                   motion_bucket_id=s["motion_bucket_id"], noise_aug_strength=s["noise_aug_strength"])
+
+    @classmethod
+    def from_profile(cls, mode: str | None = None, name: str | None = None) -> "VideoModel":
+        from ttlib.config import profile_dict
+
+        p = profile_dict(name)
+        v = p["vdm"]
+        return cls(unet=UNetConfig.from_profile(name), image_hw=p["sim"]["image_hw"],
+                   mode=mode or v["mode"], text_len=v["text_len"], image_width=v["image_encoder_width"],
+                   num_frames=v["frames"], fps=v["fps"], motion_bucket_id=v["motion_bucket_id"],
+                   noise_aug_strength=v["noise_aug_strength"])
+
+    @property
+    def mode(self) -> str:
+        return self.settings["mode"]
+
+    def time_ids(self, batch: int) -> torch.Tensor:
+        s = self.settings
+        return make_time_ids(batch, s["fps"], s["motion_bucket_id"], s["noise_aug_strength"],
+                             device=next(self.parameters()).device)
+
+    def context(self, first_frames, prompts=None):
+        """(context, mask) for a batch; prompts are ignored by a vision-only ('V') model."""
+        return self.conditioner(first_frames, prompts if self.mode == "VL" else None)
+
+    def denoise(self, x, sigma, first_latent, context, mask):
+        """D(x; sigma) for noisy latents x (B, T, 4, h, w)."""
+        return self.denoiser(x, sigma, first_latent=first_latent, context=context,
+                             time_ids=self.time_ids(x.shape[0]), context_mask=mask)
+
+    def forward(self, x, sigma, first_frames, first_latent, prompts=None):
+        context, mask = self.context(first_frames, prompts)
+        return self.denoise(x, sigma, first_latent, context, mask)
+
+
+def video_loss(model, batch: dict, cond_dropout: float = 0.1) -> tuple[torch.Tensor, dict]:
+    """The EDM loss of one batch of clips (``ClipDataset.sample``), with conditioning dropout.
+
+    weight 1 / c_out^2 per clip, sigmas ln-normal(P_MEAN, P_STD); the dropped clips lose the context
+    and/or the first-frame latent exactly as the unconditional branch of guidance does at sampling.
+    Random draws come from torch's global generator, which ``ttlib.train.fit`` seeds every step.
+    """
+    from ttlib.diffusion.noise import sample_log_normal_sigmas
+
+    net = getattr(model, "module", model)
+    x0 = batch["latents"].float()
+    b = x0.shape[0]
+    sigmas = sample_log_normal_sigmas(b, P_MEAN, P_STD, device=x0.device)
+    context, mask = net.context(batch["first_frames"], batch["prompts"])
+    first_latent = batch["first_latent"].float()
+    if cond_dropout:
+        drop_ctx, drop_lat = conditioning_dropout(b, cond_dropout)
+        context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
+    noise = torch.randn_like(x0)
+    s = sigmas.view(-1, 1, 1, 1, 1)
+    denoised = net.denoise(x0 + s * noise, sigmas, first_latent, context, mask)
+    err = (denoised - x0).square().flatten(1).mean(1)
+    loss = (net.denoiser.loss_weight(sigmas) * err).mean()
+    return loss, {"sigma_median": float(sigmas.median())}

@@ -1,0 +1,117 @@
+"""Imagining a plan: from the live frame (and a prompt) to T frames of video.
+
+    x_N ~ N(0, sigma_max^2)            noise in latent space, (1, T, 4, h, w)
+    EDM Heun from sigma_max to 0       every evaluation guided:
+        D = D_uncond + w_t (D_cond - D_uncond),   w_t rising from 1 (first frame) to 3 (last frame)
+    frames = decode(x_0)
+
+The conditional branch sees the context (text tokens ; image token) and the first frame's latent;
+the unconditional one sees the null context and a zero latent, the same inputs the conditioning
+dropout of training taught it. Both branches run as one batch of 2. The first frame of the output is
+the given frame itself (SVD regenerates it; a plan starts where the robot is).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ttlib.diffusion.guidance import guidance_ramp, guided
+from ttlib.diffusion.noise import karras_sigmas
+from ttlib.diffusion.samplers import heun_sample
+
+from .frames import to_uint8
+
+SIGMA_MIN, SIGMA_MAX = 0.002, 80.0
+
+
+def check_first_frame(first_frame, image_hw) -> torch.Tensor:
+    """(H, W, 3) uint8, as the camera gives it -> (1, 3, H, W) uint8; a clear error otherwise."""
+    a = first_frame.numpy() if isinstance(first_frame, torch.Tensor) else np.asarray(first_frame)
+    h, w = image_hw
+    if a.dtype != np.uint8:
+        raise ValueError(f"first_frame must be uint8 (H, W, 3) = ({h}, {w}, 3), as the camera gives "
+                         f"it; got dtype {a.dtype}")
+    if a.shape != (h, w, 3):
+        raise ValueError(f"first_frame must be ({h}, {w}, 3) uint8 (the model's frame size), got "
+                         f"shape {a.shape}")
+    return torch.from_numpy(np.ascontiguousarray(a)).permute(2, 0, 1)[None]
+
+
+@torch.no_grad()
+def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int = 0,
+             guidance: tuple[float, float] = (1.0, 3.0), model=None, autoencoder=None,
+             gesture=None, return_latents: bool = False, progress: bool = False):
+    """A video plan: uint8 frames (T, H, W, 3), frame 0 the given one.
+
+    first_frame: (H, W, 3) uint8. prompt: the instruction (required by a V+L model, ignored by V).
+    steps: Heun steps (2 * steps - 1 network evaluations, each on a batch of 2 for guidance).
+    guidance: the scale at the first and at the last frame (linear ramp in between).
+    model / autoencoder: loaded models (default: the shipped laptop checkpoints).
+    gesture: (pick_px, place_px) for a gesture model (notebook 03); None here.
+    """
+    model = model or default_model()
+    autoencoder = autoencoder or default_autoencoder()
+    s = model.settings
+    first = check_first_frame(first_frame, s["image_hw"])
+    if model.mode == "VL" and (not isinstance(prompt, str) or not prompt.strip()):
+        raise ValueError("this is a vision + language model: give a non-empty prompt, e.g. "
+                         "'put the red cube behind the blue cylinder'")
+    if gesture is not None:
+        raise ValueError("this video model takes no gesture; the gesture ControlNet arrives in notebook 03")
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    dev = next(model.parameters()).device
+    T = s["num_frames"]
+    g = torch.Generator().manual_seed(int(seed))
+    first_latent = autoencoder.encode(first, noise_aug_strength=s["noise_aug_strength"], generator=g)
+    context, mask = model.context(first, [prompt] if model.mode == "VL" else None)
+    null_ctx, null_mask = model.conditioner.null_context(1, dev)
+    ctx2, mask2 = torch.cat([context, null_ctx]), torch.cat([mask, null_mask])
+    lat2 = torch.cat([first_latent, torch.zeros_like(first_latent)]).to(dev)
+    scale = guidance_ramp(T, *guidance).to(dev)
+
+    def denoiser(x, sigma):
+        d = model.denoise(x.repeat(2, 1, 1, 1, 1), sigma, lat2, ctx2, mask2)
+        return guided(d[:1], d[1:], scale, frame_axis=1)
+
+    c, (h, w) = autoencoder.cfg.latent_channels, autoencoder.cfg.latent_hw
+    sigmas = karras_sigmas(steps, SIGMA_MIN, SIGMA_MAX)
+    x = torch.randn(1, T, c, h, w, generator=g).to(dev) * sigmas[0]
+    latents = heun_sample(denoiser, x, sigmas, progress=progress)
+    frames = to_uint8(autoencoder.decode(latents[0]))            # (T, 3, H, W)
+    frames[0] = first[0]
+    out = frames.permute(0, 2, 3, 1).cpu().numpy()
+    return (out, latents) if return_latents else out
+
+
+# -- the shipped checkpoints --------------------------------------------------------------------
+def checkpoint_path(name: str) -> Path:
+    """data_samples/checkpoints/<name>/checkpoint.pt (vdm_autoencoder, vdm_stage0, vdm_V, vdm_VL)."""
+    from ttlib import config
+
+    path = config.DATA_SAMPLES / "checkpoints" / name / "checkpoint.pt"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} does not exist: train it with `python -m ttlib reproduce "
+                                f"--stages train_vdm` (or pass model=/autoencoder= yourself)")
+    return path
+
+
+_CACHE: dict = {}
+
+
+def default_model(name: str = "vdm_VL"):
+    from .training import load_video_model
+
+    if name not in _CACHE:
+        _CACHE[name] = load_video_model(checkpoint_path(name))
+    return _CACHE[name]
+
+
+def default_autoencoder():
+    from .training import load_autoencoder
+
+    if "ae" not in _CACHE:
+        _CACHE["ae"] = load_autoencoder(checkpoint_path("vdm_autoencoder"))
+    return _CACHE["ae"]
