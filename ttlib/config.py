@@ -129,12 +129,14 @@ _PROFILES: dict[str, dict] = {
         "vdm": {
             "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL",
             "autoencoder": {"channels": (32, 64), "encoder_blocks": 1, "decoder_blocks": 2,
-                            "steps": 3000, "batch_size": 16, "lr": 2e-3},
+                            "steps": 1500, "batch_size": 16, "lr": 2e-3},
             "unet": {"channels": (24, 48, 64), "layers_per_block": 1,   # ~2.0M, 17 GFLOP a step
                      "attention": (False, True, True), "head_dim": 16},
             "image_encoder_width": (32, 64, 128),
-            "stage0": {"steps": 3000, "batch_size": 4, "lr": 2e-4},
-            "stage1": {"steps": 3000, "batch_size": 4, "lr": 1e-4},
+            # Sized for the 60-minute budget on 2 fp32 cores (~1.2 s a step): far fewer steps than a
+            # good video model wants; the GPU profile trains 50x longer.
+            "stage0": {"steps": 600, "batch_size": 4, "lr": 4e-4},
+            "stage1": {"steps": 600, "batch_size": 4, "lr": 2e-4},
             "sampler": {"steps": 25, "guidance": (1.0, 3.0)},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 1000, "batch_size": 16},

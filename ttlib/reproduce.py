@@ -126,12 +126,13 @@ def _ship(run_ckpt: Path, name: str, metrics: dict) -> str:
 
 
 def stage_train_vdm_autoencoder(args) -> dict:
-    """Train the video model's autoencoder on demo + motion frames; ship data_samples/checkpoints/vdm_autoencoder."""
+    """Train the video model's autoencoder on the demonstrations' frames; ship data_samples/checkpoints/vdm_autoencoder."""
     from .data.episodes import load_folder
     from .vdm.training import train_autoencoder_on
 
-    eps = load_folder(config.RUNS / "data" / "train", ood=False) + load_folder(config.RUNS / "data" / "motion")
-    model, res = train_autoencoder_on(eps, run_dir=config.RUNS / "vdm" / "autoencoder")
+    eps = load_folder(config.RUNS / "data" / "train", ood=False)   # the same world the motion clips show
+    held_out = load_folder(config.DATA_SAMPLES / "episodes", ood=True)   # OOD test seeds: never trained on
+    model, res = train_autoencoder_on(eps, run_dir=config.RUNS / "vdm" / "autoencoder", val_episodes=held_out)
     return {"checkpoint": _ship(res.checkpoint, "vdm_autoencoder", {"train_wall_time_s": res.wall_time_s}),
             "wall_time_s": res.wall_time_s}
 

@@ -7,10 +7,10 @@ demonstrations with prompts) starts from a model that already knows how the arm 
 blocks slide, fall and settle. This module makes that data. One seed names one episode; the seed's
 random generator picks one behaviour (shares in :data:`BEHAVIOURS`):
 
-* ``wander``: the arm visits 2 to 4 random waypoints above the table (random yaw, speed and pauses),
-  the gripper opening or closing at random, and touches nothing;
+* ``wander``: the arm tours 2 to 4 random waypoints above the table (0.6 to 1 m from home and back;
+  random yaw, speed and pauses), the gripper opening or closing at random, and touches nothing;
 * ``push``: the closed gripper comes down beside a random block and sweeps through it, so the block
-  slides 4 to 10 cm (it may bump into another block: that is generic motion too);
+  slides 5 to 12 cm (it may bump into another block: that is generic motion too);
 * ``drop``: grasp a random block as the expert does, carry it to a random free spot of the goal
   region, turning it a little, and open the fingers 5 to 10 cm above the table, so it falls;
 * ``pick_place``: the same, but set the block down gently on the random spot (not a task's goal).
@@ -60,6 +60,8 @@ WANDER_WAYPOINTS = (2, 4)        # inclusive
 WANDER_SPEED = (0.010, 0.020)    # metres per step
 WANDER_HOLD = (2, 6)             # steps to pause at a waypoint (inclusive)
 WANDER_YAW = np.pi / 3           # waypoint yaw in [-WANDER_YAW, WANDER_YAW]
+WANDER_PATH = (0.6, 1.0)         # metres, home to home: other tours are drawn again (~60-100 steps)
+WANDER_TRIES = 20
 
 # push (geometry measured on the Panda: closed fingertips reach ~1.5 cm from link 11 sideways and
 # 1.1 cm below it; the hand's underside is 3.5 cm above it)
@@ -177,6 +179,27 @@ def sample_push(rng: np.random.Generator, positions: np.ndarray):
     return None
 
 
+def sample_tour(rng: np.random.Generator) -> np.ndarray:
+    """(n, 3) wander waypoints, n in WANDER_WAYPOINTS, whose tour from home and back is WANDER_PATH long.
+
+    Two waypoints next to home would make a 30-step episode, four far apart a 130-step one; such
+    tours are drawn again (the one nearest the range is kept if none falls in it).
+    """
+    (x0, x1), (y0, y1), (z0, z1) = WANDER_REGION
+    best, best_miss = None, np.inf
+    for _ in range(WANDER_TRIES):
+        n = int(rng.integers(WANDER_WAYPOINTS[0], WANDER_WAYPOINTS[1] + 1))
+        points = rng.uniform((x0, y0, z0), (x1, y1, z1), size=(n, 3))
+        tour = np.vstack([HOME_POS, points, HOME_POS])
+        length = float(np.sum(np.linalg.norm(np.diff(tour, axis=0), axis=1)))
+        miss = max(WANDER_PATH[0] - length, length - WANDER_PATH[1], 0.0)
+        if miss == 0.0:
+            return points
+        if miss < best_miss:
+            best, best_miss = points, miss
+    return best
+
+
 class MotionScript:
     """Plays one generic behaviour. Call :meth:`act` with each observation until :attr:`done`.
 
@@ -231,10 +254,8 @@ class MotionScript:
 
     def _wander_moves(self, rng) -> list[Move]:
         """Random waypoints above the blocks, each with its own yaw, gripper, speed and pause."""
-        (x0, x1), (y0, y1), (z0, z1) = WANDER_REGION
         moves = []
-        for k in range(int(rng.integers(WANDER_WAYPOINTS[0], WANDER_WAYPOINTS[1] + 1))):
-            point = rng.uniform((x0, y0, z0), (x1, y1, z1))
+        for k, point in enumerate(sample_tour(rng)):
             grip = GRIPPER_OPEN if rng.random() < 0.5 else GRIPPER_CLOSED
             moves.append(Move(f"waypoint {k}", _fixed(point), grip, float(rng.uniform(*WANDER_SPEED)),
                               yaw=float(rng.uniform(-WANDER_YAW, WANDER_YAW)),
@@ -275,9 +296,6 @@ class MotionScript:
             self.hand_offset = _pos(obs) - block(obs)[:3]
             return None
 
-        def over_spot(z):
-            return lambda obs: np.r_[spot + self.hand_offset[:2], z]
-
         return [
             Move("approach", lambda o: np.r_[block(o)[:2], HOVER_Z], GRIPPER_OPEN, FAST,
                  yaw=lambda o: grasp_yaw(block(o)[3:], shape, 0.0)),
@@ -287,8 +305,10 @@ class MotionScript:
                  arrive=closed_on_block),
             Move("lift", lambda o: np.r_[_pos(o)[:2], CARRY_Z], GRIPPER_CLOSED, FAST, freeze=True,
                  tol=0.01, arrive=lifted),
-            Move("carry", over_spot(CARRY_Z), GRIPPER_CLOSED, FAST, turn=turn, check=holding),
-            Move("lower", lambda o: over_spot(release_z + self.hand_offset[2])(o), GRIPPER_CLOSED,
+            # the hand goes where the *block* is over the spot (its offset in the hand added)
+            Move("carry", lambda o: np.r_[spot + self.hand_offset[:2], CARRY_Z], GRIPPER_CLOSED,
+                 FAST, turn=turn, check=holding),
+            Move("lower", lambda o: np.r_[spot, release_z] + self.hand_offset, GRIPPER_CLOSED,
                  FAST, slow_near=True, tol=0.004),
             Move("release", _pos, GRIPPER_OPEN, 0.0, freeze=True, hold=open_steps),
         ]

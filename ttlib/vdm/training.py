@@ -86,7 +86,7 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
 
     episodes: a folder (or list) of episodes; for stage 1 the demonstrations (OOD scenes left out).
     mode: "V" or "VL" (stage 0 is always "V": its clips have no text). init: a checkpoint whose
-    weights start the run (stage 1 starts from stage 0).
+    weights start the run (stage 1 starts from stage 0), or a VideoModel.
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
@@ -109,18 +109,23 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     provenance = {CHECKPOINT_KEY: model.settings, "stage": stage, "clips": len(data),
                   "autoencoder": autoencoder.cfg.to_dict(),
                   "scale_factor": float(autoencoder.scale_factor),
-                  "init": None if init is None else str(init)}
+                  "init": None if init is None else (str(init) if not isinstance(init, torch.nn.Module)
+                                                      else "a model given in memory")}
     drop = float(v.get("cond_dropout", 0.1))
     return fit(model, lambda m, b: video_loss(m, b, drop), data.sample, tcfg, run_dir=run_dir,
                config=provenance)
 
 
-def init_weights(model: VideoModel, path) -> None:
-    """Start ``model`` from another video checkpoint's weights (the UNet and the image encoder)."""
+def init_weights(model: VideoModel, source) -> None:
+    """Start ``model`` from another video model's weights (the UNet and the image encoder):
+    ``source`` is a checkpoint path or a trained VideoModel."""
     from ttlib.train import load_checkpoint
 
-    ckpt = load_checkpoint(path)
-    state = ckpt["ema"] if ckpt.get("ema") is not None else ckpt["model"]
+    if isinstance(source, torch.nn.Module):
+        state, path = source.state_dict(), "the given model"
+    else:
+        ckpt, path = load_checkpoint(source), source
+        state = ckpt["ema"] if ckpt.get("ema") is not None else ckpt["model"]
     missing, unexpected = model.load_state_dict(state, strict=False)
     if missing or unexpected:
         raise ValueError(f"{path} does not fit this video model: missing {missing[:5]}, "

@@ -1,0 +1,308 @@
+import sys
+sys.path.insert(0, "tools")
+from nbbuild import write
+
+C = []
+md = lambda s: C.append(("md", s))
+code = lambda s: C.append(("code", s))
+
+md(r"""
+# 02 · SVD-style video diffusion, and fine-tuning it on language
+
+This&That starts from **Stable Video Diffusion** (SVD), an image-to-video latent diffusion model, and
+fine-tunes it in two stages: first with the first frame and the **text** of the instruction
+(stage 1, "Language-Conditioned Finetuning" and "UNet Finetuning Details (Stage 1)" in the paper),
+then with **gestures** (notebook 03). No SVD weights exist on this machine, so this notebook builds
+the same machine small and trains it:
+
+1. a **KL autoencoder** that maps 64 x 96 frames to 4 x 16 x 24 latents, where diffusion works;
+2. a **spatio-temporal UNet**: spatial layers with a temporal layer after each, blended by a learned
+   factor (SVD's AlphaBlender), cross-attention to a context, added "time ids";
+3. the **context**: MiniLM's frozen token states of the prompt and an embedding of the first frame;
+4. **stage 0**: a *base* image-to-video model trained without text on generic motion in the
+   tabletop world, the stand-in for SVD's internet pretraining;
+5. **stage 1**: the base fine-tuned on pick-and-place demonstrations with the text (V+L) and without
+   it (V, the paper's vision-only baseline);
+6. **sampling** with EDM's Heun solver and classifier-free guidance ramped over the frames;
+7. **measuring** the plans: PSNR, SSIM, a Frechet distance over the course's own video features, and
+   an **alignment judge** that decides whether a plan does what was asked.
+
+In the `ci` profile everything trains for a few steps (the pictures show the mechanics, not a good
+model); in the `laptop` profile the notebook loads the checkpoints `python -m ttlib reproduce` ships.
+""")
+code(r"""
+import time
+import numpy as np
+import torch
+import matplotlib.pyplot as plt
+import pandas as pd
+from IPython.display import display
+
+from ttlib import checks, config
+from ttlib.data import episodes
+from ttlib.vdm.autoencoder import KLAutoencoder, reconstruction_psnr
+from ttlib.vdm.clips import ClipDataset, clip_indices, may_flip
+from ttlib.vdm.conditioning import VideoConditioner, normalize_context
+from ttlib.vdm.model import VideoModel, P_MEAN, P_STD
+from ttlib.vdm.sampling import generate
+from ttlib.vdm.time_ids import make_time_ids
+from ttlib.vdm.training import (episode_frames, load_autoencoder, load_video_model,
+                                train_autoencoder_on, train_video_stage)
+from ttlib.vdm.unet import count_parameters, describe_shapes
+from ttlib.widgets.video import filmstrip
+
+P = config.profile()
+V = P.vdm
+torch.manual_seed(0)
+SHIPPED = config.DATA_SAMPLES / "checkpoints"
+def shipped(name):
+    path = SHIPPED / name / "checkpoint.pt"
+    return path if (P.name != "ci" and path.exists()) else None
+
+demos = episodes.load_folder(episodes.sample_episodes_dir(), ood=False)
+ood_demos = episodes.load_folder(episodes.sample_episodes_dir(), ood=True)
+print("profile:", P.name, "|", len(demos), "demonstrations,", len(ood_demos), "OOD scenes in the sample")
+""")
+md(r"""
+## 1 · The autoencoder: where the diffusion happens
+
+Diffusion on pixels spends most of its work on detail that does not matter for a plan. A latent
+diffusion model first learns an **autoencoder** $x \approx \mathcal{D}(\mathcal{E}(x))$ and diffuses
+in its latent space. Ours folds the frame 2 x 2 into channels and halves it once more: 64 x 96 x 3
+becomes 16 x 24 x 4 (a 5 cm block keeps about 2 x 2 latent cells). It is a *KL* autoencoder: the
+encoder outputs a mean and a variance, training decodes a sample and adds a tiny
+$\mathrm{KL}(q(z|x)\,\|\,\mathcal{N}(0, I))$, which keeps the latent space smooth.
+
+The diffusion model assumes unit-variance data ($\sigma_\text{data} = 1$ in SVD's scalings), so
+after training we **measure** the latents' standard deviation and store
+$\text{scale\_factor} = 1/\mathrm{std}(z)$ with the weights.
+""")
+code(r"""
+path = shipped("vdm_autoencoder")
+if path is not None:
+    ae = load_autoencoder(path)
+    print("loaded", path.relative_to(config.REPO_ROOT))
+else:
+    ae, ae_res = train_autoencoder_on(demos, steps=V.autoencoder["steps"], progress=False)
+    ae = ae.eval().requires_grad_(False)
+    ae_res.plot(title=f"autoencoder ({P.name}): {V.autoencoder['steps']} steps")
+held_out = episode_frames(ood_demos, 8)        # frames of scenes the autoencoder never saw
+print(f"scale_factor {float(ae.scale_factor):.3f}; held-out PSNR {reconstruction_psnr(ae, held_out):.2f} dB "
+      f"(the issue's target at laptop size: >= 32 dB)")
+""")
+code(r"""
+with torch.no_grad():
+    x = held_out[:6]
+    rec = ((ae.decode(ae.encode(x)) + 1) * 127.5).round().clamp(0, 255).byte()
+fig, axes = plt.subplots(2, 6, figsize=(13, 3.2))
+for i in range(6):
+    axes[0, i].imshow(x[i].permute(1, 2, 0)); axes[1, i].imshow(rec[i].permute(1, 2, 0))
+    axes[0, i].axis("off"); axes[1, i].axis("off")
+axes[0, 0].set_title("frames", loc="left"); axes[1, 0].set_title("encode -> decode", loc="left");
+""")
+md(r"""
+## 2 · The UNet's anatomy
+
+The input is the noisy latents of $T$ frames with the first frame's latent repeated over the frames
+and stacked channel-wise: $4 + 4 = 8$ channels in, 4 out. Inside, the $T$ frames are folded into the
+batch. Every spatial residual block is followed by a temporal one (convolutions along the frames),
+and the two are blended: $h = \alpha\,h_\text{spatial} + (1 - \alpha)\,h_\text{temporal}$ with a
+learned $\alpha = \sigma(m)$. Each transformer block runs spatial self-attention, cross-attention to
+the context, and attention over the frames at each position. Attention runs only at the two coarser
+levels: at full latent resolution it would dominate a CPU's step.
+""")
+code(r"""
+model = VideoModel.from_profile("VL")
+unet = model.denoiser.net.unet
+rows = describe_shapes(unet, batch=1, num_frames=V.frames, latent_hw=tuple(V.latent_hw),
+                       context_len=model.conditioner.context_len)
+display(pd.DataFrame(rows, columns=["part", "output shape"]))
+print(f"UNet {count_parameters(unet) / 1e6:.2f} M parameters; "
+      f"context encoder {count_parameters(model.conditioner) / 1e6:.2f} M")
+""")
+md(r"""
+## 3 · The context: text tokens and the first frame
+
+This&That gives SVD the CLIP token states of the prompt (77 x 1024) and the CLIP embedding of the first
+frame (1 x 1024), concatenated and LayerNorm-ed without learned parameters. We use what exists
+offline: MiniLM's frozen token states (24 x 384, cached per prompt) and a small image encoder trained
+with the UNet, projected to 1 x 384:
+
+$$c = \mathrm{LN}\big([\,\text{text}_1, \dots, \text{text}_{24};\ \text{img}\,]\big) \in \mathbb{R}^{25 \times 384}.$$
+
+A mask marks the real tokens, so padding is never attended to.
+
+**Exercise 1.** Build the context from the text states, their mask and the image token.
+""")
+code(r"""
+def build_context(text_states, text_mask, image_token):
+    '''text_states (B, L, 384), text_mask (B, L) bool, image_token (B, 1, 384)
+    -> context (B, L+1, 384) LayerNorm-ed per token, mask (B, L+1) bool (the image token is real).'''
+    ### BEGIN SOLUTION
+    tokens = torch.cat([text_states, image_token], dim=1)
+    mask = torch.cat([text_mask, torch.ones(image_token.shape[0], 1, dtype=torch.bool)], dim=1)
+    return torch.nn.functional.layer_norm(tokens, tokens.shape[-1:]), mask
+    ### END SOLUTION
+""")
+code(r"""
+cond = model.conditioner
+prompts = [demos[0].prompt, demos[1].prompt]
+first = torch.stack([torch.as_tensor(d.frames[0]).permute(2, 0, 1) for d in demos[:2]])
+with torch.no_grad():
+    states, tmask = cond.text_tokens(prompts)
+    img = cond.image_token(first)
+    expected = cond(first, prompts)
+checks.check(build_context, lambda s, m, i: expected, [(states, tmask, img)], name="build_context")
+print(prompts[0], "->", int(tmask[0].sum()), "real text tokens of", tmask.shape[1])
+""")
+md(r"""
+## 4 · The added time ids
+
+Besides the noise level, SVD is told three numbers: the frame rate, a **motion bucket id** (how much
+should move) and the strength of the noise added to the conditioning frame. Each is embedded
+sinusoidally, passed through an MLP and added to the time embedding. This&That fixes the motion
+bucket at 200 and the conditioning noise at 0.1 in training and inference; so does the course. The
+conditioning frame gets that noise before it is encoded, so the model cannot copy its fine pixels.
+""")
+code(r"""
+ids = make_time_ids(2, fps=V.fps, motion_bucket_id=V.motion_bucket_id, noise_aug_strength=V.noise_aug_strength)
+print("time ids [fps, motion bucket, noise aug]:", ids[0].tolist())
+with torch.no_grad():
+    emb = unet.time_embed(torch.tensor([0.0, 1.0]), ids)
+print("time embedding", tuple(emb.shape), "(one row per clip, added in every residual block)")
+""")
+md(r"""
+## 5 · Training: SVD's variant of EDM, stage 0 then stage 1
+
+In notebook 01's terms, SVD uses **v-scalings** (which fix $\sigma_\text{data} = 1$, hence the
+measured scale factor), $c_\text{noise} = \tfrac14 \ln\sigma$, and log-normal training noise with
+SVD_Xtend's $P_\text{mean} = 0.7$, $P_\text{std} = 1.6$: a video is redundant across frames, so more of
+training goes to high noise, where *what moves where* is decided. The loss is
+$\mathbb{E}\,\lambda(\sigma)\,\lVert D(z + \sigma n; \sigma, c) - z\rVert^2$ with $\lambda = 1/c_\text{out}^2$.
+
+**Clips.** Each episode is subsampled uniformly to $T$ frames (first and last always in), with a little
+jitter of the inner frames; clips are flipped left-right with probability 0.45, except when the prompt
+says *left* or *right* (a mirror would make it false). **Conditioning dropout** (one draw $r$ per clip):
+the context is zeroed when $r < 0.2$, the first-frame latent when $0.1 \le r < 0.3$; that is what
+guidance's unconditional branch sees at sampling time.
+
+**Stage 0** learns motion in this world without text, from generic motion episodes: random arm moves,
+pushes, drops (recorded below, a few in `ci`). **Stage 1** starts from stage 0's weights and learns from
+the demonstrations, with the prompt (V+L) or without (V).
+""")
+code(r"""
+print("clip of a 77-frame episode:", clip_indices(77, V.frames).tolist())
+for p in [demos[0].prompt, "put the red cube to the left of the grey cylinder"]:
+    print(f"may flip {may_flip(p)!s:5}  {p}")
+""")
+code(r"""
+from ttlib.sim.motion import run_motion_episode
+from ttlib.sim.world import World
+
+path0 = shipped("vdm_stage0")
+if path0 is not None:
+    stage0 = load_video_model(path0)
+    res0_losses = torch.load(path0, weights_only=False)["losses"]
+else:
+    world = World(image_hw=P.sim.image_hw)
+    motion = [run_motion_episode(world, 500_000 + i)[0] for i in range(4)]
+    world.close()
+    filmstrip(motion[0].frames, n=8, titles=None)
+    res0 = train_video_stage("stage0", motion, ae, steps=V.stage0["steps"], progress=False)
+    stage0, res0_losses = res0.model.eval(), res0.losses
+""")
+code(r"""
+def stage1(mode):
+    path = shipped(f"vdm_{mode}")
+    if path is not None:
+        return load_video_model(path), torch.load(path, weights_only=False)["losses"]
+    # start from stage 0: the shipped checkpoint, or the model trained above
+    res = train_video_stage("stage1", demos, ae, mode=mode, init=path0 or stage0, steps=V.stage1["steps"], progress=False)
+    return res.model.eval(), res.losses
+
+vl_model, vl_losses = stage1("VL")
+v_model, v_losses = stage1("V")
+fig, ax = plt.subplots(figsize=(7, 3))
+for name, l in [("stage 0 (motion, no text)", res0_losses), ("stage 1 V", v_losses), ("stage 1 V+L", vl_losses)]:
+    l = np.asarray(l); k = max(1, len(l) // 20)
+    ax.plot(np.convolve(l, np.ones(k) / k, mode="valid"), label=name)
+ax.set_yscale("log"); ax.set_xlabel("step"); ax.set_ylabel("loss"); ax.legend();
+""")
+md(r"""
+## 6 · Sampling with a guidance ramp
+
+A plan is sampled with EDM's Heun solver from $\sigma_\max$ to 0. Every evaluation is **guided**:
+$D = D_\text{uncond} + w\,(D_\text{cond} - D_\text{uncond})$, where the unconditional branch gets the
+null context and a zero first-frame latent. SVD ramps $w$ over the frames, from 1 at the first (which is
+given) to 3 at the last (which is furthest from it and needs the condition most).
+
+**Exercise 2.** Write the ramp: one scale per frame, linear from `lo` to `hi`.
+""")
+code(r"""
+def my_guidance_ramp(num_frames, lo=1.0, hi=3.0):
+    ### BEGIN SOLUTION
+    return torch.linspace(lo, hi, num_frames)
+    ### END SOLUTION
+""")
+code(r"""
+from ttlib.diffusion.guidance import guidance_ramp
+checks.check(my_guidance_ramp, guidance_ramp, [(8, 1.0, 3.0), (14, 1.0, 3.0), (2, 0.5, 2.0)], name="my_guidance_ramp")
+""")
+code(r"""
+ep = demos[2]
+steps = V.sampler["steps"]
+t0 = time.perf_counter()
+plan_vl = generate(ep.frames[0], ep.prompt, steps=steps, seed=0, model=vl_model, autoencoder=ae)
+print(f"one V+L plan: {time.perf_counter() - t0:.1f} s ({steps} Heun steps, guidance)")
+plan_0 = generate(ep.frames[0], None, steps=steps, seed=0, model=stage0, autoencoder=ae)
+truth = np.asarray(ep.frames)[clip_indices(len(ep), V.frames).numpy()]
+print("prompt:", ep.prompt)
+filmstrip(truth, n=V.frames); plt.suptitle("ground truth")
+filmstrip(plan_0, n=V.frames); plt.suptitle("stage 0 (no text)")
+filmstrip(plan_vl, n=V.frames); plt.suptitle("stage 1, V+L");
+""")
+md(r"""
+## 7 · Measuring the plans
+
+**PSNR and SSIM** against the ground-truth clip say how close a plan is to what the expert did.
+**TTFD** is the course's Frechet distance: Gaussians fitted to features of real and imagined videos,
+features from a small video network the course trains itself (so it is *not* FVD, and its numbers
+compare models within the course only).
+
+The **alignment judge** stands in for the paper's user study. From the plan and the intended task it
+tracks the blocks by colour in the first and last frames: the intended block must have left its start
+and arrived at the goal, and every other block must have stayed. It is validated before it is trusted:
+ground-truth videos must be judged aligned (>= 0.98), videos paired with another episode's intent must
+not (<= 0.05).
+""")
+code(r"""
+from ttlib.eval.alignment import intent_of, judge
+from ttlib.eval.video import compare_videos
+
+j = judge(truth, intent_of(ep))
+print("ground truth:", j.aligned, "-", j.reason)
+for name, plan in [("stage 0", plan_0), ("V+L", plan_vl)]:
+    m = compare_videos(torch.as_tensor(plan).permute(0, 3, 1, 2)[None], torch.as_tensor(truth).permute(0, 3, 1, 2)[None])
+    jj = judge(plan, intent_of(ep))
+    print(f"{name:8} PSNR {m['psnr_db']:.2f} dB  SSIM {m['ssim']:.3f}  aligned {jj.aligned} ({jj.reason})")
+""")
+md(r"""
+The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
+deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
+""")
+code(r"""
+import json
+res_path = config.REPO_ROOT / "results" / "vdm.json"
+if res_path.exists():
+    from ttlib.bench.vdm import report
+    print(report(json.loads(res_path.read_text())))
+else:
+    print("no results/vdm.json yet: run `python -m ttlib bench vdm --json results/vdm.json`")
+""")
+md(r"""
+**Exercise 3 (open).** Deictic prompts ("put this to there") name no block. Compare the alignment of
+V+L plans under regular and deictic prompts in the table above: what should a model do with "this"
+when nothing points at it? Notebook 03 adds the pointing.
+""")
+
+write("solutions/02_svd_finetuning.ipynb", C)
