@@ -83,9 +83,9 @@ if path is not None:
     ae = load_autoencoder(path)
     print("loaded", path.relative_to(config.REPO_ROOT))
 else:
-    ae, ae_res = train_autoencoder_on(demos, steps=V.autoencoder["steps"], progress=False)
+    ae, ae_res = train_autoencoder_on(demos, steps=V.autoencoder.steps, progress=False)
     ae = ae.eval().requires_grad_(False)
-    ae_res.plot(title=f"autoencoder ({P.name}): {V.autoencoder['steps']} steps")
+    ae_res.plot(title=f"autoencoder ({P.name}): {V.autoencoder.steps} steps")
 held_out = episode_frames(ood_demos, 8)        # frames of scenes the autoencoder never saw
 print(f"scale_factor {float(ae.scale_factor):.3f}; held-out PSNR {reconstruction_psnr(ae, held_out):.2f} dB "
       f"(the issue's target at laptop size: >= 32 dB)")
@@ -208,7 +208,7 @@ else:
     motion = [run_motion_episode(world, 500_000 + i)[0] for i in range(4)]
     world.close()
     filmstrip(motion[0].frames, n=8, titles=None)
-    res0 = train_video_stage("stage0", motion, ae, steps=V.stage0["steps"], progress=False)
+    res0 = train_video_stage("stage0", motion, ae, steps=V.stage0.steps, progress=False)
     stage0, res0_losses = res0.model.eval(), res0.losses
 """)
 code(r"""
@@ -217,7 +217,7 @@ def stage1(mode):
     if path is not None:
         return load_video_model(path), torch.load(path, weights_only=False)["losses"]
     # start from stage 0: the shipped checkpoint, or the model trained above
-    res = train_video_stage("stage1", demos, ae, mode=mode, init=path0 or stage0, steps=V.stage1["steps"], progress=False)
+    res = train_video_stage("stage1", demos, ae, mode=mode, init=path0 or stage0, steps=V.stage1.steps, progress=False)
     return res.model.eval(), res.losses
 
 vl_model, vl_losses = stage1("VL")
@@ -250,7 +250,7 @@ checks.check(my_guidance_ramp, guidance_ramp, [(8, 1.0, 3.0), (14, 1.0, 3.0), (2
 """)
 code(r"""
 ep = demos[2]
-steps = V.sampler["steps"]
+steps = V.sampler.steps
 t0 = time.perf_counter()
 plan_vl = generate(ep.frames[0], ep.prompt, steps=steps, seed=0, model=vl_model, autoencoder=ae)
 print(f"one V+L plan: {time.perf_counter() - t0:.1f} s ({steps} Heun steps, guidance)")
