@@ -1,47 +1,67 @@
 """The alignment judge: does a video do what was asked? (the course's stand-in for the user study).
 
 The paper asks people whether a generated video plan follows the intended task. The course cannot
-ask people for every video, so it asks a small, explainable judge instead. It looks only at the
-video's **first frame** (the real observation, where every block stands at its start) and its
-**last frame** (the result; the arm has gone home, so nothing hides the blocks), and it knows the
-intent in pixels (:class:`Intent`): where each block starts, which one is to be picked, and the
-pixel where the picked block's centre should end up (for stacking: the centre of a block resting
-on the reference block, i.e. the reference's start lifted by one block size, then projected; it
-lands a few pixels *above* the reference in the image).
+ask people about every video, so it asks a small judge whose every rule can be read and checked.
+It looks only at the video's **first frame** (the real observation: every block at its start)
+and its **last frame** (the result: the arm has gone home, so nothing hides the blocks), and it
+knows the intent in pixels (:class:`Intent`): where each block starts, which one is to be picked,
+and the pixel where the picked block's centre should end up. For stacking that is the centre of a
+block resting on the reference, one block size above the reference's centre; seen by the steep
+camera it lands about 4 px *above* the reference's centre in the image (the *lift*).
 
-How it sees the blocks (soft colour masks, so blurry generated frames work too):
+How it sees the blocks (soft masks, so that blurry generated frames work too):
 
-* Every pixel is compared with a small palette: the scene's block colours and the table's colour
-  (read off the first frame). A block colour is a *line* of shades ``k * rgb`` (k from
-  ``SHADE_RANGE``), because the renderer only darkens a face that is turned from the light.
-* A pixel belongs to a colour softly: a Gaussian of its distance to that colour, normalised over
-  the whole palette (plus a "none of these" entry). So a tan pixel goes to the table even when it
-  is somewhat near grey, and a pixel half block, half table counts half.
+* A palette: the scene's block colours and the table's colour (the first frame's median pixel;
+  the last frame is shifted so that its median matches, in case a generated video drifts in
+  colour). A block is not one rgb but a *line* of shades ``k * rgb`` (k in ``SHADE_RANGE``): the
+  renderer darkens the faces turned from the light.
+* Each pixel is explained, for every block colour, as a blend of one of its shades with the table
+  (:func:`blend_fit`): a pixel on a block's edge, or a blurred one, is part block, part table.
+  The colours share the pixel by how well they explain it (a Gaussian of the leftover rgb
+  distance, normalised over the palette and a "none of these" entry), and a colour's **mask** is
+  its share times the block part of its blend. Blur smears a block but keeps its mask's sum.
 * A block's **mass** at a place is the sum of its colour's mask over a disk of ``WINDOW_PX``
-  around it; its **centroid** is the mask-weighted mean pixel there (a blob centre).
+  around it; its **centroid** is the mask-weighted mean pixel there (a blob centre). The *new*
+  mask of a colour is last frame minus first frame, clipped at 0: where that colour appeared.
 
-The rules (all distances in pixels at 96 px image width, scaled with the width):
+The rules (distances in pixels at 96 px image width, scaled with the width):
 
-1. *The picked block left its start*: in the last frame at most ``LEFT_FRACTION`` of its
-   first-frame mass is still at its start.
-2. *It arrived at the goal*: the mass of its colour that is *new* in the last frame (last minus
-   first, clipped at 0) forms a blob; its centroid lies within ``GOAL_PX`` of where the block's
-   centroid should be (``GOAL_STACK_PX`` for stacking), and the blob holds at least
-   ``ARRIVE_FRACTION`` of the block's mass.
-3. *The other blocks stayed*: each keeps at least ``KEEP_FRACTION`` of its mass at its start, and
-   its centroid (followed by a few mean-shift steps) moved at most ``STAY_PX``. The reference of a
-   stacking task is partly hidden by the block on top, so for it only its sideways (x) motion
-   counts and ``KEEP_STACK_REF_FRACTION`` of its mass is enough.
+1. *The picked block left its start*: at most ``LEFT_FRACTION`` of its first-frame mass is still
+   there in the last frame.
+2. *It arrived at the goal*: the densest blob of new mass of its colour holds at least
+   ``ARRIVE_FRACTION`` of a block, and its centroid lies within ``GOAL_PX`` (``GOAL_STACK_PX``
+   for stacking) of where the block's centroid should be: the goal pixel plus the offset from
+   the block's projected centre to its blob centroid, measured at its start.
+3. *The other blocks stayed*: each keeps at least ``KEEP_FRACTION`` of its mass at its start and
+   its centroid, followed by a few mean-shift steps, moved at most ``STAY_PX``. The reference of
+   a stack is mostly hidden by the block on top, so for it "something that is not table" counts
+   as mass, only its sideways (x) motion counts, and its colour must not turn up elsewhere.
+4. *Stacking: the block is on top, not beside*: of another colour, the block hides the
+   reference's top, so at most ``COVERED_FRACTION`` of the reference's colour is left around the
+   goal pixel. A block right behind the reference would leave that top in view.
 
 Every rule reasons by *position*, so the same code judges out-of-distribution scenes, where all
-four blocks have one colour: the mask then holds all four, and what matters is which start
-places emptied and where new mass appeared. The middle frames are not looked at: a video in which
-the block jumps to the goal without being carried passes (the judge checks the outcome, not the
-motion).
+four blocks share one colour (and in-distribution scenes where two blocks do): their mask holds
+all of them, and what matters is which start places emptied and where new mass appeared. One
+case needs care, stacking a block on a *twin* (a block of its own colour): only the part of it
+that rises above the reference is new (less than half a block), so rule 2 asks for only
+``ARRIVE_TWIN_FRACTION`` and expects the new blob's centroid one lift higher, and rule 4 asks
+that at most ``TWIN_MAX_FRACTION`` of a block be new (a whole new block stands beside or behind
+the reference, not on it).
+
+The middle frames are not looked at: a video in which the block jumps to the goal without being
+carried passes (the judge checks the outcome, not the motion).
 
 :func:`validate_judge` measures the judge itself on recorded episodes: ground-truth videos must be
 judged aligned with their own intent, and rejected against another episode's intent and against a
 different task on the same scene.
+
+Use::
+
+    from ttlib.eval.alignment import intent_of, intent_from_task, judge, subsample
+    verdict = judge(subsample(episode.frames, 8), intent_of(episode))
+    verdict.aligned, verdict.reason      # True, "aligned: the picked block left its start ..."
+    judge(video, intent_from_task(scene, other_task, camera))   # any task on the same scene
 """
 from __future__ import annotations
 
@@ -58,7 +78,7 @@ REFERENCE_WIDTH = 96          # the pixel tolerances below are for this image wi
 # Colour model
 SHADE_RANGE = (0.4, 1.15)     # a block's pixels are k * its rgb, k in this range (lit to shaded)
 COLOUR_SIGMA = 14.0           # soft membership: Gaussian of the rgb distance (0..255 units)
-NONE_DISTANCE = 45.0          # a pixel this far from every palette colour belongs to none
+NONE_DISTANCE = 45.0          # a pixel this far from every blend of the palette belongs to none
 
 # Geometry and rules, in pixels at REFERENCE_WIDTH
 WINDOW_PX = 6.0               # radius of the disk where a block's mass is counted (block: ~9 px)
@@ -68,9 +88,9 @@ GOAL_STACK_PX = 4.0           # stacking: tighter, the block must sit on the ref
 LEFT_FRACTION = 0.35          # picked block: at most this share of its mass still at its start
 ARRIVE_FRACTION = 0.5         # the new blob at the goal holds at least this share of its mass
 ARRIVE_TWIN_FRACTION = 0.2    # ...stacked on a block of its own colour: only the top part is new
-TWIN_MAX_FRACTION = 0.8       # ...and less than a whole block (a whole one stands beside it)
+TWIN_MAX_FRACTION = 0.65      # ...and well under a whole block (a whole one stands beside it)
 KEEP_FRACTION = 0.6           # other blocks keep at least this share at their start
-COVERED_FRACTION = 0.7        # stacking: at most this share of the reference still shows
+COVERED_FRACTION = 0.6        # stacking: at most this share of the reference's top shows
 MIN_BLOCK_MASS = 15.0         # a block at its start in the first frame covers at least this
 MEAN_SHIFT_STEPS = 5          # steps that follow a blob's centroid
 
@@ -181,27 +201,47 @@ def subsample(frames, n: int) -> np.ndarray:
 
 
 # -- colour masks -----------------------------------------------------------------------------
-def shade_distance(image: np.ndarray, rgb) -> np.ndarray:
-    """Per pixel, the rgb distance to the nearest shade ``k * rgb`` with k in SHADE_RANGE (H, W)."""
-    c = np.asarray(rgb, dtype=float)
-    p = image.astype(float)
-    k = np.clip((p @ c) / max(float(c @ c), 1e-9), *SHADE_RANGE)
-    return np.linalg.norm(p - k[..., None] * c, axis=-1)
-
-
 def table_colour(frame: np.ndarray) -> np.ndarray:
     """The table's rgb: the median pixel of the first frame (the table fills most of it)."""
     return np.median(frame.reshape(-1, 3).astype(float), axis=0)
 
 
-def colour_masks(image: np.ndarray, palette: list, table_rgb) -> list[np.ndarray]:
-    """Soft membership (H, W) in [0, 1] of each palette colour, normalised over the palette, the
-    table and "none of these" (so a pixel nearer the table than a block colour counts little)."""
-    d = [shade_distance(image, c) for c in palette]
-    d.append(np.linalg.norm(image.astype(float) - np.asarray(table_rgb, dtype=float), axis=-1))
-    w = np.exp(-0.5 * (np.stack(d) / COLOUR_SIGMA) ** 2)
-    total = w.sum(0) + np.exp(-0.5 * (NONE_DISTANCE / COLOUR_SIGMA) ** 2)
-    return list(w[:-1] / total)
+def blend_fit(image: np.ndarray, rgb, table_rgb) -> tuple[np.ndarray, np.ndarray]:
+    """Explain each pixel as ``a * (k * rgb) + (1 - a) * table``: a block's shade (k in
+    SHADE_RANGE), blended with the table by the share ``a`` in [0, 1] (a pixel on a block's edge,
+    or a blurred one, is part block, part table). Returns the share ``a`` (H, W) and the rgb
+    distance (H, W) of the pixel from its best such blend.
+
+    With u = a * k this is linear, ``pixel - table = u * rgb - a * table``: solved by least
+    squares, then ``a`` is clipped to [0, 1] and u refitted inside its range [a k0, a k1].
+    """
+    c, t = np.asarray(rgb, dtype=float), np.asarray(table_rgb, dtype=float)
+    p = image.astype(float)
+    basis = np.stack([c, -t], axis=1)                          # (3, 2)
+    share = np.clip((p - t) @ np.linalg.pinv(basis).T[:, 1], 0.0, 1.0)
+    rest = p - (1.0 - share)[..., None] * t                    # what the block must explain
+    u = np.clip(rest @ c / max(float(c @ c), 1e-9), share * SHADE_RANGE[0], share * SHADE_RANGE[1])
+    return share, np.linalg.norm(rest - u[..., None] * c, axis=-1)
+
+
+def colour_masks(image: np.ndarray, palette: list, table_rgb):
+    """Soft masks (H, W) in [0, 1]: a list, how much of each pixel is each palette colour, and
+    one mask of how much of it is *not table* (something stands there).
+
+    Each colour explains a pixel as a blend with the table (:func:`blend_fit`); the colours share
+    the pixel by a Gaussian of their fit's distance, normalised over the palette and a "none of
+    these" entry; a colour's mask is its weight times its share of the blend. A blurred block
+    keeps its mass this way: the smeared edge pixels still add up to the block.
+    """
+    shares, weights = [], []
+    for rgb in palette:
+        share, dist = blend_fit(image, rgb, table_rgb)
+        shares.append(share)
+        weights.append(np.exp(-0.5 * (dist / COLOUR_SIGMA) ** 2))
+    total = np.sum(weights, axis=0) + np.exp(-0.5 * (NONE_DISTANCE / COLOUR_SIGMA) ** 2)
+    masks = [w * a / total for w, a in zip(weights, shares)]
+    table = np.sum([w * (1.0 - a) for w, a in zip(weights, shares)], axis=0) / total
+    return masks, 1.0 - table
 
 
 # -- blobs ------------------------------------------------------------------------------------
@@ -238,7 +278,7 @@ def follow_blob(mask: np.ndarray, start, radius: float, steps: int = MEAN_SHIFT_
 
 def densest_point(mask: np.ndarray, radius: float) -> tuple[float, float]:
     """The pixel whose (2r + 1)-square window holds the most mass (an integral image)."""
-    r = max(int(round(radius)), 1)
+    r = max(round(radius), 1)
     h, w = mask.shape
     s = np.zeros((h + 1, w + 1))
     s[1:, 1:] = mask.cumsum(0).cumsum(1)
@@ -277,10 +317,12 @@ class Judgement:
 
 @dataclass
 class _Views:
-    """The two frames' colour masks, the colour of each block, and the pixel scale."""
+    """The two frames' colour masks and "not table" masks, each block's colour, the pixel scale."""
 
     masks0: list
     masks1: list
+    occupied0: np.ndarray
+    occupied1: np.ndarray
     of_block: list
     scale: float
 
@@ -309,16 +351,31 @@ def _colour_groups(intent: Intent):
     return palette, of_block
 
 
+def match_table(frame: np.ndarray, table_rgb) -> np.ndarray:
+    """The frame shifted (as float) so that its table has the colour ``table_rgb``: a generated
+    video may drift in colour over time, and a tan that is a little off would otherwise be
+    read as a blend of the table with some block colour, all over the image."""
+    return frame.astype(float) + (np.asarray(table_rgb, dtype=float) - table_colour(frame))
+
+
 def _views(video: np.ndarray, intent: Intent, scale: float) -> _Views:
     palette, of_block = _colour_groups(intent)
     table = table_colour(video[0])
-    return _Views(colour_masks(video[0], palette, table), colour_masks(video[-1], palette, table),
-                  of_block, scale)
+    masks0, occupied0 = colour_masks(video[0], palette, table)
+    masks1, occupied1 = colour_masks(match_table(video[-1], table), palette, table)
+    return _Views(masks0, masks1, occupied0, occupied1, of_block, scale)
+
+
+def _share(m0: np.ndarray, m1: np.ndarray, px, views: _Views) -> float:
+    """The mass at ``px`` in the last frame as a share of the mass there in the first."""
+    before = max(disk_mass(m0, px, views.window)[0], views.min_mass)
+    return disk_mass(m1, px, views.window)[0] / before
 
 
 def _stacks_on_twin(intent: Intent, views: _Views) -> bool:
     """A stacking task whose two blocks share a colour (always so in an OOD scene)."""
-    return intent.kind == "stack" and views.of_block[intent.place_ref] == views.of_block[intent.pick]
+    same = views.of_block[intent.place_ref] == views.of_block[intent.pick]
+    return intent.kind == "stack" and same
 
 
 def _rule_left(intent: Intent, views: _Views):
@@ -358,30 +415,31 @@ def _rule_arrived(intent: Intent, views: _Views, start_mass: float, start_centro
     need = ARRIVE_TWIN_FRACTION if twin else ARRIVE_FRACTION
     if arrived < need:
         return None, float("inf"), float("nan"), arrived, [
-            f"no new blob of the picked colour appeared ({arrived:.0%} of a block, need {need:.0%})"]
+            f"no new blob of the picked colour appeared ({arrived:.0%} of a block, need {need:.0%})"
+        ]
     want = _expected_end(intent, start_centroid, twin)
     dist = float(np.hypot(end[0] - want[0], end[1] - want[1]))
     moved = float(np.hypot(end[0] - start_centroid[0], end[1] - start_centroid[1]))
     tol = (GOAL_STACK_PX if intent.kind == "stack" else GOAL_PX) * views.scale
-    failures = [] if dist <= tol else [
-        f"picked block ended {dist:.1f} px from its goal (at most {tol:.1f})"]
+    failures = []
+    if dist > tol:
+        failures.append(f"picked block ended {dist:.1f} px from its goal (at most {tol:.1f})")
     return end, dist, moved, arrived, failures
 
 
 def _stay_masks(intent: Intent, views: _Views, i: int, twin: bool):
-    """The masks that show block i at its start. The reference of a stack with a block of another
-    colour on it: its own colour or the picked one's, since the block on top hides most of it
-    (in a blurry frame the thin strip of it that still shows can vanish altogether)."""
-    m0, m1 = views.pair(i)
+    """The masks that show block i at its start. For the reference of a stack with a block of
+    another colour on it: "not table", since the block on top hides most of it (and in a blurry
+    frame the thin strip of it that still shows can all but vanish)."""
     if intent.kind == "stack" and i == intent.place_ref and not twin:
-        p0, p1 = views.pair(intent.pick)
-        return np.minimum(m0 + p0, 1.0), np.minimum(m1 + p1, 1.0)
-    return m0, m1
+        return views.occupied0, views.occupied1
+    return views.pair(i)
 
 
 def _reappeared(intent: Intent, views: _Views, i: int, twin: bool) -> float:
-    """How much of block i (share of a block) appeared as a new blob anywhere; only asked of a
-    stacking reference of its own colour, whose start the block on top may cover."""
+    """How much of block i (share of a block) appeared as a new blob anywhere. Asked only of a
+    stacking reference of another colour than the picked block: its start counts as kept while
+    anything covers it, so this catches it having been carried off."""
     if intent.kind != "stack" or i != intent.place_ref or twin:
         return 0.0
     m0, m1 = views.pair(i)
@@ -417,24 +475,21 @@ def _rule_others(intent: Intent, views: _Views, twin: bool):
 
 
 def _rule_on_top(intent: Intent, views: _Views, arrived: float, twin: bool) -> list[str]:
-    """Rule 4 (stacking): a block on top hides part of the reference. Of another colour, the
-    reference loses mass; of its own colour, less than a whole new block appears (a whole one
-    means the block stands beside or behind the reference, not on it)."""
+    """Rule 4 (stacking): a block on top hides part of the reference. Of its own colour, less
+    than a whole new block appears (a whole one means it stands beside or behind the reference,
+    not on it); of another colour, the reference's colour is mostly gone around the goal pixel
+    (its top face, which the block covers; a block right behind it would leave it in view)."""
     if intent.kind != "stack":
         return []
-    if twin and arrived > TWIN_MAX_FRACTION:
-        return [f"a whole new block appeared at the reference ({arrived:.0%} of a block): it "
-                f"stands beside it, not on top"]
     if twin:
-        return []
+        return [] if arrived <= TWIN_MAX_FRACTION else [
+            (f"a whole new block appeared at the reference ({arrived:.0%} of a block): it "
+             f"stands beside it, not on top")]
     m0, m1 = views.pair(intent.place_ref)
-    ref_px = intent.start_px(intent.place_ref)
-    ref_kept = disk_mass(m1, ref_px, views.window)[0] / max(disk_mass(m0, ref_px, views.window)[0],
-                                                           views.min_mass)
-    if ref_kept > COVERED_FRACTION:
-        return [f"the reference block is not covered ({ref_kept:.0%} of it still shows): nothing "
-                f"stands on it"]
-    return []
+    shows = _share(m0, m1, intent.goal_px, views)  # around its top, where the block should sit
+    return [] if shows <= COVERED_FRACTION else [
+        (f"the reference block's top is not covered ({shows:.0%} of it still shows): nothing "
+         f"stands on it")]
 
 
 def judge(frames, intent: Intent, scale: float | None = None) -> Judgement:
@@ -445,10 +500,12 @@ def judge(frames, intent: Intent, scale: float | None = None) -> Judgement:
     docstring; each broken one adds a sentence to ``reason``.
     """
     video = check_video(frames, intent.image_hw)
-    views = _views(video, intent, video.shape[2] / REFERENCE_WIDTH if scale is None else float(scale))
+    scale = video.shape[2] / REFERENCE_WIDTH if scale is None else float(scale)
+    views = _views(video, intent, scale)
     twin = _stacks_on_twin(intent, views)
     start_mass, start_c, left, fail_left = _rule_left(intent, views)
-    end, goal_dist, moved, arrived, fail_goal = _rule_arrived(intent, views, start_mass, start_c, twin)
+    end, goal_dist, moved, arrived, fail_goal = _rule_arrived(intent, views, start_mass, start_c,
+                                                              twin)
     kept, others_moved, fail_others = _rule_others(intent, views, twin)
     fail_top = [] if fail_goal else _rule_on_top(intent, views, arrived, twin)
     failures = fail_left + fail_goal + fail_top + fail_others
