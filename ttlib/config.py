@@ -149,6 +149,9 @@ _PROFILES: dict[str, dict] = {
             # cost. Warm-up then cosine decay: the last, small steps are what make the actions precise.
             "steps": 3000, "batch_size": 32, "samples_per_plan": 8, "lr": 5e-4, "weight_decay": 1e-4,
             "grad_clip": 1.0, "ckpt_every": 250, "warmup_steps": 200, "schedule": "cosine",
+            # The ACT baselines get a third of DiVA's steps: what the 2-core budget left this
+            # session (each ACT step is about half a DiVA step: no goal frames to encode).
+            "act_steps": 1000,
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
             "max_steps": 250, "stop_after_success": 5, "workers": 2,

@@ -131,7 +131,8 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
         p = plans[k]["in_distribution"]
         videos = p.get("prompt", p.get("none"))
         cmp = compare_videos(_chw(videos), real)
-        variants[k] = {"psnr": cmp["psnr_db"], "ssim": cmp["ssim"], "fd": ttfd(features, _chw(videos), real)}
+        fd = ttfd(features, _chw(videos), real) if len(videos) >= 2 else None   # a covariance needs 2
+        variants[k] = {"psnr": cmp["psnr_db"], "ssim": cmp["ssim"], "fd": fd}
     result["variants"] = variants
     result["judge"] = validate_judge(ind + ood, frames_per_video=T)
     alignment = {}
@@ -160,7 +161,8 @@ def report(res: dict) -> str:
              f"one V+L plan: {res['seconds_per_plan']:.2f} s ({res['sampler_steps']} Heun steps, guidance)",
              "", "| plans vs ground truth | PSNR (dB) | SSIM | TTFD |", "|---|---|---|---|"]
     for k, m in res["variants"].items():
-        lines.append(f"| {k} | {m['psnr']:.2f} | {m['ssim']:.3f} | {m['fd']:.3f} |")
+        fd = "n/a" if m["fd"] is None else f"{m['fd']:.3f}"
+        lines.append(f"| {k} | {m['psnr']:.2f} | {m['ssim']:.3f} | {fd} |")
     j = res["judge"]
     lines += ["", f"judge: ground truth aligned {j['gt_aligned']:.3f} (target >= 0.98), "
                   f"mismatched aligned {j['mismatched_aligned']:.3f} (target <= 0.05)", "",

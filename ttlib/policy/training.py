@@ -59,7 +59,8 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     model = make_policy(cfg)
     model.fit_normalizers(data.all_actions(), data.all_poses())
     tcfg = TrainConfig(
-        steps=train_settings["steps"] if steps is None else steps,
+        steps=(train_settings.get("act_steps", train_settings["steps"]) if kind.startswith("act")
+               else train_settings["steps"]) if steps is None else steps,
         batch_size=batch_size or train_settings["batch_size"],
         lr=lr or train_settings["lr"],
         weight_decay=train_settings["weight_decay"] if weight_decay is None else weight_decay,
