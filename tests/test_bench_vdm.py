@@ -67,3 +67,16 @@ def test_bench_vdm_names_the_missing_stage(monkeypatch, tmp_path, capsys):
     monkeypatch.setattr(sampling, "_CACHE", {})
     assert vdm.main(["--episodes", "1"]) == 2
     assert "reproduce" in capsys.readouterr().err
+
+
+def test_shipped_weights_are_half_and_load_back_as_float(tiny_checkpoints):
+    from ttlib.vdm.training import load_video_model
+
+    path = tiny_checkpoints / "checkpoints" / "vdm_VL" / "checkpoint.pt"
+    state = torch.load(path, weights_only=False)["model"]
+    big = [v for v in state.values() if v.is_floating_point() and v.numel() >= 1024]
+    small = [v for v in state.values() if v.is_floating_point() and v.numel() < 1024]
+    assert big and all(v.dtype == torch.float16 for v in big)
+    assert small and all(v.dtype == torch.float32 for v in small)
+    model = load_video_model(path)
+    assert all(p.dtype == torch.float32 for p in model.parameters())

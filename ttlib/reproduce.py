@@ -67,9 +67,22 @@ def stage_record_train(args) -> dict:
     return {"episodes": n, "dir": str(out)}
 
 
+HALF_MIN_NUMEL = 1024   # weight tensors at least this big ship in float16
+
+
+def _half_weights(state: dict) -> dict:
+    """Large float tensors as float16 (half the bytes; load_state_dict casts them back). Small
+    ones (biases, norms, the action normalisers' tiny stds, the latent scale) stay float32."""
+    import torch
+
+    return {k: v.half() if torch.is_tensor(v) and v.is_floating_point() and v.numel() >= HALF_MIN_NUMEL
+            else v for k, v in state.items()}
+
+
 def export_checkpoint(run_ckpt: Path, target: Path) -> Path:
-    """Copy a training checkpoint without its optimizer state (a third of the size) for shipping,
-    with its provenance JSON."""
+    """Copy a training checkpoint for shipping, with its provenance JSON: without its optimizer
+    state, large weights in float16 (together a sixth of the size). Benchmarks measure these
+    shipped weights, so the rounding is inside every reported figure."""
     import shutil
 
     from .train import load_checkpoint, save_checkpoint
@@ -78,6 +91,7 @@ def export_checkpoint(run_ckpt: Path, target: Path) -> Path:
     slim = {**ckpt, "optimizer": None}
     if slim.get("ema") is not None:          # ship the averaged weights only
         slim["model"], slim["ema"] = slim["ema"], None
+    slim["model"] = _half_weights(slim["model"])
     target.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(target, slim)
     shutil.copyfile(run_ckpt.with_suffix(".json"), target.with_suffix(".json"))
