@@ -145,13 +145,17 @@ _PROFILES: dict[str, dict] = {
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
             "chunk": 10, "num_goals": 8, "dim": 128, "resnet_width": 16, "tokens": 16,
             "enc_layers": 4, "dec_layers": 7, "heads": 4, "ffn": 256, "dropout": 0.1,
-            # 8 timesteps share each plan's goal frames: twice the samples of batch 16 for 1.4x the
-            # cost. Warm-up then cosine decay: the last, small steps are what make the actions precise.
-            "steps": 3000, "batch_size": 32, "samples_per_plan": 8, "lr": 5e-4, "weight_decay": 1e-4,
-            "grad_clip": 1.0, "ckpt_every": 250, "warmup_steps": 200, "schedule": "cosine",
-            # The ACT baselines get a third of DiVA's steps: what the 2-core budget left this
-            # session (each ACT step is about half a DiVA step: no goal frames to encode).
-            "act_steps": 1000,
+            # Phase 1: 4 timesteps share each plan's goal frames (batch 16 = 4 plans x 4 steps).
+            "steps": 4000, "batch_size": 16, "samples_per_plan": 4, "lr": 3e-4, "weight_decay": 1e-4,
+            "grad_clip": 1.0, "ckpt_every": 250,
+            # Phase 2 (DiVA): from phase 1's weights, twice the batch (8 plans would cost 2x; 4 plans
+            # x 8 steps cost 1.4x) and a cosine decay: the small last steps make actions precise.
+            # Phase 1 alone ignores the frames for its first ~1,000 steps (shuffling a batch's
+            # frames left the loss unchanged) and ends too imprecise to grasp (notes/STATUS.md).
+            "finetune": {"steps": 2000, "batch_size": 32, "samples_per_plan": 8, "lr": 3e-4,
+                         "schedule": "cosine"},
+            # The ACT baselines get phase 1's recipe for fewer steps: what the 2-core budget left.
+            "act_steps": 600,
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
             "max_steps": 250, "stop_after_success": 5, "workers": 2,

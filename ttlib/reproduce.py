@@ -105,11 +105,17 @@ def _train_policy_stage(kind: str):
 
         run_dir = config.RUNS / "policy" / kind
         res = train_policy(kind, config.RUNS / "data" / "train", run_dir=run_dir)
+        wall = res.wall_time_s
+        finetune = config.profile_dict()["policy"].get("finetune")
+        if kind == "diva" and finetune:   # phase 2 starts from phase 1's weights
+            res = train_policy(kind, config.RUNS / "data" / "train", run_dir=config.RUNS / "policy" / "diva_finetune",
+                               init=res.checkpoint, phase=finetune)
+            wall += res.wall_time_s
         target = config.DATA_SAMPLES / "checkpoints" / kind / "checkpoint.pt"
         export_checkpoint(res.checkpoint, target)
         update_metrics(target, {"final_loss_mean_100": sum(res.losses[-100:]) / max(1, len(res.losses[-100:])),
-                                "train_wall_time_s": res.wall_time_s})
-        return {"checkpoint": str(target.relative_to(config.REPO_ROOT)), "wall_time_s": res.wall_time_s}
+                                "train_wall_time_s": wall})
+        return {"checkpoint": str(target.relative_to(config.REPO_ROOT)), "wall_time_s": wall}
     run.__doc__ = f"Train the {kind} policy on runs/data/train; ship it to data_samples/checkpoints/{kind}."
     return run
 

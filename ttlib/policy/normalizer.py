@@ -3,8 +3,7 @@
 A translation step is millimetres, the gripper command is +-1: without rescaling, an L1 loss would
 care only about the gripper. The mean and std come from the training actions and are buffers of the
 model, so they are saved in (and restored from) its checkpoint with the weights.
-The expert never rolls or pitches: those two dimensions hold only IK noise (std ~1e-5 rad). A floor
-of 1e-3 on the std keeps that noise near 0 after scaling, so the loss does not chase it.
+
 """
 from __future__ import annotations
 
@@ -13,7 +12,7 @@ from torch import nn
 
 
 class ActionNormalizer(nn.Module):
-    def __init__(self, dim: int = 7, min_std: float = 1e-3):
+    def __init__(self, dim: int = 7, min_std: float = 1e-4):
         super().__init__()
         self.min_std = min_std
         self.register_buffer("mean", torch.zeros(dim))

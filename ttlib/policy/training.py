@@ -42,22 +42,33 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
                  profile_name: str | None = None, temporal_noise: bool = True, seed: int = 0,
                  batch_size: int | None = None, lr: float | None = None,
                  weight_decay: float | None = None, limit: int | None = None,
-                 progress: bool = True, **model_overrides):
+                 progress: bool = True, init=None, phase: dict | None = None, **model_overrides):
     """Train one policy with ttlib.train.fit; returns fit's TrainResult (res.model, res.losses, ...).
 
     kind: 'diva', 'act_v', 'act_vl' or 'act_vlg'. episodes_dir: a folder of episodes (or a list of
     loaded episodes; `limit` keeps the first few; OOD scenes are skipped). Sizes and unset training
     settings come from the profile's `policy` section; keyword overrides change model sizes.
+    init: a checkpoint whose weights (and action/pose normalisers) start the run; phase: training
+    settings that replace the profile's (steps, batch_size, samples_per_plan, lr, schedule), e.g.
+    the profile's ``finetune`` phase.
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
 
     train_settings = profile_dict(profile_name)["policy"]
+    if phase:
+        train_settings = {**train_settings, **phase, "act_steps": phase.get("steps", train_settings["steps"])}
     cfg = PolicyConfig.from_profile(kind, profile_name, **model_overrides)
     data = dataset_for(cfg, episodes_dir, temporal_noise, limit)
     data.samples_per_plan = int(train_settings.get("samples_per_plan", 1))
     model = make_policy(cfg)
-    model.fit_normalizers(data.all_actions(), data.all_poses())
+    if init is None:
+        model.fit_normalizers(data.all_actions(), data.all_poses())
+    else:   # the normalisers are buffers: they come with the weights
+        from ttlib.train import load_checkpoint
+
+        start = load_checkpoint(init)
+        model.load_state_dict(start["ema"] if start.get("ema") is not None else start["model"])
     tcfg = TrainConfig(
         steps=(train_settings.get("act_steps", train_settings["steps"]) if kind.startswith("act")
                else train_settings["steps"]) if steps is None else steps,
@@ -71,6 +82,8 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     provenance = {CHECKPOINT_KEY: cfg.to_dict(), "temporal_noise": temporal_noise,
                   "episodes": len(data.actions), "samples": len(data),
                   "samples_per_plan": data.samples_per_plan}
+    if init is not None:
+        provenance["init"] = str(init)
     return fit(model, policy_loss, data.sample, tcfg, run_dir=run_dir, config=provenance)
 
 
