@@ -83,6 +83,21 @@ def test_train_policy_saves_a_checkpoint_that_loads_back(tmp_path):
         load_policy(res.checkpoint, expect={**model.config.to_dict(), "dim": 64})
 
 
+def test_a_second_phase_starts_from_the_first(tmp_path):
+    episodes = [fake_episode(10, s) for s in range(3)]
+    first = train_policy("diva", episodes, steps=2, run_dir=tmp_path / "p1", profile_name="ci",
+                         batch_size=4, progress=False, **TINY)
+    other = [fake_episode(10, s + 10) for s in range(3)]    # other actions: other normalisers if refitted
+    second = train_policy("diva", other, run_dir=tmp_path / "p2", profile_name="ci", progress=False,
+                          init=first.checkpoint, phase={"steps": 3, "batch_size": 4, "schedule": "cosine"},
+                          **TINY)
+    assert len(second.losses) == 3
+    torch.testing.assert_close(second.model.action_norm.mean, first.model.action_norm.mean)
+    stored = torch.load(second.checkpoint, weights_only=False)
+    assert stored["config"]["init"] == str(first.checkpoint)
+    assert stored["train_config"]["schedule"] == "cosine" and stored["train_config"]["batch_size"] == 4
+
+
 def test_dataset_reads_an_episode_folder_and_skips_ood(tmp_path):
     from ttlib.data.episodes import Episode, episode_filename, save_episode, write_manifest
 

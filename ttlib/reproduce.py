@@ -201,14 +201,15 @@ STAGES = {
     "train_vdm_VL": _train_vdm_stage("stage1", "VL", "train", "vdm_stage0"),
     "train_vdm_features": stage_train_vdm_features,
     "bench_vdm": _bench("vdm", []),
-    "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle", "--episodes", "100",
+    "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle,act-v,act-vl,act-vlg", "--episodes", "100",
                                           "--workers", "2"]),
 }
-# What `reproduce` runs by default, in order. The ACT baselines train with `--stages train_act_v,...`
-# (about 40 minutes each here) until the rollout table that needs them lands.
+# What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
+# that need them. On 2 fp32 cores the whole job takes about 6 hours; each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
-                  "train_vdm_features", "bench_vdm", "train_diva", "bench_rollouts"]
+                  "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
+                  "train_act_vlg", "bench_rollouts"]
 
 
 def main(argv=None) -> int:
