@@ -165,18 +165,20 @@ res.plot(title=f"DiVA ({P.name} profile), {steps} steps");
 code(r"""
 from pathlib import Path
 shipped = config.DATA_SAMPLES / "checkpoints" / "diva" / "checkpoint.pt"
-if shipped.exists():
+use_shipped = P.name != "ci" and shipped.exists()   # the ci profile's sizes differ from the laptop's
+if use_shipped:
     import json
     info = json.loads(shipped.with_suffix(".json").read_text())
     from ttlib.policy import load_policy
     trained = load_policy(shipped)
-    print("shipped DiVA:", info["train_config"]["steps"], "steps,", round(info["wall_time_s"] / 60, 1), "min")
+    print("shipped DiVA:", info["train_config"]["steps"], "steps in its last phase,",
+          round(info["metrics"].get("train_wall_time_s", info["wall_time_s"]) / 60, 1), "min of training in all")
     plt.figure(figsize=(5, 3)); plt.plot(torch.load(shipped, weights_only=True)["losses"], lw=0.5)
     plt.yscale("log"); plt.title("shipped DiVA's training loss"); plt.xlabel("step")
     show_maps(trained, frame, "trained: the maps pick out the arm and the blocks")
 else:
     trained = res.model
-    print("no shipped checkpoint yet: using the model just trained")
+    print("using the model just trained (the ci profile, or no shipped checkpoint yet)")
 """)
 md(r"""
 ## 5 · Closed loop, with the oracle plan
@@ -188,7 +190,7 @@ oracle plan is $N$ evenly spaced frames of the scene's own expert demonstration.
 code(r"""
 from ttlib.eval.rollout import make_runner, rollout_episode
 
-runner = make_runner("diva-oracle", checkpoint=shipped) if shipped.exists() else None
+runner = make_runner("diva-oracle", checkpoint=shipped) if use_shipped else None
 test0, ood0 = config.seed_range("test")[0], config.seed_range("ood_test")[0]
 videos, captions = [], []
 if runner is not None:
