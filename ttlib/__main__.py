@@ -1,7 +1,7 @@
 """``python -m ttlib ...``: the course's command line.
 
-  data record ...        record expert demonstrations (ttlib.sim.recorder)
-  bench NAME ...         a benchmark: sim, edm (more as the course grows)
+  data record ...        record expert demonstrations, or generic motion with --kind motion
+  bench NAME ...         a benchmark: sim, edm, vdm, rollouts
   reproduce [--stages]   the course's main job: every stage, in order
   course build|check     write notebooks/ from solutions/, or check it is up to date
   doctor                 what this setup has and lacks
