@@ -101,7 +101,6 @@ def export_checkpoint(run_ckpt: Path, target: Path) -> Path:
 def _train_policy_stage(kind: str):
     def run(args) -> dict:
         from .policy.training import train_policy
-        from .train import update_metrics
 
         run_dir = config.RUNS / "policy" / kind
         res = train_policy(kind, config.RUNS / "data" / "train", run_dir=run_dir)
@@ -111,11 +110,10 @@ def _train_policy_stage(kind: str):
             res = train_policy(kind, config.RUNS / "data" / "train", run_dir=config.RUNS / "policy" / "diva_finetune",
                                init=res.checkpoint, phase=finetune)
             wall += res.wall_time_s
-        target = config.DATA_SAMPLES / "checkpoints" / kind / "checkpoint.pt"
-        export_checkpoint(res.checkpoint, target)
-        update_metrics(target, {"final_loss_mean_100": sum(res.losses[-100:]) / max(1, len(res.losses[-100:])),
-                                "train_wall_time_s": wall})
-        return {"checkpoint": str(target.relative_to(config.REPO_ROOT)), "wall_time_s": wall}
+        last = res.losses[-100:]
+        return {"checkpoint": _ship(res.checkpoint, kind, {"final_loss_mean_100": sum(last) / max(1, len(last)),
+                                                           "train_wall_time_s": wall}),
+                "wall_time_s": wall}
     run.__doc__ = f"Train the {kind} policy on runs/data/train; ship it to data_samples/checkpoints/{kind}."
     return run
 

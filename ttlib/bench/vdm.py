@@ -15,7 +15,8 @@ this process, and is the ground truth (a seed whose expert fails is skipped and 
   paired with another episode's intent (``mismatched_aligned``).
 * ``alignment``: the share of plans the judge calls aligned, per model, test set and prompt kind.
   Models without a prompt (stage 0, V) make one plan per scene, reported under both prompt keys.
-* ``seconds_per_plan``: one V+L plan (``--steps`` Heun steps with guidance) on this machine.
+* ``seconds_per_plan``: one V+L plan (``--steps`` Heun steps with guidance), the mean over the
+  in-distribution scenes' regular-prompt plans, on this machine.
 """
 from __future__ import annotations
 
@@ -86,7 +87,8 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     from ttlib.eval.alignment import validate_judge
     from ttlib.eval.video import compare_videos, ttfd
     from ttlib.vdm.autoencoder import reconstruction_psnr
-    from ttlib.vdm.features import gt_clip, load_feature_net
+    from ttlib.eval.alignment import subsample
+    from ttlib.vdm.features import load_feature_net
     from ttlib.vdm.sampling import checkpoint_path, default_autoencoder, default_model
     from ttlib.vdm.training import episode_frames
 
@@ -103,8 +105,8 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     ind, failed_ind = record_scenes(ind_seeds, False, progress)
     ood, failed_ood = record_scenes(ood_list, True, progress)
     T = v["frames"]
-    gt = {"in_distribution": np.stack([gt_clip(e, T) for e in ind]),
-          "ood": np.stack([gt_clip(e, T) for e in ood])}
+    gt = {"in_distribution": np.stack([subsample(e.frames, T) for e in ind]),
+          "ood": np.stack([subsample(e.frames, T) for e in ood])}
 
     result = {"autoencoder_psnr": reconstruction_psnr(ae, episode_frames(ind, 4))}
     t0 = time.perf_counter()
@@ -115,15 +117,14 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
         plans[k] = {}
         for name, eps in (("in_distribution", ind), ("ood", ood)):
             kinds = ("prompt", "deictic_prompt") if models[k].mode == "VL" else (None,)
-            plans[k][name] = {kind or "none": plans_for(models[k], ae, eps, kind, steps, progress)
-                              for kind in kinds}
+            plans[k][name] = {}
+            for kind in kinds:
+                t1 = time.perf_counter()
+                plans[k][name][kind or "none"] = plans_for(models[k], ae, eps, kind, steps, progress)
+                if (k, name, kind) == ("VL", "in_distribution", "prompt"):   # the V+L plans' mean
+                    result["seconds_per_plan"] = (time.perf_counter() - t1) / len(eps)
             n_plans += len(kinds) * len(eps)
     gen_seconds = time.perf_counter() - t0
-
-    t1 = time.perf_counter()
-    from ttlib.vdm.sampling import generate
-    generate(ind[0].frames[0], ind[0].prompt, steps=steps, model=models["VL"], autoencoder=ae)
-    result["seconds_per_plan"] = time.perf_counter() - t1
 
     real = _chw(gt["in_distribution"])
     variants = {}

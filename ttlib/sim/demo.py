@@ -31,6 +31,33 @@ def recording_config(camera, control_hz: int, physics_hz: int, ood: bool | None)
             "ood": ood}
 
 
+class StepFilm:
+    """What an episode records each control step (the frame, the action, the arm and the blocks),
+    collected as lists and packed as the Episode's arrays at the end."""
+
+    def __init__(self, render: bool = True):
+        self.render = render
+        self.frames, self.actions, self.ee, self.grip, self.width, self.poses = [], [], [], [], [], []
+
+    def add(self, obs: dict, action) -> None:
+        if self.render:
+            self.frames.append(obs["frame"])
+        self.actions.append(action)
+        self.ee.append(obs["ee_pose"])
+        self.width.append(obs["finger_width"])
+        self.poses.append(obs["block_poses"])
+        self.grip.append(action[6])
+
+    def arrays(self, camera, n_blocks: int) -> dict:
+        """The Episode's array fields (right shapes even when no step was recorded)."""
+        return {"frames": np.asarray(self.frames, dtype=np.uint8).reshape(-1, camera.height, camera.width, 3),
+                "actions": np.asarray(self.actions, np.float32).reshape(-1, 7),
+                "ee_pose": np.asarray(self.ee, np.float32).reshape(-1, 7),
+                "gripper": np.asarray(self.grip, np.float32),
+                "finger_width": np.asarray(self.width, np.float32),
+                "block_poses": np.asarray(self.poses, np.float32).reshape(-1, n_blocks, 7)}
+
+
 def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: Scene | None = None,
                        task: Task | None = None, render: bool = True,
                        config_ood: bool | None = None) -> tuple[Episode, str | None]:
@@ -48,21 +75,15 @@ def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: 
     goal = goal_position(scene, task, world.camera)
     world.reset(scene)
     expert = ScriptedExpert(scene, task, world.camera)
-    frames, actions, ee, grip, width, poses = [], [], [], [], [], []
+    film = StepFilm(render)
     worst_ik = 0.0
     while not expert.done:
         obs = world.observation(render=render)
         action = expert.act(obs)
-        if render:
-            frames.append(obs["frame"])
-        actions.append(action)
-        ee.append(obs["ee_pose"])
-        width.append(obs["finger_width"])
-        poses.append(obs["block_poses"])
-        grip.append(action[6])
+        film.add(obs, action)
         world.step(action)
         worst_ik = max(worst_ik, world.robot.ik_error)
-    poses_arr = np.asarray(poses)
+    poses_arr = np.asarray(film.poses)
     ok = metrics.episode_success(poses_arr, task.pick, goal, task.kind)
     final = metrics.place_success(world.block_poses()[None, task.pick, :3], goal, task.kind)
     failure = expert.failed
@@ -77,12 +98,8 @@ def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: 
     gesture = {"pick_frame": gs, "place_frame": gr,
                "pick_px": None if gs is None else list(cam.project(poses_arr[gs, task.pick, :3])),
                "place_px": None if gr is None else list(cam.project(poses_arr[gr, task.pick, :3]))}
-    h, w = cam.height, cam.width
     ep = Episode(
-        frames=np.asarray(frames, dtype=np.uint8).reshape(-1, h, w, 3),
-        actions=np.asarray(actions, np.float32), ee_pose=np.asarray(ee, np.float32),
-        gripper=np.asarray(grip, np.float32), finger_width=np.asarray(width, np.float32),
-        block_poses=poses_arr.astype(np.float32), prompt=regular_prompt(scene, task, cam),
+        **film.arrays(cam, len(scene.blocks)), prompt=regular_prompt(scene, task, cam),
         deictic_prompt=deictic_prompt(task), task=task.to_dict(), scene=scene.to_dict(),
         gesture=gesture, camera=cam.to_dict(), seed=int(seed), ood=bool(scene.ood),
         success={k: bool(v) for k, v in ok.items()}, goal=[float(v) for v in goal],

@@ -32,7 +32,7 @@ from typing import Callable
 import numpy as np
 
 from ttlib.data.episodes import Episode
-from ttlib.sim.demo import IK_TOLERANCE, recording_config
+from ttlib.sim.demo import IK_TOLERANCE, StepFilm, recording_config
 from ttlib.sim.expert import (CARRY_Z, CLOSE_STEPS, FAST, GRASP_DZ, HOME_POS, HOMEWARD, HOVER_Z,
                               OPEN_STEPS, PHASE_TIMEOUT, RELEASE_DZ, RETREAT_Z, SLOW, SLOW_ZONE,
                               action_towards, grasp_yaw)
@@ -440,7 +440,7 @@ def run_motion_episode(world: World, seed: int, ood: bool | None = None, behavio
     scene = motion_scene(seed, ood)
     world.reset(scene)
     script = MotionScript(scene, np.random.default_rng([int(seed), MOTION_STREAM, 1]), behaviour)
-    frames, actions, ee, grip, width, poses = [], [], [], [], [], []
+    film = StepFilm(render)
     failure, blocked, prev = None, 0, None
     while not script.done:
         obs = world.observation(render=render)
@@ -449,13 +449,7 @@ def run_motion_episode(world: World, seed: int, ood: bool | None = None, behavio
             break
         prev = obs["block_poses"]
         action = script.act(obs)
-        if render:
-            frames.append(obs["frame"])
-        actions.append(action)
-        ee.append(obs["ee_pose"])
-        width.append(obs["finger_width"])
-        poses.append(obs["block_poses"])
-        grip.append(action[6])
+        film.add(obs, action)
         tracking = world.step(action)
         blocked = blocked + 1 if tracking > BLOCKED_ERROR else 0
         if blocked >= BLOCKED_STEPS:
@@ -464,17 +458,12 @@ def run_motion_episode(world: World, seed: int, ood: bool | None = None, behavio
         if world.robot.ik_error > IK_TOLERANCE and not (script.done or script.going_home):
             script.abandon(f"IK could not reach a commanded pose ({100 * world.robot.ik_error:.1f} cm off)")
     failure = failure or script.failed
-    if failure is None and (not ee or np.linalg.norm(np.asarray(ee[-1][:3]) - HOME_POS) > HOME_TOL):
+    if failure is None and (not film.ee or
+                            np.linalg.norm(np.asarray(film.ee[-1][:3]) - HOME_POS) > HOME_TOL):
         failure = "the episode did not end at the home pose"
     cam = world.camera
-    h, w = cam.height, cam.width
     ep = Episode(
-        frames=np.asarray(frames, dtype=np.uint8).reshape(-1, h, w, 3),
-        actions=np.asarray(actions, np.float32).reshape(-1, 7),
-        ee_pose=np.asarray(ee, np.float32).reshape(-1, 7),
-        gripper=np.asarray(grip, np.float32), finger_width=np.asarray(width, np.float32),
-        block_poses=np.asarray(poses, np.float32).reshape(-1, len(scene.blocks), 7),
-        prompt="", deictic_prompt="",
+        **film.arrays(cam, len(scene.blocks)), prompt="", deictic_prompt="",
         task={"kind": "motion", "behaviour": script.behaviour, "ended_early": script.ended_early},
         scene=scene.to_dict(),
         gesture={"pick_frame": None, "place_frame": None, "pick_px": None, "place_px": None},

@@ -12,15 +12,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ttlib.eval.alignment import subsample
 from ttlib.eval.video import VideoFeatureNet, train_feature_net
-
-from .clips import clip_indices
-
-
-def gt_clip(episode, num_frames: int) -> np.ndarray:
-    """An episode's ground-truth plan: T frames (T, H, W, 3) uint8, uniformly subsampled."""
-    idx = clip_indices(len(episode.frames), num_frames).numpy()
-    return np.asarray(episode.frames)[idx]
 
 
 def relation_label(episode) -> int:
@@ -37,7 +30,7 @@ def train_course_feature_net(episodes, run_dir=None, steps: int | None = None,
 
     v = profile_dict(profile_name)["vdm"]
     eps = load_folder(episodes, ood=False) if isinstance(episodes, (str, Path)) else list(episodes)
-    clips = torch.from_numpy(np.stack([gt_clip(e, v["frames"]) for e in eps])).permute(0, 1, 4, 2, 3)
+    clips = torch.from_numpy(np.stack([subsample(e.frames, v["frames"]) for e in eps])).permute(0, 1, 4, 2, 3)
     relations = torch.tensor([relation_label(e) for e in eps])
     f = v["feature_net"]
     _, res = train_feature_net(clips.contiguous(), relations, steps=steps or f["steps"], run_dir=run_dir,

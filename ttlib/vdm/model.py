@@ -86,6 +86,7 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1) -> tuple[torch.Ten
     Random draws come from torch's global generator, which ``ttlib.train.fit`` seeds every step.
     """
     from ttlib.diffusion.noise import sample_log_normal_sigmas
+    from ttlib.diffusion.precond import edm_loss
 
     net = getattr(model, "module", model)
     x0 = batch["latents"].float()
@@ -96,9 +97,6 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1) -> tuple[torch.Ten
     if cond_dropout:
         drop_ctx, drop_lat = conditioning_dropout(b, cond_dropout)
         context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
-    noise = torch.randn_like(x0)
-    s = sigmas.view(-1, 1, 1, 1, 1)
-    denoised = net.denoise(x0 + s * noise, sigmas, first_latent, context, mask)
-    err = (denoised - x0).square().flatten(1).mean(1)
-    loss = (net.denoiser.loss_weight(sigmas) * err).mean()
+    loss = edm_loss(lambda x, sigma: net.denoise(x, sigma, first_latent, context, mask), x0, sigmas,
+                    weight=net.denoiser.loss_weight)
     return loss, {"sigma_median": float(sigmas.median())}
