@@ -66,6 +66,30 @@ def test_clip_dataset_batches(episodes, ae):
     assert torch.equal(b["latents"], b2["latents"])
 
 
+def test_latent_cache_is_reused_and_keyed_by_the_autoencoder(tmp_path, episodes, ae):
+    from ttlib.vdm.clips import autoencoder_fingerprint
+
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False, cache_dir=tmp_path)
+    key = autoencoder_fingerprint(ae)
+    files = sorted((tmp_path / key).glob("*.pt"))
+    assert len(files) == len(episodes)
+    # A second dataset reads the files instead of encoding: the latents are the very same.
+    ds2 = ClipDataset(episodes, ae, num_frames=4, progress=False, cache_dir=tmp_path)
+    for a, b in zip(ds.latents, ds2.latents):
+        assert torch.equal(a, b)
+    assert [f.stat().st_mtime_ns for f in files] == [f.stat().st_mtime_ns
+                                                     for f in sorted((tmp_path / key).glob("*.pt"))]
+    # Another autoencoder (one weight changed) never reads the first one's latents.
+    import copy
+
+    other = copy.deepcopy(ae)
+    with torch.no_grad():
+        next(other.parameters()).add_(0.01)
+    assert autoencoder_fingerprint(other) != key
+    ClipDataset(episodes[:1], other, num_frames=4, progress=False, cache_dir=tmp_path)
+    assert len([d for d in tmp_path.iterdir() if d.is_dir()]) == 2
+
+
 def test_loss_is_finite_and_trains_every_part(episodes, ae):
     ds = ClipDataset(episodes, ae, num_frames=4, progress=False)
     model = tiny_model("VL")

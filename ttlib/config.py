@@ -154,6 +154,12 @@ _PROFILES: dict[str, dict] = {
             # frames left the loss unchanged) and ends too imprecise to grasp (notes/STATUS.md).
             "finetune": {"steps": 2000, "batch_size": 32, "samples_per_plan": 8, "lr": 3e-4,
                          "schedule": "cosine"},
+            # Phase 3 (DiVA): from phase 2, the clean demonstrations plus as many perturbed ones
+            # (executed with noise, labelled with the expert's clean actions: ttlib.sim.perturb).
+            # Phases 1-2 alone follow a demo's path but cannot come back once a chunk ends ~1 cm off
+            # it (notes/STATUS.md, session 3).
+            "recover": {"steps": 3500, "batch_size": 32, "samples_per_plan": 8, "lr": 2e-4,
+                        "schedule": "cosine", "warmup_steps": 100, "data": ("train", "perturbed")},
             # The ACT baselines get phase 1's recipe for fewer steps: what the 2-core budget left.
             "act_steps": 600,
         },

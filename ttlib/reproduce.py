@@ -67,6 +67,23 @@ def stage_record_train(args) -> dict:
     return {"episodes": n, "dir": str(out)}
 
 
+PERTURBED_EPISODES = {"ci": 8, "laptop": 600, "gpu": 900}
+PERTURBED_SEEDS = "300000:302000"   # training range, apart from the clean demonstrations' seeds
+
+
+def stage_record_perturbed(args) -> dict:
+    """Record runs/data/perturbed: demonstrations executed with noise, labelled with the expert's
+    clean actions (ttlib.sim.perturb, DART): what DiVA's last phase learns to recover from."""
+    from .sim.recorder import main_record
+
+    n = PERTURBED_EPISODES[config.profile_name()]
+    out = config.RUNS / "data" / "perturbed"
+    if main_record(["--kind", "perturbed", "--episodes", str(n), "--seeds", PERTURBED_SEEDS,
+                    "--out", str(out), "--workers", str(args.workers)]):
+        raise RuntimeError("recording the perturbed demonstrations failed")
+    return {"episodes": n, "dir": str(out)}
+
+
 HALF_MIN_NUMEL = 1024   # weight tensors at least this big ship in float16
 
 
@@ -109,6 +126,13 @@ def _train_policy_stage(kind: str):
         if kind == "diva" and finetune:   # phase 2 starts from phase 1's weights
             res = train_policy(kind, config.RUNS / "data" / "train", run_dir=config.RUNS / "policy" / "diva_finetune",
                                init=res.checkpoint, phase=finetune)
+            wall += res.wall_time_s
+        recover = config.profile_dict()["policy"].get("recover")
+        if kind == "diva" and recover:    # phase 3: clean + perturbed demonstrations, from phase 2
+            phase = {k: v for k, v in recover.items() if k != "data"}
+            res = train_policy(kind, [config.RUNS / "data" / d for d in recover["data"]],
+                               run_dir=config.RUNS / "policy" / "diva_recover", init=res.checkpoint,
+                               phase=phase)
             wall += res.wall_time_s
         last = res.losses[-100:]
         return {"checkpoint": _ship(res.checkpoint, kind, {"final_loss_mean_100": sum(last) / max(1, len(last)),
@@ -193,6 +217,7 @@ STAGES = {
     "train_act_vlg": _train_policy_stage("act_vlg"),
     "bench_edm": _bench("edm", []),
     "record_motion": stage_record_motion,
+    "record_perturbed": stage_record_perturbed,
     "train_vdm_autoencoder": stage_train_vdm_autoencoder,
     "train_vdm_stage0": _train_vdm_stage("stage0", "V", "motion", None),
     "train_vdm_V": _train_vdm_stage("stage1", "V", "train", "vdm_stage0"),
@@ -204,7 +229,8 @@ STAGES = {
 }
 # What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
 # that need them. On 2 fp32 cores the whole job takes about 6 hours; each stage resumes.
-DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_motion",
+DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
+                  "record_motion",
                   "train_vdm_autoencoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]

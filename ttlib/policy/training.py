@@ -29,7 +29,18 @@ def make_policy(config: PolicyConfig | dict):
 
 def dataset_for(cfg: PolicyConfig, episodes, temporal_noise: bool = True,
                 limit: int | None = None) -> PolicyDataset:
-    """A PolicyDataset with the fields this kind of policy reads (episodes: a folder or a list)."""
+    """A PolicyDataset with the fields this kind of policy reads (episodes: a folder, a list of
+    folders, or a list of loaded episodes; ``limit`` applies to each folder)."""
+    if isinstance(episodes, (list, tuple)) and episodes and all(isinstance(e, (str, Path)) for e in episodes):
+        from ttlib.data.episodes import load_folder
+
+        loaded = []
+        for folder in episodes:
+            eps = load_folder(folder, limit=limit, ood=False)
+            if not eps:
+                raise ValueError(f"{folder} lists no in-distribution episodes")
+            loaded += eps
+        episodes, limit = loaded, None
     if isinstance(episodes, (str, Path)):
         return PolicyDataset.from_folder(episodes, limit=limit, kind=cfg.kind, chunk=cfg.chunk,
                                          num_goals=cfg.num_goals, temporal_noise=temporal_noise,
@@ -45,8 +56,9 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
                  progress: bool = True, init=None, phase: dict | None = None, **model_overrides):
     """Train one policy with ttlib.train.fit; returns fit's TrainResult (res.model, res.losses, ...).
 
-    kind: 'diva', 'act_v', 'act_vl' or 'act_vlg'. episodes_dir: a folder of episodes (or a list of
-    loaded episodes; `limit` keeps the first few; OOD scenes are skipped). Sizes and unset training
+    kind: 'diva', 'act_v', 'act_vl' or 'act_vlg'. episodes_dir: a folder of episodes, a list of
+    folders (e.g. the clean and the perturbed demonstrations), or a list of loaded episodes;
+    `limit` keeps the first few (of each folder); OOD scenes are skipped. Sizes and unset training
     settings come from the profile's `policy` section; keyword overrides change model sizes.
     init: a checkpoint whose weights (and action/pose normalisers) start the run; phase: training
     settings that replace the profile's (steps, batch_size, samples_per_plan, lr, schedule), e.g.

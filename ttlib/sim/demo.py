@@ -60,13 +60,15 @@ class StepFilm:
 
 def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: Scene | None = None,
                        task: Task | None = None, render: bool = True,
-                       config_ood: bool | None = None) -> tuple[Episode, str | None]:
+                       config_ood: bool | None = None, noise=None) -> tuple[Episode, str | None]:
     """Run the expert on one scene; returns the episode and None, or the episode and why it failed.
 
     ``ood=None``: the scene is OOD iff the seed lies in the ood_test range. A given ``scene`` and
     ``task`` replace the seed's own (they are checked first: ValueError before anything runs).
     A failure is an expert failure (a phase that did not converge, a missed or dropped block), or an
     episode that misses the paper's success, or whose block does not end at its goal.
+    ``noise`` (a :class:`ttlib.sim.perturb.NoiseSettings`): execute the expert's actions with
+    seeded noise while recording its clean ones (a perturbed, DART-style demonstration).
     """
     if scene is None or task is None:
         s_scene, s_task = sample_episode_spec(seed, ood, world.camera)
@@ -76,12 +78,17 @@ def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: 
     world.reset(scene)
     expert = ScriptedExpert(scene, task, world.camera)
     film = StepFilm(render)
+    perturb = None
+    if noise is not None:
+        from ttlib.sim.perturb import ActionNoise
+
+        perturb = ActionNoise(seed, noise).perturb
     worst_ik = 0.0
     while not expert.done:
         obs = world.observation(render=render)
         action = expert.act(obs)
-        film.add(obs, action)
-        world.step(action)
+        film.add(obs, action)                      # the label: always the expert's own action
+        world.step(action if perturb is None else perturb(action, expert.phase))
         worst_ik = max(worst_ik, world.robot.ik_error)
     poses_arr = np.asarray(film.poses)
     ok = metrics.episode_success(poses_arr, task.pick, goal, task.kind)

@@ -27,6 +27,9 @@ failed and why). The CLI is ``python -m ttlib data record --episodes N --seeds A
   (``ttlib.sim.motion``: the arm wanders, pushes, drops and places blocks, with no prompt). The kind
   is part of the configuration, so motion episodes never land in a folder of demonstrations (or the
   other way round). Motion seeds come from the training range, e.g. ``--seeds 500000:500400``.
+  ``kind="perturbed"`` records demonstrations whose executed actions carry seeded noise while the
+  expert's clean actions are recorded (``ttlib.sim.perturb``, DART): extra training data for the
+  policies, from states a little off the expert's path. Seeds e.g. ``--seeds 300000:302000``.
 """
 from __future__ import annotations
 
@@ -40,7 +43,7 @@ from ttlib.data.episodes import (FORMAT, MANIFEST, episode_filename, file_sha256
                                  read_manifest, save_episode, write_manifest)
 
 _WORLD = None   # one simulator per worker process
-KINDS = ("demo", "motion")
+KINDS = ("demo", "motion", "perturbed")
 
 
 def _worker_world(image_hw, control_hz: int = 10, physics_hz: int = 240):
@@ -72,7 +75,14 @@ def _record_one(job):
     else:
         from ttlib.sim.demo import run_expert_episode
 
-        ep, failure = run_expert_episode(world, seed, ood=ood, config_ood=ood)
+        noise = None
+        if cfg.get("kind") == "perturbed":
+            from ttlib.sim.perturb import NoiseSettings
+
+            noise = NoiseSettings(**cfg["noise"])
+        ep, failure = run_expert_episode(world, seed, ood=ood, config_ood=ood, noise=noise)
+        if noise is not None:
+            ep.config = cfg_without_format(cfg)
     report = {"seed": seed, "failure": failure, "length": len(ep),
               "seconds": time.perf_counter() - t0, "render_seconds": world.render_seconds - r0,
               "frames": world.frames_rendered - f0, "ood": ep.ood, "prompt": ep.prompt,
@@ -82,6 +92,11 @@ def _record_one(job):
         report["sha256"] = save_episode(path, ep)
         report["file"] = path.name
     return report
+
+
+def cfg_without_format(cfg: dict) -> dict:
+    """An episode's own recording configuration: the folder's, less the file format."""
+    return {k: v for k, v in cfg.items() if k != "format"}
 
 
 def check_kind(kind: str) -> str:
@@ -106,7 +121,12 @@ def default_config(image_hw=None, ood: bool | None = None, kind: str = "demo") -
     make = recording_config
     if kind == "motion":
         from ttlib.sim.motion import motion_recording_config as make
-    return {"format": FORMAT, **make(Camera(hw), sim.control_hz, sim.physics_hz, ood)}
+    out = {"format": FORMAT, **make(Camera(hw), sim.control_hz, sim.physics_hz, ood)}
+    if kind == "perturbed":
+        from ttlib.sim.perturb import NoiseSettings
+
+        out.update(kind="perturbed", noise=NoiseSettings().to_dict())
+    return out
 
 
 def _config_mismatch(theirs: dict | None, cfg: dict) -> str:

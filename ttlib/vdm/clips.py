@@ -17,10 +17,16 @@ never flipped. "front" and "behind" run along the image's vertical axis and surv
 The diffusion model works on latents, so the dataset encodes every frame once with the frozen
 autoencoder (and the flipped frames of flippable episodes too) and keeps the latents; only the first
 frame, which gets fresh noise augmentation in every batch, is encoded again per sample.
+Encoding a few hundred episodes takes minutes on a CPU, and every stage encodes the same ones with
+the same frozen autoencoder: with ``cache_dir`` the latents are kept on disk, one file per episode,
+named by a fingerprint of the autoencoder's weights and of the episode's frames (a changed
+autoencoder or a re-recorded episode gets a new file, never a stale one).
 """
 from __future__ import annotations
 
+import hashlib
 import re
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -61,6 +67,40 @@ def encode_frames(autoencoder, frames: torch.Tensor, batch_size: int = 64) -> to
     return torch.cat(out)
 
 
+def autoencoder_fingerprint(autoencoder) -> str:
+    """16 hex digits that change whenever any weight (or the scale factor) of the autoencoder does."""
+    h = hashlib.sha256()
+    for name, t in sorted(autoencoder.state_dict().items()):
+        h.update(name.encode())
+        h.update(t.detach().cpu().contiguous().numpy().tobytes())
+    h.update(repr(float(getattr(autoencoder, "scale_factor", 1.0))).encode())
+    return h.hexdigest()[:16]
+
+
+def frames_fingerprint(frames: torch.Tensor) -> str:
+    return hashlib.sha256(frames.contiguous().numpy().tobytes()).hexdigest()[:16]
+
+
+def cached_latents(autoencoder, frames: torch.Tensor, flippable: bool, cache_dir=None,
+                   ae_key: str | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """(latents, flipped latents or None) of one episode's frames, from ``cache_dir`` when there."""
+    path = None
+    if cache_dir is not None:
+        ae_key = ae_key or autoencoder_fingerprint(autoencoder)
+        path = Path(cache_dir) / ae_key / f"{frames_fingerprint(frames)}_{int(flippable)}.pt"
+        if path.is_file():
+            stored = torch.load(path, weights_only=True)
+            return stored["latents"], stored.get("flipped")
+    lat = encode_frames(autoencoder, frames)
+    flipped = encode_frames(autoencoder, frames.flip(-1)) if flippable else None
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        torch.save({"latents": lat, "flipped": flipped}, tmp)
+        tmp.replace(path)   # atomic: a run cut short never leaves half a file
+    return lat, flipped
+
+
 class ClipDataset:
     """``sample(batch, generator)`` -> a dict for :func:`ttlib.vdm.training.video_loss`:
 
@@ -73,7 +113,7 @@ class ClipDataset:
 
     def __init__(self, episodes: list, autoencoder, num_frames: int = 8, prompt_field: str = "prompt",
                  flip_p: float = FLIP_P, jitter: bool = True, noise_aug_strength: float = 0.1,
-                 progress: bool = True):
+                 progress: bool = True, cache_dir=None):
         from tqdm.auto import tqdm
 
         if not episodes:
@@ -84,15 +124,16 @@ class ClipDataset:
         self.num_frames, self.flip_p, self.jitter = int(num_frames), float(flip_p), bool(jitter)
         self.noise_aug_strength = float(noise_aug_strength)
         self.frames, self.latents, self.flipped_latents, self.prompts = [], [], [], []
+        ae_key = autoencoder_fingerprint(self.autoencoder) if cache_dir is not None else None
         for ep in tqdm(episodes, desc="encoding clips", disable=not progress, leave=False):
             frames = frames_to_tensor(np.asarray(_get(ep, "frames")))        # (L, 3, H, W) uint8
             prompt = _get(ep, prompt_field) or ""
             self.frames.append(frames)
             self.prompts.append(prompt)
-            self.latents.append(encode_frames(self.autoencoder, frames))
             flippable = flip_p > 0 and may_flip(prompt)
-            self.flipped_latents.append(encode_frames(self.autoencoder, frames.flip(-1)) if flippable
-                                        else None)
+            lat, flipped = cached_latents(self.autoencoder, frames, flippable, cache_dir, ae_key)
+            self.latents.append(lat)
+            self.flipped_latents.append(flipped)
 
     def __len__(self) -> int:
         return len(self.frames)

@@ -81,12 +81,13 @@ def load_autoencoder(path) -> KLAutoencoder:
 def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=None,
                       mode: str | None = None, init=None, steps: int | None = None,
                       profile_name: str | None = None, limit: int | None = None, seed: int = 0,
-                      progress: bool = True):
+                      progress: bool = True, cache_dir="auto"):
     """Train stage "stage0" or "stage1" with ``ttlib.train.fit``; returns fit's TrainResult.
 
     episodes: a folder (or list) of episodes; for stage 1 the demonstrations (OOD scenes left out).
     mode: "V" or "VL" (stage 0 is always "V": its clips have no text). init: a checkpoint whose
-    weights start the run (stage 1 starts from stage 0), or a VideoModel.
+    weights start the run (stage 1 starts from stage 0), or a VideoModel. cache_dir: where the
+    clips' latents are kept between stages ("auto": ``latent_cache`` beside run_dir; None: none).
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
@@ -99,8 +100,11 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     model = VideoModel.from_profile(mode, profile_name)
     if init is not None:
         init_weights(model, init)
+    if cache_dir == "auto":
+        cache_dir = Path(run_dir).parent / "latent_cache" if run_dir is not None else None
     data = ClipDataset(_episodes(episodes, limit), autoencoder, num_frames=v["frames"],
-                       flip_p=0.45, noise_aug_strength=v["noise_aug_strength"], progress=progress)
+                       flip_p=0.45, noise_aug_strength=v["noise_aug_strength"], progress=progress,
+                       cache_dir=cache_dir)
     tcfg = TrainConfig(steps=steps or s["steps"], batch_size=s["batch_size"], lr=s["lr"],
                        warmup_steps=s.get("warmup_steps", 100), schedule=s.get("schedule", "cosine"),
                        grad_clip=1.0, ckpt_every=s.get("ckpt_every", 200), seed=seed,

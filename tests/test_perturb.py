@@ -1,0 +1,73 @@
+"""Perturbed (DART) demonstrations: the noise is seeded, held for a chunk, never on the gripper or
+while the fingers move; the recorded labels are the expert's clean actions; the recorder keeps
+perturbed demonstrations in folders of their own."""
+import json
+
+import numpy as np
+import pytest
+
+from ttlib.data import episodes as E
+from ttlib.sim import recorder
+from ttlib.sim.demo import run_expert_episode
+from ttlib.sim.expert import ScriptedExpert
+from ttlib.sim.perturb import ActionNoise, NoiseSettings
+from ttlib.sim.scene import Scene
+from ttlib.sim.tasks import Task
+from ttlib.sim.world import World
+
+HW = (16, 24)
+SEED = 300000
+
+
+@pytest.fixture(scope="module")
+def world():
+    w = World(image_hw=HW)
+    yield w
+    w.close()
+
+
+def test_noise_is_seeded_held_and_spares_the_gripper():
+    a = np.array([0.01, 0.0, -0.01, 0.0, 0.0, 0.05, 1.0], np.float32)
+    s = NoiseSettings(drift_std=0.002, step_std=0.0, hold=4, p_drift=1.0)
+    n1, n2 = ActionNoise(7, s), ActionNoise(7, s)
+    out = [n1.perturb(a, "approach") for _ in range(8)]
+    assert all(np.array_equal(x, n2.perturb(a, "approach")) for x in out)   # same seed, same noise
+    d = [x[:3] - a[:3] for x in out]
+    assert np.allclose(d[0], d[3]) and not np.allclose(d[3], d[4])         # held for 4 steps
+    assert all(np.array_equal(x[3:], a[3:]) for x in out)                  # rotation and gripper untouched
+    quiet = ActionNoise(7, s)
+    assert np.array_equal(quiet.perturb(a, "close"), a)                    # fingers closing: no push
+    with pytest.raises(ValueError, match="noise settings"):
+        ActionNoise(0, NoiseSettings(hold=0))
+
+
+def test_labels_are_the_experts_clean_actions_and_the_path_moves_off(world):
+    noise = NoiseSettings(drift_std=0.003, step_std=0.001)
+    noisy, failure = run_expert_episode(world, SEED, render=False, noise=noise)
+    assert failure is None and noisy.success["success"]
+    clean, _ = run_expert_episode(world, SEED, render=False)
+    # The arm went elsewhere than on the clean run...
+    off = np.linalg.norm(noisy.ee_pose[:, None, :3] - clean.ee_pose[None, :, :3], axis=2).min(1)
+    assert off.max() > 0.005
+    # ...and each recorded action is what the expert says in the state it was recorded in: an
+    # expert replayed on the recorded observations gives back exactly the labels.
+    expert = ScriptedExpert(Scene.from_dict(noisy.scene), Task.from_dict(noisy.task), world.camera)
+    for t in range(len(noisy)):
+        obs = {"ee_pose": noisy.ee_pose[t], "block_poses": noisy.block_poses[t],
+               "finger_width": noisy.finger_width[t]}
+        np.testing.assert_allclose(expert.act(obs), noisy.actions[t], atol=1e-6)
+
+
+def test_recorder_keeps_perturbed_demonstrations_apart(tmp_path):
+    out = tmp_path / "perturbed"
+    args = ["--kind", "perturbed", "--episodes", "2", "--seeds", f"{SEED}:{SEED + 10}", "--out",
+            str(out), "--image-hw", "16x24"]
+    assert recorder.main_record(args) == 0
+    manifest = json.loads((out / E.MANIFEST).read_text())
+    assert manifest["config"]["kind"] == "perturbed"
+    assert manifest["config"]["noise"] == NoiseSettings().to_dict()
+    eps = E.load_folder(out, verify=True)
+    assert len(eps) == 2 and all(e.prompt for e in eps)        # demonstrations, with prompts
+    assert recorder.main_record(args) == 0                      # resumes: both kept
+    with pytest.raises(ValueError, match="another configuration"):
+        recorder.record(1, range(0, 5), out, image_hw=HW, progress=False)   # clean demos: refused
