@@ -202,6 +202,68 @@ if runner is not None:
     display(videos_html(videos, captions, fps=10, scale=2))
 """)
 md(r"""
+## 6 · Coming back to the path: perturbed demonstrations
+
+A policy is never exact. DiVA executes each chunk of 10 actions open loop, so a small bias in a chunk
+leaves the arm about a centimetre from where the demonstration was after one chunk (we measured
+10 mm after the first chunk of a training scene). The scripted demonstrations never visit such
+states, so the policy has never seen what to do there: it errs more, and drifts. This is behaviour
+cloning's *compounding error*.
+
+**DART** (Laskey et al., 2017) fixes it at the source. While recording, the world executes the expert's
+action *plus noise*, but the episode records the expert's *clean* action:
+
+$$s_{t+1} = f\big(s_t,\; \pi^*(s_t) + \epsilon_t\big), \qquad \mathcal{D} = \{(s_t,\ \pi^*(s_t))\}.$$
+
+The expert acts in closed loop, so its label in a perturbed state is the way back to its plan. The
+noise imitates a chunked policy's error: a drift held for 10 steps plus a little per-step jitter, on
+the translation only (never while the fingers close or open). `ttlib.sim.perturb` has it;
+`python -m ttlib data record --kind perturbed` records such demonstrations, and DiVA's last training
+phase uses them beside the clean ones.
+""")
+code(r"""
+from ttlib.eval.rollout import make_world
+from ttlib.sim.demo import run_expert_episode
+from ttlib.sim.perturb import NoiseSettings
+
+world = make_world()
+seed = 300000                      # the perturbed demonstrations' seed range starts here
+clean, _ = run_expert_episode(world, seed, render=False)
+noisy, why = run_expert_episode(world, seed, render=False, noise=NoiseSettings())
+world.close()
+print("perturbed demonstration:", "kept" if why is None else f"dropped ({why})", "|", noisy.prompt)
+fig, axes = plt.subplots(1, 2, figsize=(10, 3))
+for ep, name in [(clean, "clean"), (noisy, "perturbed")]:
+    axes[0].plot(ep.ee_pose[:, 1], ep.ee_pose[:, 0], label=name)
+    axes[1].plot(ep.ee_pose[:, 2], label=name)
+axes[0].set_xlabel("y (m)"); axes[0].set_ylabel("x (m)"); axes[0].set_title("gripper, seen from above")
+axes[1].set_xlabel("step"); axes[1].set_ylabel("z (m)"); axes[1].set_title("gripper height")
+axes[0].legend(); fig.tight_layout()
+""")
+md(r"""
+**Exercise 3.** How far from the clean path does the perturbed one go? Write `off_path(path,
+reference)`: for every point of `path` (n, 3), the distance to the nearest point of `reference`
+(m, 3), as an (n,) array.
+""")
+code(r"""
+def off_path(path, reference):
+    '''(n,) distances from each point of path to the nearest point of reference.'''
+    ### BEGIN SOLUTION
+    return np.linalg.norm(path[:, None, :] - reference[None, :, :], axis=2).min(axis=1)
+    ### END SOLUTION
+""")
+code(r"""
+def off_path_reference(path, reference):
+    return np.array([min(np.linalg.norm(p - q) for q in reference) for p in path])
+
+rng = np.random.default_rng(0)
+cases = [(rng.normal(size=(5, 3)), rng.normal(size=(7, 3))), (np.zeros((1, 3)), np.eye(3))]
+done = checks.check(off_path, off_path_reference, cases, name="off_path")
+d = 1000 * (off_path if done else off_path_reference)(noisy.ee_pose[:, :3], clean.ee_pose[:, :3])
+print(f"off the clean path: median {np.median(d):.1f} mm, 90th percentile {np.percentile(d, 90):.1f} mm, "
+      f"max {d.max():.1f} mm")
+""")
+md(r"""
 The full measurement is a benchmark:
 
 ```

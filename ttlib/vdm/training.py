@@ -81,13 +81,15 @@ def load_autoencoder(path) -> KLAutoencoder:
 def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=None,
                       mode: str | None = None, init=None, steps: int | None = None,
                       profile_name: str | None = None, limit: int | None = None, seed: int = 0,
-                      progress: bool = True, cache_dir="auto"):
+                      progress: bool = True, cache_dir="auto", settings: dict | None = None):
     """Train stage "stage0" or "stage1" with ``ttlib.train.fit``; returns fit's TrainResult.
 
     episodes: a folder (or list) of episodes; for stage 1 the demonstrations (OOD scenes left out).
     mode: "V" or "VL" (stage 0 is always "V": its clips have no text). init: a checkpoint whose
     weights start the run (stage 1 starts from stage 0), or a VideoModel. cache_dir: where the
     clips' latents are kept between stages ("auto": ``latent_cache`` beside run_dir; None: none).
+    settings: training settings that replace the profile's for this stage (steps, batch_size, lr,
+    schedule, warmup_steps, ema_decay, ckpt_every), e.g. a longer run.
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
@@ -96,7 +98,7 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
         raise ValueError(f"stage must be 'stage0' or 'stage1', got {stage!r}")
     v = profile_dict(profile_name)["vdm"]
     mode = "V" if stage == "stage0" else (mode or v["mode"])
-    s = v[stage]
+    s = {**v[stage], **(settings or {})}
     model = VideoModel.from_profile(mode, profile_name)
     if init is not None:
         init_weights(model, init)
