@@ -1,6 +1,6 @@
 """``python -m ttlib ...``: the course's command line.
 
-  data record ...        record expert demonstrations, or generic motion with --kind motion
+  data record ...        record expert demonstrations; generic motion (--kind motion); perturbed demos (--kind perturbed)
   bench NAME ...         a benchmark: sim, edm, vdm, rollouts
   reproduce [--stages]   the course's main job: every stage, in order
   course build|check     write notebooks/ from solutions/, or check it is up to date
