@@ -137,6 +137,10 @@ _PROFILES: dict[str, dict] = {
             # good video model wants; the GPU profile trains 50x longer.
             "stage0": {"steps": 600, "batch_size": 4, "lr": 4e-4},
             "stage1": {"steps": 600, "batch_size": 4, "lr": 2e-4},
+            # V+L then goes on for 10x longer (with an EMA of the weights): past the 60-minute
+            # budget, because 600 steps do not yet beat copying the first frame (notes/STATUS.md).
+            "stage1_long": {"steps": 6000, "lr": 2e-4, "warmup_steps": 100, "ema_decay": 0.999,
+                            "modes": ("VL",)},
             "sampler": {"steps": 25, "guidance": (1.0, 3.0)},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 1000, "batch_size": 16},

@@ -189,10 +189,17 @@ def _train_vdm_stage(stage: str, mode: str, data: str, init: str | None):
         name = "vdm_stage0" if stage == "stage0" else f"vdm_{mode}"
         res = train_video_stage(stage, config.RUNS / "data" / data, ae, mode=mode, init=init_ckpt,
                                 run_dir=config.RUNS / "vdm" / name)
+        wall = res.wall_time_s
+        longer = config.profile_dict()["vdm"].get("stage1_long")
+        if stage == "stage1" and longer and mode in longer["modes"]:   # go on from those weights
+            settings = {k: v for k, v in longer.items() if k != "modes"}
+            res = train_video_stage(stage, config.RUNS / "data" / data, ae, mode=mode, init=res.checkpoint,
+                                    run_dir=config.RUNS / "vdm" / f"{name}_long", settings=settings)
+            wall += res.wall_time_s
         last = res.losses[-100:]
-        return {"checkpoint": _ship(res.checkpoint, name, {"train_wall_time_s": res.wall_time_s,
+        return {"checkpoint": _ship(res.checkpoint, name, {"train_wall_time_s": wall,
                                                            "final_loss_mean_100": sum(last) / max(1, len(last))}),
-                "wall_time_s": res.wall_time_s}
+                "wall_time_s": wall}
     run.__doc__ = (f"Train the video model's {stage} ({mode}) on runs/data/{data}"
                    + (f", from {init}" if init else "") + ".")
     return run
