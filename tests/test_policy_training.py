@@ -113,3 +113,37 @@ def test_dataset_reads_an_episode_folder_and_skips_ood(tmp_path):
     write_manifest(tmp_path, {"episodes": entries})
     ds = PolicyDataset.from_folder(tmp_path, chunk=4, num_goals=3)
     assert len(ds.actions) == 2 and len(ds) == 12
+
+
+def _write_folder(folder, seeds, length=6):
+    from ttlib.data.episodes import Episode, episode_filename, save_episode, write_manifest
+
+    folder.mkdir(parents=True)
+    entries = []
+    for seed in seeds:
+        f = fake_episode(length, seed)
+        ep = Episode(frames=f.frames, actions=f.actions, ee_pose=f.ee_pose, gripper=np.ones(length, np.float32),
+                     finger_width=np.zeros(length, np.float32),
+                     block_poses=np.zeros((length, 4, 7), np.float32), prompt=f.prompt,
+                     deictic_prompt="put this there", task={}, scene={}, gesture=f.gesture, camera={},
+                     seed=seed, ood=False, success={})
+        name = episode_filename(seed)
+        entries.append({"seed": seed, "file": name, "ood": False, "sha256": save_episode(folder / name, ep)})
+    write_manifest(folder, {"episodes": entries})
+
+
+def test_a_policy_trains_on_several_folders_at_once(tmp_path):
+    """The clean and the perturbed demonstrations are two folders: one dataset reads both."""
+    from ttlib.policy.settings import PolicyConfig
+    from ttlib.policy.training import dataset_for
+
+    _write_folder(tmp_path / "clean", [0, 1])
+    _write_folder(tmp_path / "perturbed", [300000, 300001, 300002], length=5)
+    cfg = PolicyConfig(kind="diva", **TINY)
+    ds = dataset_for(cfg, [tmp_path / "clean", tmp_path / "perturbed"])
+    assert len(ds.actions) == 5 and len(ds) == 2 * 6 + 3 * 5
+    with pytest.raises(ValueError, match="no in-distribution episodes"):
+        (tmp_path / "empty").mkdir()
+        from ttlib.data.episodes import write_manifest
+        write_manifest(tmp_path / "empty", {"episodes": []})
+        dataset_for(cfg, [tmp_path / "clean", tmp_path / "empty"])
