@@ -138,7 +138,9 @@ def _train_policy_stage(kind: str):
         return {"checkpoint": _ship(res.checkpoint, kind, {"final_loss_mean_100": sum(last) / max(1, len(last)),
                                                            "train_wall_time_s": wall}),
                 "wall_time_s": wall}
-    run.__doc__ = f"Train the {kind} policy on runs/data/train; ship it to data_samples/checkpoints/{kind}."
+    run.__doc__ = (f"Train the {kind} policy on runs/data/train"
+                   + (" (last phase: + runs/data/perturbed)" if kind == "diva" else "")
+                   + f"; ship it to data_samples/checkpoints/{kind}.")
     return run
 
 
@@ -201,7 +203,8 @@ def _train_vdm_stage(stage: str, mode: str, data: str, init: str | None):
                                                            "final_loss_mean_100": sum(last) / max(1, len(last))}),
                 "wall_time_s": wall}
     run.__doc__ = (f"Train the video model's {stage} ({mode}) on runs/data/{data}"
-                   + (f", from {init}" if init else "") + ".")
+                   + (f", from {init}" if init else "")
+                   + (" (then the profile's stage1_long)" if mode == "VL" else "") + ".")
     return run
 
 
