@@ -155,7 +155,8 @@ md(r"""
 pose, the next $k$ actions, $N$ goal frames with temporal noise) and trains with `ttlib.train.fit`.
 The loss is L1 between predicted and demonstrated actions, each normalised by the training data's
 mean and standard deviation. Here a short run on the shipped sample; `python -m ttlib reproduce
---stages record_train,train_diva` trains the laptop model on 400 demonstrations.
+--stages record_train,record_perturbed,train_diva` trains the laptop model in three phases on 400
+demonstrations, the last phase with 600 perturbed ones beside them (section 6 says why).
 """)
 code(r"""
 steps = 40 if P.name == "ci" else 400

@@ -130,6 +130,10 @@ def _train_policy_stage(kind: str):
         recover = config.profile_dict()["policy"].get("recover")
         if kind == "diva" and recover:    # phase 3: clean + perturbed demonstrations, from phase 2
             phase = {k: v for k, v in recover.items() if k != "data"}
+            for d in recover["data"]:
+                if not (config.RUNS / "data" / d).is_dir():
+                    raise FileNotFoundError(f"DiVA's last phase trains on runs/data/{d}, which is not there: "
+                                            f"run `python -m ttlib reproduce --stages record_{d}` first")
             res = train_policy(kind, [config.RUNS / "data" / d for d in recover["data"]],
                                run_dir=config.RUNS / "policy" / "diva_recover", init=res.checkpoint,
                                phase=phase)
