@@ -242,7 +242,7 @@ STAGES = {
                                           "--workers", "2"]),
 }
 # What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
-# that need them. On 2 fp32 cores the whole job takes about 6 hours; each stage resumes.
+# that need them. On 2 fp32 cores the whole job takes about 9 hours; each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_motion",
                   "train_vdm_autoencoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
