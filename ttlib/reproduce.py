@@ -55,33 +55,32 @@ TRAIN_EPISODES = {"ci": 24, "laptop": 400, "gpu": 900}   # the paper trains DiVA
 TRAIN_SEEDS = "100:2000"   # training range; the sample uses 0:24
 
 
-def stage_record_train(args) -> dict:
-    """Record the training demonstrations into runs/data/train (not shipped; resumes)."""
-    from .sim.recorder import main_record
+def _record_stage(folder: str, counts: dict, seeds: str, what: str, kind: str = "demo"):
+    """A stage that records ``counts[profile]`` episodes of ``kind`` into runs/data/<folder> (resumes)."""
+    def run(args) -> dict:
+        from .sim.recorder import main_record
 
-    n = TRAIN_EPISODES[config.profile_name()]
-    out = config.RUNS / "data" / "train"
-    if main_record(["--episodes", str(n), "--seeds", TRAIN_SEEDS, "--out", str(out),
-                    "--workers", str(args.workers)]):
-        raise RuntimeError("recording the training episodes failed")
-    return {"episodes": n, "dir": str(out)}
+        n = counts[config.profile_name()]
+        out = config.RUNS / "data" / folder
+        if main_record(["--kind", kind, "--episodes", str(n), "--seeds", seeds, "--out", str(out),
+                        "--workers", str(args.workers)]):
+            raise RuntimeError(f"recording the {what} failed")
+        return {"episodes": n, "dir": str(out)}
+    return run
+
+
+stage_record_train = _record_stage("train", TRAIN_EPISODES, TRAIN_SEEDS, "training episodes")
+stage_record_train.__doc__ = "Record the training demonstrations into runs/data/train (not shipped; resumes)."
 
 
 PERTURBED_EPISODES = {"ci": 8, "laptop": 600, "gpu": 900}
 PERTURBED_SEEDS = "300000:302000"   # training range, apart from the clean demonstrations' seeds
 
 
-def stage_record_perturbed(args) -> dict:
-    """Record runs/data/perturbed: demonstrations executed with noise, labelled with the expert's
-    clean actions (ttlib.sim.perturb, DART): what DiVA's last phase learns to recover from."""
-    from .sim.recorder import main_record
-
-    n = PERTURBED_EPISODES[config.profile_name()]
-    out = config.RUNS / "data" / "perturbed"
-    if main_record(["--kind", "perturbed", "--episodes", str(n), "--seeds", PERTURBED_SEEDS,
-                    "--out", str(out), "--workers", str(args.workers)]):
-        raise RuntimeError("recording the perturbed demonstrations failed")
-    return {"episodes": n, "dir": str(out)}
+stage_record_perturbed = _record_stage("perturbed", PERTURBED_EPISODES, PERTURBED_SEEDS,
+                                       "perturbed demonstrations", kind="perturbed")
+stage_record_perturbed.__doc__ = ("Record runs/data/perturbed: demonstrations executed with noise, labelled "
+                                  "with the expert's clean actions (ttlib.sim.perturb, DART).")
 
 
 HALF_MIN_NUMEL = 1024   # weight tensors at least this big ship in float16
@@ -152,16 +151,10 @@ MOTION_EPISODES = {"ci": 8, "laptop": 300, "gpu": 1000}
 MOTION_SEEDS = "500000:501000"   # training range, apart from the demonstrations' seeds
 
 
-def stage_record_motion(args) -> dict:
-    """Record runs/data/motion: generic arm motion, pushes and drops (the video model's stage 0)."""
-    from .sim.recorder import main_record
-
-    n = MOTION_EPISODES[config.profile_name()]
-    out = config.RUNS / "data" / "motion"
-    if main_record(["--kind", "motion", "--episodes", str(n), "--seeds", MOTION_SEEDS, "--out", str(out),
-                    "--workers", str(args.workers)]):
-        raise RuntimeError("recording the motion episodes failed")
-    return {"episodes": n, "dir": str(out)}
+stage_record_motion = _record_stage("motion", MOTION_EPISODES, MOTION_SEEDS, "motion episodes",
+                                    kind="motion")
+stage_record_motion.__doc__ = ("Record runs/data/motion: generic arm motion, pushes and drops (the video "
+                               "model's stage 0).")
 
 
 def _ship(run_ckpt: Path, name: str, metrics: dict) -> str:

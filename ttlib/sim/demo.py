@@ -19,16 +19,20 @@ SIM_VERSION = 1   # bump when the world, the expert or the episode contents chan
 IK_TOLERANCE = 0.005   # metres: an IK solution further than this from its target is a failure
 
 
-def recording_config(camera, control_hz: int, physics_hz: int, ood: bool | None) -> dict:
+def recording_config(camera, control_hz: int, physics_hz: int, ood: bool | None, noise=None) -> dict:
     """What makes two recordings comparable: a folder holds episodes of one configuration only.
 
-    ``ood`` is the recording's OOD mode (None: by seed range; True / False: forced).
+    ``ood`` is the recording's OOD mode (None: by seed range; True / False: forced). ``noise`` (a
+    :class:`ttlib.sim.perturb.NoiseSettings`) marks perturbed demonstrations and their noise.
     """
-    return {"sim_version": SIM_VERSION, "image_hw": [camera.height, camera.width],
-            "control_hz": int(control_hz), "physics_hz": int(physics_hz),
-            "camera": {"eye": [float(v) for v in camera.eye],
-                       "target": [float(v) for v in camera.target], "fov_y": float(camera.fov_y)},
-            "ood": ood}
+    out = {"sim_version": SIM_VERSION, "image_hw": [camera.height, camera.width],
+           "control_hz": int(control_hz), "physics_hz": int(physics_hz),
+           "camera": {"eye": [float(v) for v in camera.eye],
+                      "target": [float(v) for v in camera.target], "fov_y": float(camera.fov_y)},
+           "ood": ood}
+    if noise is not None:
+        out.update(kind="perturbed", noise=noise.to_dict())
+    return out
 
 
 class StepFilm:
@@ -110,5 +114,5 @@ def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: 
         deictic_prompt=deictic_prompt(task), task=task.to_dict(), scene=scene.to_dict(),
         gesture=gesture, camera=cam.to_dict(), seed=int(seed), ood=bool(scene.ood),
         success={k: bool(v) for k, v in ok.items()}, goal=[float(v) for v in goal],
-        config=recording_config(cam, world.control_hz, world.physics_hz, config_ood))
+        config=recording_config(cam, world.control_hz, world.physics_hz, config_ood, noise))
     return ep, failure

@@ -81,8 +81,6 @@ def _record_one(job):
 
             noise = NoiseSettings(**cfg["noise"])
         ep, failure = run_expert_episode(world, seed, ood=ood, config_ood=ood, noise=noise)
-        if noise is not None:
-            ep.config = cfg_without_format(cfg)
     report = {"seed": seed, "failure": failure, "length": len(ep),
               "seconds": time.perf_counter() - t0, "render_seconds": world.render_seconds - r0,
               "frames": world.frames_rendered - f0, "ood": ep.ood, "prompt": ep.prompt,
@@ -92,11 +90,6 @@ def _record_one(job):
         report["sha256"] = save_episode(path, ep)
         report["file"] = path.name
     return report
-
-
-def cfg_without_format(cfg: dict) -> dict:
-    """An episode's own recording configuration: the folder's, less the file format."""
-    return {k: v for k, v in cfg.items() if k != "format"}
 
 
 def check_kind(kind: str) -> str:
@@ -109,7 +102,7 @@ def default_config(image_hw=None, ood: bool | None = None, kind: str = "demo") -
     """The recording configuration a folder is checked against.
 
     A demonstration folder's is unchanged from before kinds existed (so its folders stay valid); a
-    motion folder's adds ``kind`` and ``motion_version``.
+    motion folder's adds ``kind`` and ``motion_version``, a perturbed one's ``kind`` and ``noise``.
     """
     from ttlib import config
     from ttlib.sim.camera import Camera
@@ -118,15 +111,19 @@ def default_config(image_hw=None, ood: bool | None = None, kind: str = "demo") -
     check_kind(kind)
     sim = config.profile().sim
     hw = tuple(int(v) for v in (image_hw if image_hw is not None else sim.image_hw))
-    make = recording_config
+    cam = Camera(hw)
     if kind == "motion":
-        from ttlib.sim.motion import motion_recording_config as make
-    out = {"format": FORMAT, **make(Camera(hw), sim.control_hz, sim.physics_hz, ood)}
-    if kind == "perturbed":
-        from ttlib.sim.perturb import NoiseSettings
+        from ttlib.sim.motion import motion_recording_config
 
-        out.update(kind="perturbed", noise=NoiseSettings().to_dict())
-    return out
+        made = motion_recording_config(cam, sim.control_hz, sim.physics_hz, ood)
+    else:
+        noise = None
+        if kind == "perturbed":
+            from ttlib.sim.perturb import NoiseSettings
+
+            noise = NoiseSettings()
+        made = recording_config(cam, sim.control_hz, sim.physics_hz, ood, noise)
+    return {"format": FORMAT, **made}
 
 
 def _config_mismatch(theirs: dict | None, cfg: dict) -> str:
