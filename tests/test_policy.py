@@ -260,3 +260,21 @@ def test_dataset_groups_samples_by_plan():
     batch = ds.sample(8, torch.Generator().manual_seed(0))
     assert batch["goal_group"].tolist() == [0, 0, 0, 0, 1, 1, 1, 1]
     assert torch.equal(batch["goal_frames"][0], batch["goal_frames"][3])
+
+
+def test_pose_normaliser_floor_keeps_a_closed_loop_tilt_small():
+    # The demos never tilt the gripper: two quaternion components are constant. A tilt of 0.01 in
+    # closed loop must read as about one std, not thousands (what a floor of 1e-4 gave, session 4).
+    torch.manual_seed(0)
+    poses = torch.randn(500, 7) * 0.05
+    poses[:, 5:] = 1e-6 * torch.randn(500, 2)
+    model = DiVA(tiny())
+    model.fit_normalizers(torch.randn(500, 7), poses)
+    tilted = poses[:1].clone()
+    tilted[0, 5] += 0.01
+    z = model.pose_norm.normalize(tilted)
+    assert z[0, 5].abs() <= 1.01
+    assert z[0, :5].sub(model.pose_norm.normalize(poses[:1])[0, :5]).abs().max() == 0
+    # A checkpoint saved before the floor stored std = 1e-4; the floor holds for it too.
+    model.pose_norm.std[5:] = 1e-4
+    assert model.pose_norm.normalize(tilted)[0, 5].abs() <= 1.01

@@ -146,3 +146,36 @@ def test_vision_only_model_ignores_the_prompt(episodes, ae):
     a = generate(frame, None, steps=2, model=model, autoencoder=ae)
     b = generate(frame, "anything at all", steps=2, model=model, autoencoder=ae)
     assert np.array_equal(a, b)
+
+
+def test_residual_target_diffuses_the_change_from_the_first_frame(episodes, ae):
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False)
+    batch = ds.sample(2, torch.Generator().manual_seed(0))
+    model = tiny_model("VL")
+    assert model.target == "residual"                          # the course's default
+    r = model.to_target(batch["latents"])
+    assert torch.equal(r[:, 0], torch.zeros_like(r[:, 0]))     # frame 0 never changes from itself
+    back = model.from_target(r, batch["latents"][:, 0])
+    torch.testing.assert_close(back, batch["latents"])
+    latents_model = VideoModel(unet=TINY_UNET, image_width=(8, 16, 16), num_frames=4, target="latents")
+    assert torch.equal(latents_model.to_target(batch["latents"]), batch["latents"])
+    with pytest.raises(ValueError, match="target"):
+        VideoModel(unet=TINY_UNET, target="difference")
+
+
+def test_checkpoints_from_before_the_residual_load_as_latent_models():
+    settings = dict(tiny_model("V").settings)
+    del settings["target"]                                     # what session-3 checkpoints stored
+    assert VideoModel.from_settings(settings).target == "latents"
+
+
+def test_a_residual_plan_keeps_a_static_scene_where_the_model_predicts_no_change(episodes, ae):
+    # A denoiser that always answers "no change" must give back the first frame's latent in every
+    # frame: the static scene is exact by construction, whatever the UNet has (not) learned.
+    model = tiny_model("V").eval()
+    model.denoise = lambda x, sigma, *rest: torch.zeros_like(x)
+    frame = episodes[0].frames[0]
+    _, latents = generate(frame, None, steps=3, model=model, autoencoder=ae, return_latents=True)
+    z0 = ae.encode(torch.from_numpy(frame).permute(2, 0, 1)[None])
+    for t in range(latents.shape[1]):
+        torch.testing.assert_close(latents[0, t], z0[0], atol=1e-4, rtol=0)

@@ -10,6 +10,8 @@ from .inputs import check_shape
 from .normalizer import ActionNormalizer
 from .settings import PolicyConfig
 
+POSE_MIN_STD = 1e-2
+
 
 def masked_l1(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
     """Mean |pred - target| over the valid steps of each chunk (mask [B, k], True = a real action)."""
@@ -38,7 +40,9 @@ class PolicyBase(nn.Module):
     def _setup_common(self, cfg: PolicyConfig):
         self.config = cfg
         self.action_norm = ActionNormalizer(cfg.action_dim)
-        self.pose_norm = ActionNormalizer(cfg.pose_dim)    # poses are rescaled the same way
+        # Poses are rescaled the same way, with a floor of a centimetre / about a degree: the demos
+        # never tilt the gripper, and a floor of 1e-4 blew a closed-loop tilt up into 1,000s of std.
+        self.pose_norm = ActionNormalizer(cfg.pose_dim, min_std=POSE_MIN_STD)
         self._trace: list | None = None
 
     def fit_normalizers(self, actions: torch.Tensor, poses: torch.Tensor) -> None:

@@ -89,6 +89,7 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
         weight_decay=train_settings["weight_decay"] if weight_decay is None else weight_decay,
         grad_clip=train_settings.get("grad_clip"), warmup_steps=train_settings.get("warmup_steps", 0),
         schedule=train_settings.get("schedule", "constant"),
+        ema_decay=train_settings.get("ema_decay"),
         ckpt_every=train_settings.get("ckpt_every", 0), seed=seed, desc=f"{kind} policy",
         progress=progress)
     provenance = {CHECKPOINT_KEY: cfg.to_dict(), "temporal_noise": temporal_noise,

@@ -8,6 +8,13 @@ autoencoder's ``scale_factor`` gives the latents unit variance, c_noise = ln(sig
 and log-normal training sigmas with SVD_Xtend's P_mean = 0.7, P_std = 1.6: a video is more
 redundant than an image, so more of the training goes to high noise, where the motion is decided.
 
+What is diffused (``target``): "residual", the course's default, is the clip's latents minus its
+first frame's latent, x - z_0. Where nothing moves (most of a tabletop frame) the residual is zero,
+so the small UNet spends nothing on copying the static scene; a plan adds z_0 back. "latents" is
+SVD's own target, the latents themselves (session 3's models: static blocks faded over a clip).
+The residual's std is 0.95 on the demonstrations' clips (the arm covers a fifth of the frame), so
+sigma_data = 1 holds for both.
+
 The autoencoder is not part of this module: it is trained first and frozen, and its latents are the
 model's data (see ``clips``). ``VideoModel.settings`` records everything a checkpoint must agree on.
 """
@@ -22,19 +29,23 @@ from .conditioning import VideoConditioner, apply_dropout, conditioning_dropout
 from .time_ids import make_time_ids
 from .unet import FirstFrameUNet, UNetConfig, VideoUNet
 
+TARGETS = ("residual", "latents")
 P_MEAN, P_STD = 0.7, 1.6        # SVD_Xtend's training noise distribution (ln sigma ~ N(0.7, 1.6^2))
 
 
 class VideoModel(nn.Module):
     def __init__(self, unet: UNetConfig | dict | None = None, image_hw=(64, 96), mode: str = "VL",
                  text_len: int = 24, image_width=(32, 64, 128), num_frames: int = 8, fps: int = 7,
-                 motion_bucket_id: int = 200, noise_aug_strength: float = 0.1):
+                 motion_bucket_id: int = 200, noise_aug_strength: float = 0.1,
+                 target: str = "residual"):
         super().__init__()
+        if target not in TARGETS:
+            raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
         ucfg = unet if isinstance(unet, UNetConfig) else UNetConfig(**(unet or {}))
         self.settings = {"unet": ucfg.to_dict(), "image_hw": list(image_hw), "mode": mode,
                          "text_len": int(text_len), "image_width": list(image_width),
                          "num_frames": int(num_frames), "fps": fps, "motion_bucket_id": motion_bucket_id,
-                         "noise_aug_strength": noise_aug_strength}
+                         "noise_aug_strength": noise_aug_strength, "target": target}
         self.conditioner = VideoConditioner(image_hw, mode, text_len, tuple(image_width))
         self.denoiser = Precond(FirstFrameUNet(VideoUNet(ucfg)), sigma_data=1.0, scaling="v")
 
@@ -42,7 +53,8 @@ class VideoModel(nn.Module):
     def from_settings(cls, s: dict) -> "VideoModel":
         return cls(unet=s["unet"], image_hw=s["image_hw"], mode=s["mode"], text_len=s["text_len"],
                    image_width=s["image_width"], num_frames=s["num_frames"], fps=s["fps"],
-                   motion_bucket_id=s["motion_bucket_id"], noise_aug_strength=s["noise_aug_strength"])
+                   motion_bucket_id=s["motion_bucket_id"], noise_aug_strength=s["noise_aug_strength"],
+                   target=s.get("target", "latents"))   # checkpoints before the residual diffused latents
 
     @classmethod
     def from_profile(cls, mode: str | None = None, name: str | None = None) -> "VideoModel":
@@ -53,11 +65,24 @@ class VideoModel(nn.Module):
         return cls(unet=UNetConfig.from_profile(name), image_hw=p["sim"]["image_hw"],
                    mode=mode or v["mode"], text_len=v["text_len"], image_width=v["image_encoder_width"],
                    num_frames=v["frames"], fps=v["fps"], motion_bucket_id=v["motion_bucket_id"],
-                   noise_aug_strength=v["noise_aug_strength"])
+                   noise_aug_strength=v["noise_aug_strength"], target=v.get("target", "residual"))
 
     @property
     def mode(self) -> str:
         return self.settings["mode"]
+
+    @property
+    def target(self) -> str:
+        return self.settings["target"]
+
+    def to_target(self, latents: torch.Tensor) -> torch.Tensor:
+        """Clip latents (B, T, 4, h, w) -> what is diffused: themselves, or minus their frame 0."""
+        return latents - latents[:, :1] if self.target == "residual" else latents
+
+    def from_target(self, x: torch.Tensor, first_latent_clean: torch.Tensor) -> torch.Tensor:
+        """A sample of the target -> clip latents; first_latent_clean (B, 4, h, w): the first frame
+        encoded without noise augmentation (the clip's frame 0 in training)."""
+        return x + first_latent_clean[:, None] if self.target == "residual" else x
 
     def time_ids(self, batch: int) -> torch.Tensor:
         s = self.settings
@@ -89,7 +114,7 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1) -> tuple[torch.Ten
     from ttlib.diffusion.precond import edm_loss
 
     net = getattr(model, "module", model)
-    x0 = batch["latents"].float()
+    x0 = net.to_target(batch["latents"].float())
     b = x0.shape[0]
     sigmas = sample_log_normal_sigmas(b, P_MEAN, P_STD, device=x0.device)
     context, mask = net.context(batch["first_frames"], batch["prompts"])

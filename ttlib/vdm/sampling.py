@@ -3,7 +3,7 @@
     x_N ~ N(0, sigma_max^2)            noise in latent space, (1, T, 4, h, w)
     EDM Heun from sigma_max to 0       every evaluation guided:
         D = D_uncond + w_t (D_cond - D_uncond),   w_t rising from 1 (first frame) to 3 (last frame)
-    frames = decode(x_0)
+    frames = decode(x_0 + z_0)          z_0 the first frame's latent (a "residual" model, the default)
 
 The conditional branch sees the context (text tokens ; image token) and the first frame's latent;
 the unconditional one sees the null context and a zero latent, the same inputs the conditioning
@@ -79,7 +79,8 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     c, (h, w) = autoencoder.cfg.latent_channels, autoencoder.cfg.latent_hw
     sigmas = karras_sigmas(steps, SIGMA_MIN, SIGMA_MAX)
     x = torch.randn(1, T, c, h, w, generator=g).to(dev) * sigmas[0]
-    latents = heun_sample(denoiser, x, sigmas, progress=progress)
+    latents = model.from_target(heun_sample(denoiser, x, sigmas, progress=progress),
+                                autoencoder.encode(first).to(dev))
     frames = to_uint8(autoencoder.decode(latents[0]))            # (T, 3, H, W)
     frames[0] = first[0]
     out = frames.permute(0, 2, 3, 1).cpu().numpy()
