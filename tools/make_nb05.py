@@ -154,9 +154,13 @@ md(r"""
 `train_policy` builds the dataset (every timestep of every demonstration is a sample: the frame, the
 pose, the next $k$ actions, $N$ goal frames with temporal noise) and trains with `ttlib.train.fit`.
 The loss is L1 between predicted and demonstrated actions, each normalised by the training data's
-mean and standard deviation. Here a short run on the shipped sample; `python -m ttlib reproduce
---stages record_train,record_perturbed,train_diva` trains the laptop model in three phases on 400
-demonstrations, the last phase with 600 perturbed ones beside them (section 6 says why).
+mean and standard deviation. The pose input is normalised the same way, with a **floor** on the std:
+the demonstrations never tilt the gripper, so two quaternion components are constant to 1e-4, and
+dividing by that turned a closed-loop tilt of 0.02 into 200 std of input the policy had never seen
+(it then tilted further; fixing the floor at 1e-2 raised the shipped policy's success from 0.05 to
+0.35 on 20 scenes before any retraining). Here a short run on the shipped sample; `python -m ttlib
+reproduce --stages record_train,record_perturbed,train_diva` trains the laptop model in four phases
+on 400 demonstrations, the last two with 600 perturbed ones beside them (section 6 says why).
 """)
 code(r"""
 steps = 40 if P.name == "ci" else 400

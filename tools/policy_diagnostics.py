@@ -9,7 +9,9 @@ replay:  re-run each episode's recorded actions open loop in a fresh world; ever
 teacher: query DiVA at the demonstration's own states (every 5th step) and print its error per
          axis and step against the demonstrated actions, with the demo's own action size.
 trace:   run DiVA in closed loop on one scene (executing K actions of each chunk; the paper: 10)
-         and print where the gripper is against the picked block, and the gripper command.
+         and print where the gripper is against the picked block, the gripper command, and the
+         largest normalised pose input (session 4: before the pose floor, a closed-loop tilt read
+         as up to 1,800 std and the policy tilted further).
 """
 from __future__ import annotations
 
@@ -79,8 +81,10 @@ def trace(checkpoint: str, seed: int, execute: int, steps: int = 80) -> None:
             t += 1
         obs = world.observation()
         block = obs["block_poses"][task.pick, :3]
+        z = runner.model.pose_norm.normalize(torch.as_tensor(np.asarray(obs["ee_pose"], np.float32)))
         print(f"step {t}: end effector {np.round(obs['ee_pose'][:3], 3)}, minus block (mm) "
-              f"{np.round(1000 * (obs['ee_pose'][:3] - block))}, gripper command {chunk[-1, 6]:+.2f}")
+              f"{np.round(1000 * (obs['ee_pose'][:3] - block))}, gripper command {chunk[-1, 6]:+.2f}, "
+              f"largest normalised pose input {float(z.abs().max()):.1f} std")
 
 
 def main() -> None:

@@ -137,8 +137,9 @@ _PROFILES: dict[str, dict] = {
             # good video model wants; the GPU profile trains 50x longer.
             "stage0": {"steps": 600, "batch_size": 4, "lr": 4e-4},
             "stage1": {"steps": 600, "batch_size": 4, "lr": 2e-4},
-            # V+L then goes on for 10x longer (with an EMA of the weights): past the 60-minute
-            # budget, because 600 steps do not yet beat copying the first frame (notes/STATUS.md).
+            # V+L then goes on for 3,000 more steps (with an EMA of the weights): past the 60-minute
+            # budget, because 600 steps do not yet beat copying the first frame (notes/STATUS.md;
+            # session 3 ran 6,000 with the "latents" target, session 4 3,000 with the residual).
             "stage1_long": {"steps": 3000, "lr": 2e-4, "warmup_steps": 100, "ema_decay": 0.999,
                             "modes": ("VL",)},
             "sampler": {"steps": 25, "guidance": (1.0, 3.0)},
