@@ -151,8 +151,8 @@ def test_vision_only_model_ignores_the_prompt(episodes, ae):
 def test_residual_target_diffuses_the_change_from_the_first_frame(episodes, ae):
     ds = ClipDataset(episodes, ae, num_frames=4, progress=False)
     batch = ds.sample(2, torch.Generator().manual_seed(0))
-    model = tiny_model("VL")
-    assert model.target == "residual"                          # the course's default
+    assert tiny_model("VL").target == "latents"                # SVD's, the profiles' default
+    model = VideoModel(unet=TINY_UNET, image_width=(8, 16, 16), num_frames=4, target="residual")
     r = model.to_target(batch["latents"])
     assert torch.equal(r[:, 0], torch.zeros_like(r[:, 0]))     # frame 0 never changes from itself
     back = model.from_target(r, batch["latents"][:, 0])
@@ -163,16 +163,19 @@ def test_residual_target_diffuses_the_change_from_the_first_frame(episodes, ae):
         VideoModel(unet=TINY_UNET, target="difference")
 
 
-def test_checkpoints_from_before_the_residual_load_as_latent_models():
-    settings = dict(tiny_model("V").settings)
-    del settings["target"]                                     # what session-3 checkpoints stored
-    assert VideoModel.from_settings(settings).target == "latents"
+def test_the_target_is_stored_only_when_it_is_not_svds():
+    # A latent model's settings are those of checkpoints saved before `target` existed, so they
+    # still match; a residual model's say so, and load back as one.
+    assert "target" not in tiny_model("V").settings
+    settings = VideoModel(unet=TINY_UNET, image_width=(8, 16, 16), num_frames=4, target="residual").settings
+    assert VideoModel.from_settings(settings).target == "residual"
 
 
 def test_a_residual_plan_keeps_a_static_scene_where_the_model_predicts_no_change(episodes, ae):
     # A denoiser that always answers "no change" must give back the first frame's latent in every
     # frame: the static scene is exact by construction, whatever the UNet has (not) learned.
-    model = tiny_model("V").eval()
+    model = VideoModel(unet=TINY_UNET, mode="V", image_width=(8, 16, 16), num_frames=4,
+                       target="residual").eval()
     model.denoise = lambda x, sigma, *rest: torch.zeros_like(x)
     frame = episodes[0].frames[0]
     _, latents = generate(frame, None, steps=3, model=model, autoencoder=ae, return_latents=True)

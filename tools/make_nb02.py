@@ -186,13 +186,14 @@ says *left* or *right* (a mirror would make it false). **Conditioning dropout** 
 the context is zeroed when $r < 0.2$, the first-frame latent when $0.1 \le r < 0.3$; that is what
 guidance's unconditional branch sees at sampling time.
 
-**What is diffused: the change from the first frame.** SVD diffuses the latents $z_{1..T}$
-themselves and must re-draw the whole scene in every frame. Our 2 M-parameter UNet did that badly (in
-session 3 static blocks faded over a clip), so the course diffuses the *residual*
-$r_t = z_t - z_0$ and a plan adds $z_0$ back: where nothing moves the target is exactly zero, and a
-model that has learned nothing yet still keeps the static scene. Its std on the demonstrations' clips
-is 0.95 (the arm covers a fifth of the frame), so $\sigma_\text{data} = 1$ still holds
-(`VideoModel(target="residual")`, the default; `"latents"` is SVD's choice).
+**What is diffused.** SVD diffuses the latents $z_{1..T}$ themselves and must re-draw the whole scene
+in every frame. An alternative is the *residual* $r_t = z_t - z_0$, with $z_0$ added back after
+sampling: where nothing moves the target is exactly zero (below), so the static scene is kept by
+construction (`VideoModel(target="residual")`; its std on the demonstrations' clips is 0.95, so
+$\sigma_\text{data} = 1$ still holds). The course measured both: residual stage 0, V and V+L
+(600 + 3,000 steps) fell short of the latent models (600 + 6,000) on PSNR, SSIM, the Frechet distance
+and alignment (`results/vdm_residual.json`), so the shipped models diffuse latents, as SVD does. What
+limits them is the moving arm and block, not the static scene.
 
 **Stage 0** learns motion in this world without text, from generic motion episodes: random arm moves,
 pushes, drops (recorded below, a few in `ci`). **Stage 1** starts from stage 0's weights and learns from
@@ -207,12 +208,12 @@ code(r"""
 # The residual of one demonstration clip: zero in frame 0, non-zero only where the arm moves.
 clips = ClipDataset(demos[:1], ae, num_frames=V.frames, flip_p=0.0, progress=False)
 z = clips.clip(0, jitter=False)["latents"][None]                      # (1, T, 4, h, w)
-r = VideoModel.from_profile("VL").to_target(z)
+r = z - z[:, :1]                     # what VideoModel(target="residual").to_target(z) diffuses
 assert torch.equal(r[0, 0], torch.zeros_like(r[0, 0]))
 fig, axes = plt.subplots(1, V.frames, figsize=(1.6 * V.frames, 1.4))
 for t, ax in enumerate(axes):
     ax.imshow(r[0, t].abs().amax(0), vmin=0, vmax=2, cmap="magma"); ax.set_axis_off(); ax.set_title(f"|r_{t}|", fontsize=8)
-plt.suptitle("what the video model diffuses: the change from frame 0", fontsize=9);
+plt.suptitle("the residual r_t = z_t - z_0 of one clip: zero wherever nothing moves", fontsize=9);
 """)
 code(r"""
 from ttlib.sim.motion import run_motion_episode

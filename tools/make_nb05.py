@@ -157,10 +157,11 @@ The loss is L1 between predicted and demonstrated actions, each normalised by th
 mean and standard deviation. The pose input is normalised the same way, with a **floor** on the std:
 the demonstrations never tilt the gripper, so two quaternion components are constant to 1e-4, and
 dividing by that turned a closed-loop tilt of 0.02 into 200 std of input the policy had never seen
-(it then tilted further; fixing the floor at 1e-2 raised the shipped policy's success from 0.05 to
-0.35 on 20 scenes before any retraining). Here a short run on the shipped sample; `python -m ttlib
-reproduce --stages record_train,record_perturbed,train_diva` trains the laptop model in four phases
-on 400 demonstrations, the last two with 600 perturbed ones beside them (section 6 says why).
+(it then tilted further). Fixing the floor at 1e-2, with the same weights, raised the shipped
+policy's place success from 0.16 to 0.22 in distribution and from 0.10 to 0.25 out of it (100 + 100
+test scenes). Here a short run on the shipped sample; `python -m ttlib reproduce --stages
+record_train,record_perturbed,train_diva` trains the laptop model in three phases on 400
+demonstrations, the last with 600 perturbed ones beside them (section 6 says why).
 """)
 code(r"""
 steps = 40 if P.name == "ci" else 400

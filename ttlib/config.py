@@ -89,7 +89,7 @@ _PROFILES: dict[str, dict] = {
             "bench_samples": 20_000, "bench_train_steps": 500,
         },
         "vdm": {   # video model (notebooks 02-04): sizes chosen for fp32 on 2 CPU cores
-            "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "residual",
+            "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "latents",
             "autoencoder": {"channels": (16, 32), "encoder_blocks": 1, "decoder_blocks": 1,
                             "steps": 40, "batch_size": 8, "lr": 2e-3},
             "unet": {"channels": (16, 32, 32), "layers_per_block": 1,
@@ -127,7 +127,7 @@ _PROFILES: dict[str, dict] = {
             "bench_samples": 100_000, "bench_train_steps": 3000,
         },
         "vdm": {
-            "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "residual",
+            "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "latents",
             "autoencoder": {"channels": (32, 64), "encoder_blocks": 1, "decoder_blocks": 2,
                             "steps": 1500, "batch_size": 16, "lr": 2e-3},
             "unet": {"channels": (24, 48, 64), "layers_per_block": 1,   # ~2.0M, 17 GFLOP a step
@@ -137,10 +137,11 @@ _PROFILES: dict[str, dict] = {
             # good video model wants; the GPU profile trains 50x longer.
             "stage0": {"steps": 600, "batch_size": 4, "lr": 4e-4},
             "stage1": {"steps": 600, "batch_size": 4, "lr": 2e-4},
-            # V+L then goes on for 3,000 more steps (with an EMA of the weights): past the 60-minute
-            # budget, because 600 steps do not yet beat copying the first frame (notes/STATUS.md;
-            # session 3 ran 6,000 with the "latents" target, session 4 3,000 with the residual).
-            "stage1_long": {"steps": 3000, "lr": 2e-4, "warmup_steps": 100, "ema_decay": 0.999,
+            # V+L then goes on for 10x longer (with an EMA of the weights): past the 60-minute
+            # budget, because 600 steps do not yet beat copying the first frame (notes/STATUS.md).
+            # target "latents" (SVD's): the "residual" target, 600 + 3,000 steps, measured worse on
+            # every figure than these 600 + 6,000 (results/vdm_residual.json, session 4).
+            "stage1_long": {"steps": 6000, "lr": 2e-4, "warmup_steps": 100, "ema_decay": 0.999,
                             "modes": ("VL",)},
             "sampler": {"steps": 25, "guidance": (1.0, 3.0)},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
@@ -165,12 +166,10 @@ _PROFILES: dict[str, dict] = {
             # it (notes/STATUS.md, session 3).
             "recover": {"steps": 3500, "batch_size": 32, "samples_per_plan": 8, "lr": 2e-4,
                         "schedule": "cosine", "warmup_steps": 100, "data": ("train", "perturbed")},
-            # Phase 4 (DiVA): from phase 3 on the same data, after the pose normaliser got its floor
-            # (ttlib.policy.normalizer; phases 1-3 had fed it near-constant quaternion components
-            # scaled by 1e4), at a lower rate and with an EMA of the weights for precise chunks.
-            "polish": {"steps": 3000, "batch_size": 32, "samples_per_plan": 8, "lr": 1e-4,
-                       "schedule": "cosine", "warmup_steps": 100, "ema_decay": 0.999,
-                       "data": ("train", "perturbed")},
+            # A phase 4 (3,000 more steps on the same data, lr 1e-4, EMA 0.999, after the pose
+            # normaliser got its floor) lowered validation place success from 27 to 14 of 100 and
+            # was dropped (notes/STATUS.md, session 4). reproduce still runs a "polish" phase if a
+            # profile defines one.
             # The ACT baselines get phase 1's recipe for fewer steps: what the 2-core budget left.
             "act_steps": 600,
         },
@@ -194,7 +193,7 @@ _PROFILES: dict[str, dict] = {
             "bench_samples": 1_000_000, "bench_train_steps": 10_000,
         },
         "vdm": {
-            "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "residual",
+            "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "latents",
             "autoencoder": {"channels": (64, 128), "encoder_blocks": 2, "decoder_blocks": 2,
                             "steps": 10000, "batch_size": 64, "lr": 1e-3},
             "unet": {"channels": (128, 256, 256), "layers_per_block": 2,

@@ -271,5 +271,7 @@ def main(argv=None) -> int:
         log[name] = {**info, "wall_time_s": round(time.perf_counter() - t0, 1)}
         print(f"== {name} done in {log[name]['wall_time_s']} s", flush=True)
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "reproduce_log.json").write_text(json.dumps(log, indent=2) + "\n")
+    path = RESULTS / "reproduce_log.json"   # merged: a run of some stages keeps the others' entries
+    earlier = json.loads(path.read_text()) if path.exists() else {}
+    path.write_text(json.dumps({**earlier, **log}, indent=2) + "\n")
     return 0

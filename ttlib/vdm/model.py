@@ -8,12 +8,13 @@ autoencoder's ``scale_factor`` gives the latents unit variance, c_noise = ln(sig
 and log-normal training sigmas with SVD_Xtend's P_mean = 0.7, P_std = 1.6: a video is more
 redundant than an image, so more of the training goes to high noise, where the motion is decided.
 
-What is diffused (``target``): "residual", the course's default, is the clip's latents minus its
-first frame's latent, x - z_0. Where nothing moves (most of a tabletop frame) the residual is zero,
-so the small UNet spends nothing on copying the static scene; a plan adds z_0 back. "latents" is
-SVD's own target, the latents themselves (session 3's models: static blocks faded over a clip).
-The residual's std is 0.95 on the demonstrations' clips (the arm covers a fifth of the frame), so
-sigma_data = 1 holds for both.
+What is diffused (``target``): "latents", SVD's choice and the profiles', is the clip's latents
+themselves. "residual" is the clip's latents minus its first frame's latent, x - z_0, with z_0 added
+back after sampling: where nothing moves the target is zero, so a static scene is exact by
+construction. Its std on the demonstrations' clips is 0.95 (the arm covers a fifth of the frame), so
+sigma_data = 1 holds for both. Measured in session 4 (results/vdm_residual.json): residual stage 0,
+V and V+L (600 + 3,000 steps) fell short of the latent models (600 + 6,000) on PSNR, SSIM, TTFD and
+alignment; the static scene was not what limited them.
 
 The autoencoder is not part of this module: it is trained first and frozen, and its latents are the
 model's data (see ``clips``). ``VideoModel.settings`` records everything a checkpoint must agree on.
@@ -37,7 +38,7 @@ class VideoModel(nn.Module):
     def __init__(self, unet: UNetConfig | dict | None = None, image_hw=(64, 96), mode: str = "VL",
                  text_len: int = 24, image_width=(32, 64, 128), num_frames: int = 8, fps: int = 7,
                  motion_bucket_id: int = 200, noise_aug_strength: float = 0.1,
-                 target: str = "residual"):
+                 target: str = "latents"):
         super().__init__()
         if target not in TARGETS:
             raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
@@ -45,7 +46,9 @@ class VideoModel(nn.Module):
         self.settings = {"unet": ucfg.to_dict(), "image_hw": list(image_hw), "mode": mode,
                          "text_len": int(text_len), "image_width": list(image_width),
                          "num_frames": int(num_frames), "fps": fps, "motion_bucket_id": motion_bucket_id,
-                         "noise_aug_strength": noise_aug_strength, "target": target}
+                         "noise_aug_strength": noise_aug_strength}
+        if target != "latents":   # stored only when not SVD's, so older checkpoints' settings still match
+            self.settings["target"] = target
         self.conditioner = VideoConditioner(image_hw, mode, text_len, tuple(image_width))
         self.denoiser = Precond(FirstFrameUNet(VideoUNet(ucfg)), sigma_data=1.0, scaling="v")
 
@@ -54,7 +57,7 @@ class VideoModel(nn.Module):
         return cls(unet=s["unet"], image_hw=s["image_hw"], mode=s["mode"], text_len=s["text_len"],
                    image_width=s["image_width"], num_frames=s["num_frames"], fps=s["fps"],
                    motion_bucket_id=s["motion_bucket_id"], noise_aug_strength=s["noise_aug_strength"],
-                   target=s.get("target", "latents"))   # checkpoints before the residual diffused latents
+                   target=s.get("target", "latents"))
 
     @classmethod
     def from_profile(cls, mode: str | None = None, name: str | None = None) -> "VideoModel":
@@ -65,7 +68,7 @@ class VideoModel(nn.Module):
         return cls(unet=UNetConfig.from_profile(name), image_hw=p["sim"]["image_hw"],
                    mode=mode or v["mode"], text_len=v["text_len"], image_width=v["image_encoder_width"],
                    num_frames=v["frames"], fps=v["fps"], motion_bucket_id=v["motion_bucket_id"],
-                   noise_aug_strength=v["noise_aug_strength"], target=v.get("target", "residual"))
+                   noise_aug_strength=v["noise_aug_strength"], target=v.get("target", "latents"))
 
     @property
     def mode(self) -> str:
@@ -73,7 +76,7 @@ class VideoModel(nn.Module):
 
     @property
     def target(self) -> str:
-        return self.settings["target"]
+        return self.settings.get("target", "latents")
 
     def to_target(self, latents: torch.Tensor) -> torch.Tensor:
         """Clip latents (B, T, 4, h, w) -> what is diffused: themselves, or minus their frame 0."""

@@ -3,7 +3,7 @@
     x_N ~ N(0, sigma_max^2)            noise in latent space, (1, T, 4, h, w)
     EDM Heun from sigma_max to 0       every evaluation guided:
         D = D_uncond + w_t (D_cond - D_uncond),   w_t rising from 1 (first frame) to 3 (last frame)
-    frames = decode(x_0 + z_0)          z_0 the first frame's latent (a "residual" model, the default)
+    frames = decode(x_0)               (+ z_0, the first frame's latent, for a "residual" model)
 
 The conditional branch sees the context (text tokens ; image token) and the first frame's latent;
 the unconditional one sees the null context and a zero latent, the same inputs the conditioning
