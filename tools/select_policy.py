@@ -4,9 +4,10 @@
 
 Each checkpoint runs the oracle-plan rollout (ttlib.eval.rollout, the benchmark's rules) on the same
 in-distribution validation seeds (config.seed_range("val")), one simulator, one thread. The paper
-picks its checkpoint by the lowest validation L1; the L1 and closed-loop success disagreed in
-session 4 (a pose normaliser fix raised the held-out L1 and the success together), so here the
-choice is made in closed loop, on scenes the reported figures never use.
+picks its checkpoint by the lowest validation L1; here the L1 has said little about closed-loop
+success (notes/STATUS.md, sessions 2-4), so the choice is made in closed loop, on scenes the
+reported figures never use. Use 100 seeds or more: in session 4, 30 could not tell two checkpoints
+apart (2 against 3 placed) that 100 separated clearly (27 against 14).
 """
 from __future__ import annotations
 

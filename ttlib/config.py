@@ -168,8 +168,7 @@ _PROFILES: dict[str, dict] = {
                         "schedule": "cosine", "warmup_steps": 100, "data": ("train", "perturbed")},
             # A phase 4 (3,000 more steps on the same data, lr 1e-4, EMA 0.999, after the pose
             # normaliser got its floor) lowered validation place success from 27 to 14 of 100 and
-            # was dropped (notes/STATUS.md, session 4). reproduce still runs a "polish" phase if a
-            # profile defines one.
+            # was dropped (notes/STATUS.md, session 4).
             # The ACT baselines get phase 1's recipe for fewer steps: what the 2-core budget left.
             "act_steps": 600,
         },

@@ -126,17 +126,15 @@ def _train_policy_stage(kind: str):
             res = train_policy(kind, config.RUNS / "data" / "train", run_dir=config.RUNS / "policy" / "diva_finetune",
                                init=res.checkpoint, phase=finetune)
             wall += res.wall_time_s
-        for name in ("recover", "polish"):   # phases 3-4: clean + perturbed demonstrations
-            later = config.profile_dict()["policy"].get(name)
-            if kind != "diva" or not later:
-                continue
-            phase = {k: v for k, v in later.items() if k != "data"}
-            for d in later["data"]:
+        recover = config.profile_dict()["policy"].get("recover")
+        if kind == "diva" and recover:    # phase 3: clean + perturbed demonstrations, from phase 2
+            phase = {k: v for k, v in recover.items() if k != "data"}
+            for d in recover["data"]:
                 if not (config.RUNS / "data" / d).is_dir():
-                    raise FileNotFoundError(f"DiVA's phase {name!r} trains on runs/data/{d}, which is not "
-                                            f"there: run `python -m ttlib reproduce --stages record_{d}` first")
-            res = train_policy(kind, [config.RUNS / "data" / d for d in later["data"]],
-                               run_dir=config.RUNS / "policy" / f"diva_{name}", init=res.checkpoint,
+                    raise FileNotFoundError(f"DiVA's last phase trains on runs/data/{d}, which is not there: "
+                                            f"run `python -m ttlib reproduce --stages record_{d}` first")
+            res = train_policy(kind, [config.RUNS / "data" / d for d in recover["data"]],
+                               run_dir=config.RUNS / "policy" / "diva_recover", init=res.checkpoint,
                                phase=phase)
             wall += res.wall_time_s
         last = res.losses[-100:]

@@ -79,8 +79,9 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     c, (h, w) = autoencoder.cfg.latent_channels, autoencoder.cfg.latent_hw
     sigmas = karras_sigmas(steps, SIGMA_MIN, SIGMA_MAX)
     x = torch.randn(1, T, c, h, w, generator=g).to(dev) * sigmas[0]
-    latents = model.from_target(heun_sample(denoiser, x, sigmas, progress=progress),
-                                autoencoder.encode(first).to(dev))
+    latents = heun_sample(denoiser, x, sigmas, progress=progress)
+    if model.target == "residual":   # add the first frame's (clean) latent back
+        latents = model.from_target(latents, autoencoder.encode(first).to(dev))
     frames = to_uint8(autoencoder.decode(latents[0]))            # (T, 3, H, W)
     frames[0] = first[0]
     out = frames.permute(0, 2, 3, 1).cpu().numpy()
