@@ -278,3 +278,29 @@ def test_pose_normaliser_floor_keeps_a_closed_loop_tilt_small():
     # A checkpoint saved before the floor stored std = 1e-4; the floor holds for it too.
     model.pose_norm.std[5:] = 1e-4
     assert model.pose_norm.normalize(tilted)[0, 5].abs() <= 1.01
+
+
+def test_constant_action_dimensions_are_left_out_of_the_loss_and_held_at_their_mean():
+    # Roll and pitch never vary in the demos (std ~5e-5): normalised they are noise. With
+    # constant_action_std the loss ignores them and predict_chunk returns their mean.
+    from ttlib.policy.base import policy_loss
+
+    torch.manual_seed(0)
+    cfg = tiny(constant_action_std=1e-3)
+    model = DiVA(cfg)
+    actions = torch.randn(400, 7) * 0.01
+    actions[:, 3:5] = 3e-5 * torch.randn(400, 2) + torch.tensor([1e-5, -2e-5])
+    model.fit_normalizers(actions, torch.randn(400, 7))
+    assert model.varying_actions().tolist() == [True, True, True, False, False, True, True]
+    batch = batch_for(cfg)
+    loss, _ = policy_loss(model, batch)
+    # the loss does not change when only the constant dimensions of the target change
+    noisy = {**batch, "actions": batch["actions"].clone()}
+    noisy["actions"][..., 3:5] += 1.0
+    assert torch.equal(policy_loss(model, noisy)[0], loss)
+    noisy["actions"][..., 0] += 1.0
+    assert not torch.equal(policy_loss(model, noisy)[0], loss)
+    chunk = model.predict_chunk(*model.batch_inputs(batch))
+    assert torch.equal(chunk[..., 3:5], model.action_norm.mean[3:5].expand_as(chunk[..., 3:5]))
+    # the default (0) keeps every dimension, as the checkpoints of sessions 1-4 were trained
+    assert DiVA(tiny()).varying_actions().all()

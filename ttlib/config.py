@@ -105,6 +105,7 @@ _PROFILES: dict[str, dict] = {
         "policy": {  # DiVA and the ACT baselines (ttlib.policy): tiny, trains for real in seconds
             "chunk": 10, "num_goals": 4, "dim": 64, "resnet_width": 8, "tokens": 16,
             "enc_layers": 2, "dec_layers": 2, "heads": 4, "ffn": 128, "dropout": 0.0,
+            "constant_action_std": 1e-3,   # roll / pitch left out of the loss (ttlib.policy.settings)
             "steps": 60, "batch_size": 8, "lr": 1e-3, "weight_decay": 1e-4, "grad_clip": 1.0,
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
@@ -151,6 +152,7 @@ _PROFILES: dict[str, dict] = {
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
             "chunk": 10, "num_goals": 8, "dim": 128, "resnet_width": 16, "tokens": 16,
             "enc_layers": 4, "dec_layers": 7, "heads": 4, "ffn": 256, "dropout": 0.1,
+            "constant_action_std": 1e-3,   # roll / pitch left out of the loss (ttlib.policy.settings)
             # Phase 1: 4 timesteps share each plan's goal frames (batch 16 = 4 plans x 4 steps).
             "steps": 4000, "batch_size": 16, "samples_per_plan": 4, "lr": 3e-4, "weight_decay": 1e-4,
             "grad_clip": 1.0, "ckpt_every": 250,
@@ -207,6 +209,7 @@ _PROFILES: dict[str, dict] = {
         "policy": {  # the paper's width: ResNet-18's own channels (64 .. 512) and 512-wide tokens
             "chunk": 10, "num_goals": 14, "dim": 512, "resnet_width": 64, "tokens": 16,
             "enc_layers": 4, "dec_layers": 7, "heads": 8, "ffn": 2048, "dropout": 0.1,
+            "constant_action_std": 1e-3,   # roll / pitch left out of the loss (ttlib.policy.settings)
             "steps": 20000, "batch_size": 32, "lr": 1e-4, "weight_decay": 1e-4, "grad_clip": 1.0,
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules

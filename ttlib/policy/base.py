@@ -30,6 +30,9 @@ def policy_loss(model, batch: dict) -> tuple[torch.Tensor, dict]:
     net = model.module if hasattr(model, "module") else model
     pred = model(*net.batch_inputs(batch))
     target = net.action_norm.normalize(batch["actions"].float())
+    varying = net.varying_actions()
+    if not bool(varying.all()):   # leave out the dimensions the demos hold constant
+        pred, target = pred[..., varying], target[..., varying]
     loss = masked_l1(pred.float(), target, batch.get("action_mask"))
     return loss, {"l1": float(loss.detach())}
 
@@ -49,6 +52,10 @@ class PolicyBase(nn.Module):
         """Set the action and pose mean/std from the training data (before training)."""
         self.action_norm.fit(actions)
         self.pose_norm.fit(poses)
+
+    def varying_actions(self) -> torch.Tensor:
+        """(action_dim,) bool: the dimensions the loss trains (std at least constant_action_std)."""
+        return self.action_norm.std >= self.config.constant_action_std
 
     def _note(self, name: str, x: torch.Tensor) -> torch.Tensor:
         if self._trace is not None:
@@ -79,6 +86,8 @@ class PolicyBase(nn.Module):
         was_training = self.training
         self.eval()
         try:
-            return self.action_norm.unnormalize(self.forward(*args, **kwargs))
+            actions = self.action_norm.unnormalize(self.forward(*args, **kwargs))
+            # a dimension the loss never trained is held at the demos' mean
+            return torch.where(self.varying_actions(), actions, self.action_norm.mean)
         finally:
             self.train(was_training)

@@ -35,6 +35,11 @@ class PolicyConfig:
     dropout: float = 0.1
     text_dim: int = 384                # MiniLM token states (ACT + language)
     text_len: int = 24
+    # Action dimensions whose std over the training demos is below this (the gripper's roll and
+    # pitch: the expert never tilts, std ~5e-5 rad) are left out of the loss and held at their
+    # mean: normalised, they are pure noise that took 2 of the loss's 7 shares. 0 keeps every
+    # dimension (the checkpoints of sessions 1-4).
+    constant_action_std: float = 0.0
 
     def __post_init__(self):
         if self.kind not in KINDS:
