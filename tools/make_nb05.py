@@ -159,7 +159,10 @@ the demonstrations never tilt the gripper, so two quaternion components are cons
 dividing by that turned a closed-loop tilt of 0.02 into 200 std of input the policy had never seen
 (it then tilted further). Fixing the floor at 1e-2, with the same weights, raised the shipped
 policy's place success from 0.16 to 0.22 in distribution and from 0.10 to 0.25 out of it (100 + 100
-test scenes). Here a short run on the shipped sample; `python -m ttlib reproduce --stages
+test scenes). The same holds for the actions: the expert's roll and pitch commands vary by
+about 5e-5 rad, so normalised they are noise, and the loss leaves out every dimension whose std is
+below `constant_action_std` (1e-3; `model.varying_actions()` says which), and a chunk holds them at
+their mean. Here a short run on the shipped sample; `python -m ttlib reproduce --stages
 record_train,record_perturbed,train_diva` trains the laptop model in three phases on 400
 demonstrations, the last with 600 perturbed ones beside them (section 6 says why).
 """)
