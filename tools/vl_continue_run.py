@@ -1,0 +1,30 @@
+"""Go on training the shipped V+L video model (session 3: 600 + 6,000 steps; its loss was still
+falling) for more steps from its EMA weights, into runs/vdm/vdm_VL_more (session 5).
+
+    python tools/vl_continue_run.py [--steps N] [--threads T]     # rerun the same command to resume
+
+Then measure it against the shipped one with
+`python -m ttlib bench vdm --episodes 8 --checkpoints DIR` (DIR/vdm_VL/checkpoint.pt).
+"""
+import argparse
+
+import torch
+
+from ttlib import config
+from ttlib.vdm.sampling import checkpoint_path
+from ttlib.vdm.training import load_autoencoder, train_video_stage
+
+# stage1_long's settings at half its peak rate: the weights are already far along
+MORE = {"lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine", "ckpt_every": 250}
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    ae = load_autoencoder(checkpoint_path("vdm_autoencoder"))
+    res = train_video_stage("stage1", config.RUNS / "data" / "train", ae, mode="VL",
+                            init=checkpoint_path("vdm_VL"), run_dir=config.RUNS / "vdm" / "vdm_VL_more",
+                            settings={**MORE, "steps": args.steps}, progress=False)
+    print("done", res.wall_time_s, sum(res.losses[-100:]) / 100)
