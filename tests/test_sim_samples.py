@@ -30,11 +30,18 @@ def test_sample_folder_is_whole_and_current():
     assert len(E.load_folder(folder, limit=3, ood=True)) == 3
 
 
-def test_a_sample_episode_records_again_byte_for_byte(tmp_path):
+def test_a_sample_episode_records_again(tmp_path):
+    # Byte for byte on the machine that recorded it; on another CPU the physics' float rounding
+    # differs by ~1e-11 (measured in session 5, an Intel Xeon against the AMD EPYC that recorded
+    # the sample), so the frames, the task and the outcome must be equal and the floats close.
     folder = E.sample_episodes_dir()
     seed = E.read_manifest(folder)["episodes"][0]["seed"]
     recorder.record(1, range(seed, seed + 1), tmp_path, workers=1, progress=False)
     name = E.episode_filename(seed)
-    assert (tmp_path / name).read_bytes() == (folder / name).read_bytes()
-    ep = E.load_episode(tmp_path / name)
-    assert np.array_equal(ep.frames, E.load_episode(folder / name).frames)
+    ep, shipped = E.load_episode(tmp_path / name), E.load_episode(folder / name)
+    assert np.array_equal(ep.frames, shipped.frames)
+    assert ep.task == shipped.task and ep.prompt == shipped.prompt and ep.success == shipped.success
+    for field in ("actions", "ee_pose", "block_poses"):
+        a, b = getattr(ep, field), getattr(shipped, field)
+        assert a.shape == b.shape, field
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-6, err_msg=field)

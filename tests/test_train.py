@@ -58,6 +58,8 @@ def test_checkpoint_is_plain_data_with_provenance(tmp_path):
     for key in ("command", "config", "git_commit", "wall_time_s", "metrics", "train_config"):
         assert key in info
     assert info["config"] == {"width": 16}
+    # "auto" resolves per machine, so the JSON says what this run used (cfg() sets bf16=False)
+    assert info["metrics"]["bf16_autocast"] is False
     assert not list(tmp_path.glob("*.tmp*")), "a temporary file was left behind"
     model = tiny_model()
     load_checkpoint(res.checkpoint, model, expect_config={"width": 16})
@@ -111,3 +113,11 @@ def test_torchrun_two_ranks_match_one_process(tmp_path):
     for k in ref:
         assert torch.equal(r0[k], r1[k]), f"ranks differ in {k}"
         assert torch.allclose(r0[k], ref[k], atol=1e-5), f"DDP differs from one process in {k}"
+
+
+def test_uses_bf16_says_what_auto_means_here():
+    from ttlib import config
+    from ttlib.train import uses_bf16
+
+    assert uses_bf16("cpu", True) and not uses_bf16("cpu", False)
+    assert uses_bf16("cpu", "auto") == config.bf16_supported()

@@ -120,11 +120,16 @@ def _init_distributed(device: torch.device) -> tuple[int, int]:
     return rank, world
 
 
+def uses_bf16(device: torch.device | str = "cpu", bf16: bool | str = "auto") -> bool:
+    """Whether training runs under bf16 autocast: True, or "auto" on CUDA or an AMX / AVX512-BF16 CPU."""
+    device = torch.device(device)
+    return bf16 is True or (bf16 == "auto" and (device.type == "cuda" or ttconfig.bf16_supported()))
+
+
 def autocast_context(device: torch.device | str = "cpu", bf16: bool | str = "auto"):
     """bf16 autocast where it pays (AMX CPUs, CUDA), else a plain context (fp32)."""
     device = torch.device(device)
-    use = bf16 is True or (bf16 == "auto" and (device.type == "cuda" or ttconfig.bf16_supported()))
-    if not use:
+    if not uses_bf16(device, bf16):
         return contextlib.nullcontext()
     return torch.autocast(device.type, dtype=torch.bfloat16)
 
@@ -385,7 +390,9 @@ def fit(model: nn.Module, loss_fn: Callable, data, cfg: TrainConfig, run_dir: st
             "train_config": _plain(asdict(cfg)), "wall_time_s": wall,
         }
         save_checkpoint(ckpt_path, payload)
-        write_provenance(ckpt_path, config=config, train_config=asdict(cfg), wall_time_s=wall, step=step)
+        # "auto" resolves per machine: say what this run actually used (a checkpoint can be resumed elsewhere)
+        write_provenance(ckpt_path, config=config, train_config=asdict(cfg), wall_time_s=wall, step=step,
+                         metrics={"bf16_autocast": uses_bf16(device, cfg.bf16)})
 
     t0 = time.perf_counter()
     model.train()
