@@ -38,11 +38,12 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     ae = load_autoencoder(checkpoint_path("vdm_autoencoder"))
-    frames = config.profile_dict()["vdm"]["frames"]
+    v = config.profile_dict()["vdm"]
     sets = {"train": load_folder(args.train, limit=24, ood=False),
             "held out": load_folder(config.DATA_SAMPLES / "episodes", ood=False)}
-    data = {k: ClipDataset(v, ae, num_frames=frames, flip_p=0.0, noise_aug_strength=0.1, progress=False)
-            for k, v in sets.items()}
+    data = {k: ClipDataset(eps, ae, num_frames=v["frames"], flip_p=0.0,
+                           noise_aug_strength=v["noise_aug_strength"], progress=False)
+            for k, eps in sets.items()}
     for ckpt in args.checkpoints:
         model = load_video_model(ckpt)
         print(ckpt, "  ".join(f"{k} {mean_loss(model, d, args.batches):.4f}" for k, d in data.items()))

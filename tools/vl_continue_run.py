@@ -3,8 +3,10 @@ falling) for more steps from its EMA weights, into runs/vdm/vdm_VL_more (session
 
     python tools/vl_continue_run.py [--steps N] [--threads T]     # rerun the same command to resume
 
-Then measure it against the shipped one with
-`python -m ttlib bench vdm --episodes 8 --checkpoints DIR` (DIR/vdm_VL/checkpoint.pt).
+`bench vdm` reads data_samples/checkpoints, so to measure it against the shipped one (session 5):
+clone the repo, `ttlib.reproduce.export_checkpoint` this run's checkpoint.pt over the clone's
+data_samples/checkpoints/vdm_VL/checkpoint.pt, and run `python -m ttlib bench vdm --episodes 8`
+in both; `python tools/vdm_heldout_loss.py` compares their losses.
 """
 import argparse
 
