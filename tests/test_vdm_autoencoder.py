@@ -2,7 +2,8 @@
 import pytest
 import torch
 
-from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder, autoencoder_loss, train_autoencoder
+from ttlib.vdm.autoencoder import (AutoencoderConfig, KLAutoencoder, autoencoder_loss, decoder_loss,
+                                  finetune_decoder, train_autoencoder)
 from ttlib.vdm.frames import frames_to_tensor, to_uint8
 
 
@@ -54,6 +55,32 @@ def test_loss_and_a_few_training_steps(tmp_path):
     assert loss.ndim == 0 and set(logs) == {"l1", "kl"}
 
 
+def test_decoder_finetune_moves_the_decoder_only_and_lowers_its_error(tmp_path):
+    torch.manual_seed(0)
+    ae = KLAutoencoder(SMALL)
+    ae.scale_factor.fill_(0.7)
+    f = frames(4)
+    enc_before = {k: v.clone() for k, v in ae.encoder.state_dict().items()}
+    dec_before = {k: v.clone() for k, v in ae.decoder.state_dict().items()}
+    with torch.no_grad():
+        z_before = ae.encode(f)
+        mse_before = float(decoder_loss(ae, f)[0])
+    ae, res = finetune_decoder(ae, f, steps=30, run_dir=tmp_path, batch_size=4, lr=3e-3,
+                               warmup_steps=0, val_frames=f, progress=False)
+
+    # the encoder, its latents and the scale the video model relies on are exactly as before
+    assert all(torch.equal(v, ae.encoder.state_dict()[k]) for k, v in enc_before.items())
+    assert float(ae.scale_factor) == pytest.approx(0.7)
+    with torch.no_grad():
+        assert torch.equal(ae.encode(f), z_before)
+        mse_after = float(decoder_loss(ae, f)[0])
+    assert any(not torch.equal(v, ae.decoder.state_dict()[k]) for k, v in dec_before.items())
+    assert mse_after < mse_before
+    assert "val_psnr_db" in res.metrics and len(res.losses) == 30
+    with pytest.raises(ValueError, match="uint8"):
+        finetune_decoder(ae, f.float(), steps=1, progress=False)
+
+
 def test_bad_frames_say_what_was_expected():
     ae = KLAutoencoder(SMALL)
     with pytest.raises(ValueError, match=r"3, 64, 96"):
@@ -70,5 +97,15 @@ def test_bad_frames_say_what_was_expected():
 
 
 def test_profile_configs_build():
+    from ttlib.config import profile_dict
     for name in ("ci", "laptop", "gpu"):
         assert AutoencoderConfig.from_profile(name).latent_hw == (16, 24)
+        assert profile_dict(name)["vdm"]["autoencoder"]["decoder_finetune"]["steps"] > 0
+
+
+def test_the_decoder_stage_refuses_to_fine_tune_twice():
+    # the shipped autoencoder already went through train_vdm_decoder; a second pass would start
+    # from the fine-tuned decoder and make a model that `reproduce` cannot make again
+    from ttlib.reproduce import stage_train_vdm_decoder
+    with pytest.raises(ValueError, match="already has a fine-tuned decoder"):
+        stage_train_vdm_decoder(None)

@@ -91,7 +91,8 @@ _PROFILES: dict[str, dict] = {
         "vdm": {   # video model (notebooks 02-04): sizes chosen for fp32 on 2 CPU cores
             "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "latents",
             "autoencoder": {"channels": (16, 32), "encoder_blocks": 1, "decoder_blocks": 1,
-                            "steps": 40, "batch_size": 8, "lr": 2e-3},
+                            "steps": 40, "batch_size": 8, "lr": 2e-3,
+                            "decoder_finetune": {"steps": 20, "batch_size": 8, "lr": 5e-4}},
             "unet": {"channels": (16, 32, 32), "layers_per_block": 1,
                      "attention": (False, True, True), "head_dim": 16},
             "image_encoder_width": (16, 32, 64),
@@ -130,7 +131,9 @@ _PROFILES: dict[str, dict] = {
         "vdm": {
             "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "latents",
             "autoencoder": {"channels": (32, 64), "encoder_blocks": 1, "decoder_blocks": 2,
-                            "steps": 1500, "batch_size": 16, "lr": 2e-3},
+                            "steps": 1500, "batch_size": 16, "lr": 2e-3,
+                            # then the decoder alone on MSE, the encoder frozen (stage train_vdm_decoder)
+                            "decoder_finetune": {"steps": 3000, "batch_size": 16, "lr": 5e-4}},
             "unet": {"channels": (24, 48, 64), "layers_per_block": 1,   # ~2.0M, 17 GFLOP a step
                      "attention": (False, True, True), "head_dim": 16},
             "image_encoder_width": (32, 64, 128),
@@ -147,7 +150,7 @@ _PROFILES: dict[str, dict] = {
             "sampler": {"steps": 25, "guidance": (1.0, 3.0)},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 1000, "batch_size": 16},
-            "bench_episodes": 10,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic)
+            "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models (STATUS, session 5)
         },
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
             "chunk": 10, "num_goals": 8, "dim": 128, "resnet_width": 16, "tokens": 16,
@@ -196,7 +199,8 @@ _PROFILES: dict[str, dict] = {
         "vdm": {
             "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "latents",
             "autoencoder": {"channels": (64, 128), "encoder_blocks": 2, "decoder_blocks": 2,
-                            "steps": 10000, "batch_size": 64, "lr": 1e-3},
+                            "steps": 10000, "batch_size": 64, "lr": 1e-3,
+                            "decoder_finetune": {"steps": 10000, "batch_size": 64, "lr": 2e-4}},
             "unet": {"channels": (128, 256, 256), "layers_per_block": 2,
                      "attention": (False, True, True), "head_dim": 64},
             "image_encoder_width": (64, 128, 256),

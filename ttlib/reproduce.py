@@ -178,6 +178,34 @@ def stage_train_vdm_autoencoder(args) -> dict:
             "wall_time_s": res.wall_time_s}
 
 
+def stage_train_vdm_decoder(args) -> dict:
+    """Fine-tune the shipped autoencoder's decoder alone on MSE (the encoder, so every latent, stays
+    as it was); ship it back to data_samples/checkpoints/vdm_autoencoder."""
+    from .data.episodes import load_folder
+    from .train import load_checkpoint
+    from .vdm.autoencoder import finetune_decoder
+    from .vdm.training import episode_frames, load_autoencoder
+
+    shipped = config.DATA_SAMPLES / "checkpoints" / "vdm_autoencoder" / "checkpoint.pt"
+    first = load_checkpoint(shipped)
+    if first.get("config", {}).get("decoder_finetune"):
+        raise ValueError(f"{shipped} already has a fine-tuned decoder: run train_vdm_autoencoder first "
+                         "(this stage starts from the autoencoder's first phase)")
+    d = config.profile_dict()["vdm"]["autoencoder"]["decoder_finetune"]
+    model = load_autoencoder(shipped)
+    frames = episode_frames(load_folder(config.RUNS / "data" / "train", ood=False), 2)
+    val = episode_frames(load_folder(config.DATA_SAMPLES / "episodes", ood=True), 4)
+    model, res = finetune_decoder(model, frames, d["steps"], run_dir=config.RUNS / "vdm" / "decoder",
+                                  batch_size=d["batch_size"], lr=d["lr"], val_frames=val)
+    import json
+    first_wall = float(json.loads(shipped.with_suffix(".json").read_text())["metrics"]["train_wall_time_s"])
+    return {"checkpoint": _ship(res.checkpoint, "vdm_autoencoder",
+                                {"train_wall_time_s": first_wall + res.wall_time_s,
+                                 "first_phase_wall_time_s": first_wall,
+                                 "decoder_wall_time_s": res.wall_time_s}),
+            "wall_time_s": res.wall_time_s}
+
+
 def _train_vdm_stage(stage: str, mode: str, data: str, init: str | None):
     def run(args) -> dict:
         from .vdm.sampling import checkpoint_path
@@ -226,6 +254,7 @@ STAGES = {
     "record_motion": stage_record_motion,
     "record_perturbed": stage_record_perturbed,
     "train_vdm_autoencoder": stage_train_vdm_autoencoder,
+    "train_vdm_decoder": stage_train_vdm_decoder,
     "train_vdm_stage0": _train_vdm_stage("stage0", "V", "motion", None),
     "train_vdm_V": _train_vdm_stage("stage1", "V", "train", "vdm_stage0"),
     "train_vdm_VL": _train_vdm_stage("stage1", "VL", "train", "vdm_stage0"),
@@ -238,7 +267,7 @@ STAGES = {
 # that need them. On 2 fp32 cores the whole job takes about 9 hours; each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_motion",
-                  "train_vdm_autoencoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
+                  "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]
 

@@ -274,3 +274,55 @@ def train_autoencoder(frames, steps: int, run_dir=None, cfg: AutoencoderConfig |
         save_checkpoint(res.checkpoint, ckpt)
         update_metrics(res.checkpoint, metrics)
     return model, res
+
+
+def decoder_loss(model: KLAutoencoder, batch) -> tuple[torch.Tensor, dict]:
+    """Mean squared error of decode(encoder mean) against the frames: the decoder fine-tune's loss.
+
+    The encoder is frozen, so the latents it gives (what the video model was trained on) do not
+    move; MSE is what PSNR measures. ``batch``: (N, 3, H, W) uint8 (or a 1-tuple of it).
+    """
+    frames = batch[0] if isinstance(batch, (tuple, list)) else batch
+    m = getattr(model, "module", model)
+    x = check_frames(frames, m.cfg.image_hw)
+    with torch.no_grad():
+        mean = m.encoder(x)[0]
+    recon = m.decoder(mean)
+    mse = (recon - x).square().mean()
+    return mse, {"mse": mse.item()}
+
+
+def finetune_decoder(model: KLAutoencoder, frames, steps: int, run_dir=None, batch_size: int = 16,
+                     lr: float = 5e-4, warmup_steps: int = 50, seed: int = 1, val_frames=None,
+                     progress: bool = True):
+    """Train the decoder alone for ``steps`` more steps on MSE (as SD's "ft-MSE" decoder); return
+    (model, TrainResult).
+
+    Why the decoder only: the encoder, and with it every latent and the measured ``scale_factor``,
+    stays exactly as it was, so a video model trained on those latents decodes better without being
+    trained again. The first phase's L1 keeps edges sharp; this phase trades the last of that for
+    the squared error that PSNR counts.
+    """
+    from ttlib.train import TrainConfig, fit, update_metrics
+
+    frames = torch.as_tensor(frames)
+    if frames.dtype != torch.uint8:
+        raise ValueError(f"training frames are stored as uint8 (N, 3, H, W), got {frames.dtype}")
+    check_frames(frames[:2], model.cfg.image_hw, "training frames", leading=1)
+    scale = model.scale_factor.detach().clone()
+    model.requires_grad_(True).train()
+    model.encoder.requires_grad_(False)     # the latent space the video model knows stays put
+    tcfg = TrainConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=warmup_steps,
+                       schedule="cosine", seed=seed, desc="decoder fine-tune", progress=progress,
+                       log_every=20)
+    config = {"autoencoder": model.cfg.to_dict(), "frames": int(len(frames)), "decoder_finetune": True}
+    res = fit(model, decoder_loss, (frames,), tcfg, run_dir=run_dir, config=config)
+    model = res.model
+    model.scale_factor.copy_(scale)         # a buffer, untouched by the optimizer; kept explicit
+    metrics = {"scale_factor": float(scale)}
+    if val_frames is not None:
+        metrics["val_psnr_db"] = reconstruction_psnr(model, val_frames)
+    res.metrics.update({k: [v] for k, v in metrics.items()})
+    if res.checkpoint is not None:
+        update_metrics(res.checkpoint, metrics)
+    return model, res
