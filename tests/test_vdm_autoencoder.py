@@ -81,6 +81,20 @@ def test_decoder_finetune_moves_the_decoder_only_and_lowers_its_error(tmp_path):
         finetune_decoder(ae, f.float(), steps=1, progress=False)
 
 
+def test_decoder_loss_options():
+    torch.manual_seed(0)
+    ae = KLAutoencoder(SMALL)
+    f = frames(2)
+    mse, logs = decoder_loss(ae, f)
+    l1, _ = decoder_loss(ae, f, loss="l1")
+    assert float(mse) == pytest.approx(logs["mse"]) and float(l1) == pytest.approx(logs["l1"])
+    torch.manual_seed(1)
+    noisy, _ = decoder_loss(ae, f, latent_noise=0.5)
+    assert float(noisy) != pytest.approx(float(mse))      # the latents were moved before decoding
+    with pytest.raises(ValueError, match="mse"):
+        decoder_loss(ae, f, loss="l2")
+
+
 def test_bad_frames_say_what_was_expected():
     ae = KLAutoencoder(SMALL)
     with pytest.raises(ValueError, match=r"3, 64, 96"):

@@ -92,7 +92,8 @@ _PROFILES: dict[str, dict] = {
             "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "latents",
             "autoencoder": {"channels": (16, 32), "encoder_blocks": 1, "decoder_blocks": 1,
                             "steps": 40, "batch_size": 8, "lr": 2e-3,
-                            "decoder_finetune": {"steps": 20, "batch_size": 8, "lr": 5e-4}},
+                            "decoder_finetune": {"steps": 20, "batch_size": 8, "lr": 5e-4,
+                                                 "loss": "mse", "latent_noise": 0.1}},
             "unet": {"channels": (16, 32, 32), "layers_per_block": 1,
                      "attention": (False, True, True), "head_dim": 16},
             "image_encoder_width": (16, 32, 64),
@@ -132,8 +133,10 @@ _PROFILES: dict[str, dict] = {
             "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "latents",
             "autoencoder": {"channels": (32, 64), "encoder_blocks": 1, "decoder_blocks": 2,
                             "steps": 1500, "batch_size": 16, "lr": 2e-3,
-                            # then the decoder alone on MSE, the encoder frozen (stage train_vdm_decoder)
-                            "decoder_finetune": {"steps": 3000, "batch_size": 16, "lr": 5e-4}},
+                            # then the decoder alone on MSE, the encoder frozen (stage train_vdm_decoder);
+                            # latent noise 0.1: without it the plans decoded worse (notes/STATUS.md, session 6)
+                            "decoder_finetune": {"steps": 3000, "batch_size": 16, "lr": 5e-4,
+                                                 "loss": "mse", "latent_noise": 0.1}},
             "unet": {"channels": (24, 48, 64), "layers_per_block": 1,   # ~2.0M, 17 GFLOP a step
                      "attention": (False, True, True), "head_dim": 16},
             "image_encoder_width": (32, 64, 128),
@@ -200,7 +203,8 @@ _PROFILES: dict[str, dict] = {
             "frames": 8, "latent_hw": (16, 24), "text_len": 24, "mode": "VL", "target": "latents",
             "autoencoder": {"channels": (64, 128), "encoder_blocks": 2, "decoder_blocks": 2,
                             "steps": 10000, "batch_size": 64, "lr": 1e-3,
-                            "decoder_finetune": {"steps": 10000, "batch_size": 64, "lr": 2e-4}},
+                            "decoder_finetune": {"steps": 10000, "batch_size": 64, "lr": 2e-4,
+                                                 "loss": "mse", "latent_noise": 0.1}},
             "unet": {"channels": (128, 256, 256), "layers_per_block": 2,
                      "attention": (False, True, True), "head_dim": 64},
             "image_encoder_width": (64, 128, 256),

@@ -95,10 +95,10 @@ def _half_weights(state: dict) -> dict:
             else v for k, v in state.items()}
 
 
-def export_checkpoint(run_ckpt: Path, target: Path) -> Path:
+def export_checkpoint(run_ckpt: Path, target: Path, half: bool = True) -> Path:
     """Copy a training checkpoint for shipping, with its provenance JSON: without its optimizer
-    state, large weights in float16 (together a sixth of the size). Benchmarks measure these
-    shipped weights, so the rounding is inside every reported figure."""
+    state, large weights in float16 (together a sixth of the size; ``half=False`` keeps float32).
+    Benchmarks measure these shipped weights, so the rounding is inside every reported figure."""
     import shutil
 
     from .train import load_checkpoint, save_checkpoint
@@ -107,7 +107,8 @@ def export_checkpoint(run_ckpt: Path, target: Path) -> Path:
     slim = {**ckpt, "optimizer": None}
     if slim.get("ema") is not None:          # ship the averaged weights only
         slim["model"], slim["ema"] = slim["ema"], None
-    slim["model"] = _half_weights(slim["model"])
+    if half:
+        slim["model"] = _half_weights(slim["model"])
     target.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(target, slim)
     shutil.copyfile(run_ckpt.with_suffix(".json"), target.with_suffix(".json"))
@@ -157,11 +158,11 @@ stage_record_motion.__doc__ = ("Record runs/data/motion: generic arm motion, pus
                                "model's stage 0).")
 
 
-def _ship(run_ckpt: Path, name: str, metrics: dict) -> str:
+def _ship(run_ckpt: Path, name: str, metrics: dict, half: bool = True) -> str:
     from .train import update_metrics
 
     target = config.DATA_SAMPLES / "checkpoints" / name / "checkpoint.pt"
-    export_checkpoint(run_ckpt, target)
+    export_checkpoint(run_ckpt, target, half=half)
     update_metrics(target, metrics)
     return str(target.relative_to(config.REPO_ROOT))
 
@@ -174,7 +175,9 @@ def stage_train_vdm_autoencoder(args) -> dict:
     eps = load_folder(config.RUNS / "data" / "train", ood=False)   # the same world the motion clips show
     held_out = load_folder(config.DATA_SAMPLES / "episodes", ood=True)   # OOD test seeds: never trained on
     model, res = train_autoencoder_on(eps, run_dir=config.RUNS / "vdm" / "autoencoder", val_episodes=held_out)
-    return {"checkpoint": _ship(res.checkpoint, "vdm_autoencoder", {"train_wall_time_s": res.wall_time_s}),
+    # float32 (1 MB): the video models learn its latents, and the decoder stage keeps its encoder exact
+    return {"checkpoint": _ship(res.checkpoint, "vdm_autoencoder", {"train_wall_time_s": res.wall_time_s},
+                                half=False),
             "wall_time_s": res.wall_time_s}
 
 
@@ -196,13 +199,14 @@ def stage_train_vdm_decoder(args) -> dict:
     frames = episode_frames(load_folder(config.RUNS / "data" / "train", ood=False), 2)
     val = episode_frames(load_folder(config.DATA_SAMPLES / "episodes", ood=True), 4)
     model, res = finetune_decoder(model, frames, d["steps"], run_dir=config.RUNS / "vdm" / "decoder",
-                                  batch_size=d["batch_size"], lr=d["lr"], val_frames=val)
+                                  batch_size=d["batch_size"], lr=d["lr"], val_frames=val,
+                                  loss=d.get("loss", "mse"), latent_noise=d.get("latent_noise", 0.0))
     import json
     first_wall = float(json.loads(shipped.with_suffix(".json").read_text())["metrics"]["train_wall_time_s"])
     return {"checkpoint": _ship(res.checkpoint, "vdm_autoencoder",
                                 {"train_wall_time_s": first_wall + res.wall_time_s,
                                  "first_phase_wall_time_s": first_wall,
-                                 "decoder_wall_time_s": res.wall_time_s}),
+                                 "decoder_wall_time_s": res.wall_time_s}, half=False),
             "wall_time_s": res.wall_time_s}
 
 

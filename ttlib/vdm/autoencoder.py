@@ -16,6 +16,7 @@ training (:meth:`KLAutoencoder.measure_scale`), so the diffusion model sees unit
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import partial
 
 import torch
 from torch import nn
@@ -276,32 +277,42 @@ def train_autoencoder(frames, steps: int, run_dir=None, cfg: AutoencoderConfig |
     return model, res
 
 
-def decoder_loss(model: KLAutoencoder, batch) -> tuple[torch.Tensor, dict]:
-    """Mean squared error of decode(encoder mean) against the frames: the decoder fine-tune's loss.
+def decoder_loss(model: KLAutoencoder, batch, loss: str = "mse",
+                 latent_noise: float = 0.0) -> tuple[torch.Tensor, dict]:
+    """The decoder fine-tune's loss: decode(encoder mean [+ noise]) against the frames.
 
     The encoder is frozen, so the latents it gives (what the video model was trained on) do not
-    move; MSE is what PSNR measures. ``batch``: (N, 3, H, W) uint8 (or a 1-tuple of it).
+    move. ``loss``: "mse" (what PSNR measures) or "l1". ``latent_noise``: Gaussian noise of this
+    std, in units of the latents' std, added to the latents before decoding, so that the decoder
+    also learns to draw frames from latents a little off the encoder's (a video model's are).
+    ``batch``: (N, 3, H, W) uint8 (or a 1-tuple of it).
     """
+    if loss not in ("mse", "l1"):
+        raise ValueError(f'loss must be "mse" or "l1", got {loss!r}')
     frames = batch[0] if isinstance(batch, (tuple, list)) else batch
     m = getattr(model, "module", model)
     x = check_frames(frames, m.cfg.image_hw)
     with torch.no_grad():
-        mean = m.encoder(x)[0]
-    recon = m.decoder(mean)
-    mse = (recon - x).square().mean()
-    return mse, {"mse": mse.item()}
+        z = m.encoder(x)[0]
+        if latent_noise:
+            z = z + torch.randn_like(z) * (latent_noise / m.scale_factor)   # 1 / scale = latent std
+    err = m.decoder(z) - x
+    mse, l1 = err.square().mean(), err.abs().mean()
+    return (mse if loss == "mse" else l1), {"mse": mse.item(), "l1": l1.item()}
 
 
 def finetune_decoder(model: KLAutoencoder, frames, steps: int, run_dir=None, batch_size: int = 16,
                      lr: float = 5e-4, warmup_steps: int = 50, seed: int = 1, val_frames=None,
-                     progress: bool = True):
-    """Train the decoder alone for ``steps`` more steps on MSE (as SD's "ft-MSE" decoder); return
-    (model, TrainResult).
+                     loss: str = "mse", latent_noise: float = 0.0, progress: bool = True):
+    """Train the decoder alone for ``steps`` more steps (``loss`` "mse" as SD's "ft-MSE" decoder, or
+    "l1"; ``latent_noise``: see :func:`decoder_loss`); return (model, TrainResult).
 
     Why the decoder only: the encoder, and with it every latent and the measured ``scale_factor``,
-    stays exactly as it was, so a video model trained on those latents decodes better without being
-    trained again. The first phase's L1 keeps edges sharp; this phase trades the last of that for
-    the squared error that PSNR counts.
+    stays exactly as it was, so a video model trained on those latents can use the new decoder
+    without being trained again. Why latent noise: a decoder fitted to the encoder's exact latents
+    reconstructs best (laptop: 32.4 dB) but draws a video model's latents, which lie off them,
+    worse than the first phase's decoder did; noise of 0.1 latent std keeps most of the gain and
+    most of the plans' quality (notes/STATUS.md, session 6; ``tools/decoder_swap.py`` measures it).
     """
     from ttlib.train import TrainConfig, fit, update_metrics
 
@@ -315,8 +326,10 @@ def finetune_decoder(model: KLAutoencoder, frames, steps: int, run_dir=None, bat
     tcfg = TrainConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=warmup_steps,
                        schedule="cosine", seed=seed, desc="decoder fine-tune", progress=progress,
                        log_every=20)
-    config = {"autoencoder": model.cfg.to_dict(), "frames": int(len(frames)), "decoder_finetune": True}
-    res = fit(model, decoder_loss, (frames,), tcfg, run_dir=run_dir, config=config)
+    config = {"autoencoder": model.cfg.to_dict(), "frames": int(len(frames)),
+              "decoder_finetune": {"loss": loss, "latent_noise": latent_noise}}
+    res = fit(model, partial(decoder_loss, loss=loss, latent_noise=latent_noise), (frames,), tcfg,
+              run_dir=run_dir, config=config)
     model = res.model
     model.scale_factor.copy_(scale)         # a buffer, untouched by the optimizer; kept explicit
     metrics = {"scale_factor": float(scale)}
