@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from ttlib.vdm.autoencoder import (AutoencoderConfig, KLAutoencoder, autoencoder_loss, decoder_loss,
-                                  finetune_decoder, train_autoencoder)
+                                  encoder_fingerprint, finetune_decoder, train_autoencoder)
 from ttlib.vdm.frames import frames_to_tensor, to_uint8
 
 
@@ -79,6 +79,11 @@ def test_decoder_finetune_moves_the_decoder_only_and_lowers_its_error(tmp_path):
     assert "val_psnr_db" in res.metrics and len(res.losses) == 30
     with pytest.raises(ValueError, match="uint8"):
         finetune_decoder(ae, f.float(), steps=1, progress=False)
+    # the run folder belongs to this encoder: another one's fine-tune must not resume from it
+    other = KLAutoencoder(SMALL)
+    assert encoder_fingerprint(other) != encoder_fingerprint(ae)
+    with pytest.raises(ValueError):
+        finetune_decoder(other, f, steps=31, run_dir=tmp_path, batch_size=4, progress=False)
 
 
 def test_decoder_loss_options():
@@ -87,10 +92,10 @@ def test_decoder_loss_options():
     f = frames(2)
     mse, logs = decoder_loss(ae, f)
     l1, _ = decoder_loss(ae, f, loss="l1")
-    assert float(mse) == pytest.approx(logs["mse"]) and float(l1) == pytest.approx(logs["l1"])
+    assert mse.item() == pytest.approx(logs["mse"]) and l1.item() == pytest.approx(logs["l1"])
     torch.manual_seed(1)
     noisy, _ = decoder_loss(ae, f, latent_noise=0.5)
-    assert float(noisy) != pytest.approx(float(mse))      # the latents were moved before decoding
+    assert noisy.item() != pytest.approx(mse.item())      # the latents were moved before decoding
     with pytest.raises(ValueError, match="mse"):
         decoder_loss(ae, f, loss="l2")
 

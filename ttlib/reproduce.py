@@ -175,15 +175,17 @@ def stage_train_vdm_autoencoder(args) -> dict:
     eps = load_folder(config.RUNS / "data" / "train", ood=False)   # the same world the motion clips show
     held_out = load_folder(config.DATA_SAMPLES / "episodes", ood=True)   # OOD test seeds: never trained on
     model, res = train_autoencoder_on(eps, run_dir=config.RUNS / "vdm" / "autoencoder", val_episodes=held_out)
-    # float32 (1 MB): the video models learn its latents, and the decoder stage keeps its encoder exact
+    # float32 (2 MB): the video models learn its latents, and the decoder stage keeps its encoder exact
     return {"checkpoint": _ship(res.checkpoint, "vdm_autoencoder", {"train_wall_time_s": res.wall_time_s},
                                 half=False),
             "wall_time_s": res.wall_time_s}
 
 
 def stage_train_vdm_decoder(args) -> dict:
-    """Fine-tune the shipped autoencoder's decoder alone on MSE (the encoder, so every latent, stays
-    as it was); ship it back to data_samples/checkpoints/vdm_autoencoder."""
+    """Fine-tune the shipped autoencoder's decoder alone (MSE with latent noise; the encoder, so every
+    latent, stays as it was); ship it back to data_samples/checkpoints/vdm_autoencoder."""
+    import json
+
     from .data.episodes import load_folder
     from .train import load_checkpoint
     from .vdm.autoencoder import finetune_decoder
@@ -201,7 +203,6 @@ def stage_train_vdm_decoder(args) -> dict:
     model, res = finetune_decoder(model, frames, d["steps"], run_dir=config.RUNS / "vdm" / "decoder",
                                   batch_size=d["batch_size"], lr=d["lr"], val_frames=val,
                                   loss=d.get("loss", "mse"), latent_noise=d.get("latent_noise", 0.0))
-    import json
     first_wall = float(json.loads(shipped.with_suffix(".json").read_text())["metrics"]["train_wall_time_s"])
     return {"checkpoint": _ship(res.checkpoint, "vdm_autoencoder",
                                 {"train_wall_time_s": first_wall + res.wall_time_s,

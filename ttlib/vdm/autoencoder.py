@@ -301,6 +301,19 @@ def decoder_loss(model: KLAutoencoder, batch, loss: str = "mse",
     return (mse if loss == "mse" else l1), {"mse": mse.item(), "l1": l1.item()}
 
 
+def encoder_fingerprint(model: KLAutoencoder) -> str:
+    """SHA-256 of the encoder's weights and the latent scale: equal exactly when two autoencoders
+    give the same latents."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for k, v in sorted(model.encoder.state_dict().items()):
+        h.update(k.encode())
+        h.update(v.detach().float().cpu().numpy().tobytes())
+    h.update(model.scale_factor.detach().float().cpu().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
 def finetune_decoder(model: KLAutoencoder, frames, steps: int, run_dir=None, batch_size: int = 16,
                      lr: float = 5e-4, warmup_steps: int = 50, seed: int = 1, val_frames=None,
                      loss: str = "mse", latent_noise: float = 0.0, progress: bool = True):
@@ -326,8 +339,10 @@ def finetune_decoder(model: KLAutoencoder, frames, steps: int, run_dir=None, bat
     tcfg = TrainConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=warmup_steps,
                        schedule="cosine", seed=seed, desc="decoder fine-tune", progress=progress,
                        log_every=20)
+    # the encoder's fingerprint: a run folder left by another first phase must not be resumed
     config = {"autoencoder": model.cfg.to_dict(), "frames": int(len(frames)),
-              "decoder_finetune": {"loss": loss, "latent_noise": latent_noise}}
+              "decoder_finetune": {"loss": loss, "latent_noise": latent_noise,
+                                   "encoder_sha256": encoder_fingerprint(model)}}
     res = fit(model, partial(decoder_loss, loss=loss, latent_noise=latent_noise), (frames,), tcfg,
               run_dir=run_dir, config=config)
     model = res.model
