@@ -93,6 +93,9 @@ def method_row(results: list[dict], wall: float) -> dict:
 def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: int = 2,
         checkpoints_dir=None, progress: bool = True, max_steps: int | None = None) -> dict:
     """Run every method on both test sets; returns the JSON result."""
+    from ttlib.bench import cpu_times, steal_fraction
+
+    cpu_start = cpu_times()
     from ttlib import config
     from ttlib.eval.rollout import POLICY_KIND, default_checkpoint, resolve_checkpoint, run_rollouts
 
@@ -119,7 +122,8 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
             "ood_seeds": _span([s for s, f in zip(all_seeds, flags) if f]),
             "checkpoints": {m: None if p is None else str(p) for m, p in ckpts.items()},
             "profile": config.profile_name(), "cpu_count": os.cpu_count(),
-            "load_average_1min_at_end": load}
+            "load_average_1min_at_end": load,
+            "cpu_steal_fraction": steal_fraction(cpu_start)}
 
 
 def _span(seeds: list[int]) -> str:

@@ -44,6 +44,9 @@ def _bench_one(job):
 
 def run(episodes: int, seeds: range, workers: int = 1, progress: bool = True) -> dict:
     """Run the benchmark and return its result dictionary."""
+    from ttlib.bench import cpu_times, steal_fraction
+
+    cpu_start = cpu_times()
     from tqdm.auto import tqdm
 
     from ttlib import config
@@ -87,7 +90,8 @@ def run(episodes: int, seeds: range, workers: int = 1, progress: bool = True) ->
             "seconds_per_episode_per_worker": sum(r["seconds"] for r in results) / max(len(results), 1),
             "wall_seconds": wall, "workers": int(workers),
             "seeds": f"{chosen[0]}:{chosen[-1] + 1}" if chosen else "", "image_hw": list(cfg["image_hw"]),
-            "cpu_count": os.cpu_count(), "load_average_1min_at_end": load}
+            "cpu_count": os.cpu_count(), "load_average_1min_at_end": load,
+            "cpu_steal_fraction": steal_fraction(cpu_start)}
 
 
 def table(res: dict) -> str:

@@ -84,6 +84,9 @@ def aligned_rate(videos: np.ndarray, episodes) -> float:
 def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
         progress: bool = True) -> dict:
     from ttlib import config
+    from ttlib.bench import cpu_times, steal_fraction
+
+    cpu_start = cpu_times()
     from ttlib.eval.alignment import validate_judge
     from ttlib.eval.video import compare_videos, ttfd
     from ttlib.vdm.autoencoder import reconstruction_psnr
@@ -153,7 +156,8 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
                    "plans": n_plans, "generation_seconds": gen_seconds,
                    "expert_failures": failed_ind + failed_ood, "profile": config.profile_name(),
                    "checkpoints": {k: str(p) for k, p in paths.items()},
-                   "torch_threads": torch.get_num_threads(), "load_average_1min_at_end": load})
+                   "torch_threads": torch.get_num_threads(), "load_average_1min_at_end": load,
+            "cpu_steal_fraction": steal_fraction(cpu_start)})
     return result
 
 
