@@ -23,7 +23,7 @@ def main() -> None:
     from ttlib.bench.vdm import CHECKPOINTS, VARIANTS, _chw, record_scenes
     from ttlib.eval.alignment import subsample
     from ttlib.eval.video import compare_videos, ttfd
-    from ttlib.vdm.autoencoder import reconstruction_psnr
+    from ttlib.vdm.autoencoder import encoder_fingerprint, reconstruction_psnr
     from ttlib.vdm.features import load_feature_net
     from ttlib.vdm.frames import to_uint8
     from ttlib.vdm.sampling import checkpoint_path, default_model, generate
@@ -35,18 +35,17 @@ def main() -> None:
     ap.add_argument("--cache", default=str(config.RUNS / "vdm" / "plan_latents.pt"))
     args = ap.parse_args()
     aes = [load_autoencoder(p) for p in args.autoencoders]
-    enc0 = aes[0].encoder.state_dict()
     for p, ae in zip(args.autoencoders[1:], aes[1:]):
-        same = all(torch.equal(v.float(), ae.encoder.state_dict()[k].float()) for k, v in enc0.items())
-        if not same or float(ae.scale_factor) != float(aes[0].scale_factor):
+        if encoder_fingerprint(ae) != encoder_fingerprint(aes[0]):
             raise SystemExit(f"{p} has another encoder than {args.autoencoders[0]}: its plans would differ")
     seeds = list(range(*config.seed_range("test")))[:args.episodes]
     eps, failed = record_scenes(seeds, False, progress=False)
     T = config.profile_dict()["vdm"]["frames"]
     real = _chw(np.stack([subsample(e.frames, T) for e in eps]))
     cache = Path(args.cache)
-    if cache.exists() and torch.load(cache)["seeds"] == seeds:
-        latents = torch.load(cache)["latents"]
+    cached = torch.load(cache) if cache.exists() else None
+    if cached is not None and cached["seeds"] == seeds:
+        latents = cached["latents"]
     else:
         latents = {}
         for k in VARIANTS:

@@ -202,7 +202,7 @@ def stage_train_vdm_decoder(args) -> dict:
     val = episode_frames(load_folder(config.DATA_SAMPLES / "episodes", ood=True), 4)
     model, res = finetune_decoder(model, frames, d["steps"], run_dir=config.RUNS / "vdm" / "decoder",
                                   batch_size=d["batch_size"], lr=d["lr"], val_frames=val,
-                                  loss=d.get("loss", "mse"), latent_noise=d.get("latent_noise", 0.0))
+                                  loss=d["loss"], latent_noise=d["latent_noise"])
     first_wall = float(json.loads(shipped.with_suffix(".json").read_text())["metrics"]["train_wall_time_s"])
     return {"checkpoint": _ship(res.checkpoint, "vdm_autoencoder",
                                 {"train_wall_time_s": first_wall + res.wall_time_s,

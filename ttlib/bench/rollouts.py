@@ -94,8 +94,6 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
         checkpoints_dir=None, progress: bool = True, max_steps: int | None = None) -> dict:
     """Run every method on both test sets; returns the JSON result."""
     from ttlib.bench import cpu_times, steal_fraction
-
-    cpu_start = cpu_times()
     from ttlib import config
     from ttlib.eval.rollout import POLICY_KIND, default_checkpoint, resolve_checkpoint, run_rollouts
 
@@ -104,7 +102,7 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
         kind = POLICY_KIND.get(m)
         ckpts[m] = None if kind is None else resolve_checkpoint(m, default_checkpoint(kind, checkpoints_dir))
     all_seeds, flags = choose_seeds(episodes, seeds, ood_seeds)
-    rows, t_all, eps = {}, time.perf_counter(), []
+    rows, t_all, eps, cpu_start = {}, time.perf_counter(), [], cpu_times()
     for m in methods:
         t0 = time.perf_counter()
         results = run_rollouts(m, all_seeds, flags, workers=workers, checkpoint=ckpts[m],

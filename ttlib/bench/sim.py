@@ -45,8 +45,6 @@ def _bench_one(job):
 def run(episodes: int, seeds: range, workers: int = 1, progress: bool = True) -> dict:
     """Run the benchmark and return its result dictionary."""
     from ttlib.bench import cpu_times, steal_fraction
-
-    cpu_start = cpu_times()
     from tqdm.auto import tqdm
 
     from ttlib import config
@@ -56,7 +54,7 @@ def run(episodes: int, seeds: range, workers: int = 1, progress: bool = True) ->
            "physics_hz": sim.physics_hz}
     chosen = list(seeds)[: int(episodes)]
     jobs = [(s, False, cfg) for s in chosen] + [(s, True, cfg) for s in chosen]
-    t0 = time.perf_counter()
+    t0, cpu_start = time.perf_counter(), cpu_times()
     results = []
     if workers > 1:
         with mp.get_context("spawn").Pool(int(workers)) as pool:

@@ -85,8 +85,6 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
         progress: bool = True) -> dict:
     from ttlib import config
     from ttlib.bench import cpu_times, steal_fraction
-
-    cpu_start = cpu_times()
     from ttlib.eval.alignment import validate_judge
     from ttlib.eval.video import compare_videos, ttfd
     from ttlib.vdm.autoencoder import reconstruction_psnr
@@ -95,6 +93,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     from ttlib.vdm.sampling import checkpoint_path, default_autoencoder, default_model
     from ttlib.vdm.training import episode_frames
 
+    cpu_start = cpu_times()
     v = config.profile_dict()["vdm"]
     steps = steps or v["sampler"]["steps"]
     paths = {k: checkpoint_path(name) for k, name in CHECKPOINTS.items()}   # fail early, with the stage
@@ -157,7 +156,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
                    "expert_failures": failed_ind + failed_ood, "profile": config.profile_name(),
                    "checkpoints": {k: str(p) for k, p in paths.items()},
                    "torch_threads": torch.get_num_threads(), "load_average_1min_at_end": load,
-            "cpu_steal_fraction": steal_fraction(cpu_start)})
+                   "cpu_steal_fraction": steal_fraction(cpu_start)})
     return result
 
 

@@ -333,7 +333,6 @@ def finetune_decoder(model: KLAutoencoder, frames, steps: int, run_dir=None, bat
     if frames.dtype != torch.uint8:
         raise ValueError(f"training frames are stored as uint8 (N, 3, H, W), got {frames.dtype}")
     check_frames(frames[:2], model.cfg.image_hw, "training frames", leading=1)
-    scale = model.scale_factor.detach().clone()
     model.requires_grad_(True).train()
     model.encoder.requires_grad_(False)     # the latent space the video model knows stays put
     tcfg = TrainConfig(steps=steps, batch_size=batch_size, lr=lr, warmup_steps=warmup_steps,
@@ -346,8 +345,7 @@ def finetune_decoder(model: KLAutoencoder, frames, steps: int, run_dir=None, bat
     res = fit(model, partial(decoder_loss, loss=loss, latent_noise=latent_noise), (frames,), tcfg,
               run_dir=run_dir, config=config)
     model = res.model
-    model.scale_factor.copy_(scale)         # a buffer, untouched by the optimizer; kept explicit
-    metrics = {"scale_factor": float(scale)}
+    metrics = {"scale_factor": float(model.scale_factor)}   # a buffer: the optimizer never moves it
     if val_frames is not None:
         metrics["val_psnr_db"] = reconstruction_psnr(model, val_frames)
     res.metrics.update({k: [v] for k, v in metrics.items()})
