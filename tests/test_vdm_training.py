@@ -140,6 +140,22 @@ def test_generate_refuses_bad_input(episodes, ae):
     assert check_first_frame(frame, (64, 96)).shape == (1, 3, 64, 96)
 
 
+def test_guidance_drop_changes_only_the_unconditional_branch(episodes, ae):
+    model = tiny_model("VL").eval()
+    ep = episodes[0]
+    run = lambda g, drop: generate(ep.frames[0], ep.prompt, steps=2, seed=1, model=model,  # noqa: E731
+                                   autoencoder=ae, guidance=g, guidance_drop=drop,
+                                   return_latents=True)[1]
+    # scale 1 is the conditional branch alone (u + 1 * (c - u), up to rounding), whatever u lacks
+    a, b = run((1.0, 1.0), "all"), run((1.0, 1.0), "context")
+    assert (a - b).abs().max() <= 1e-4 * a.abs().max()
+    # with guidance, keeping the first-frame latent in the other branch changes the plan
+    a, b = run((3.0, 3.0), "all"), run((3.0, 3.0), "context")
+    assert (a - b).abs().max() > 0.1 * a.abs().max()
+    with pytest.raises(ValueError, match="guidance_drop"):
+        run((1.0, 3.0), "text")
+
+
 def test_vision_only_model_ignores_the_prompt(episodes, ae):
     model = tiny_model("V").eval()
     frame = episodes[0].frames[0]

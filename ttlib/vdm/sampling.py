@@ -42,7 +42,8 @@ def check_first_frame(first_frame, image_hw) -> torch.Tensor:
 @torch.no_grad()
 def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int = 0,
              guidance: tuple[float, float] = (1.0, 3.0), model=None, autoencoder=None,
-             gesture=None, return_latents: bool = False, progress: bool = False):
+             gesture=None, return_latents: bool = False, progress: bool = False,
+             guidance_drop: str = "all"):
     """A video plan: uint8 frames (T, H, W, 3), frame 0 the given one.
 
     first_frame: (H, W, 3) uint8. prompt: the instruction (required by a V+L model, ignored by V).
@@ -50,6 +51,10 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     guidance: the scale at the first and at the last frame (linear ramp in between).
     model / autoencoder: loaded models (default: the shipped laptop checkpoints).
     gesture: (pick_px, place_px) for a gesture model (notebook 03); None here.
+    guidance_drop: what guidance's unconditional branch lacks: "all" (SVD's rule: the context and
+        the first-frame latent) or "context" (the context only, the first frame's latent kept), so
+        that guidance amplifies what the prompt and the image token add, not the first frame.
+        Training drops the context alone for 10 % of clips, so both branches are ones it has seen.
     """
     model = model or default_model()
     autoencoder = autoencoder or default_autoencoder()
@@ -62,6 +67,8 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
         raise ValueError("this video model takes no gesture; the gesture ControlNet arrives in notebook 03")
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
+    if guidance_drop not in ("all", "context"):
+        raise ValueError(f"guidance_drop must be 'all' or 'context', got {guidance_drop!r}")
     dev = next(model.parameters()).device
     T = s["num_frames"]
     g = torch.Generator().manual_seed(int(seed))
@@ -69,7 +76,8 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     context, mask = model.context(first, [prompt] if model.mode == "VL" else None)
     null_ctx, null_mask = model.conditioner.null_context(1, dev)
     ctx2, mask2 = torch.cat([context, null_ctx]), torch.cat([mask, null_mask])
-    lat2 = torch.cat([first_latent, torch.zeros_like(first_latent)]).to(dev)
+    null_latent = torch.zeros_like(first_latent) if guidance_drop == "all" else first_latent
+    lat2 = torch.cat([first_latent, null_latent]).to(dev)
     scale = guidance_ramp(T, *guidance).to(dev)
 
     def denoiser(x, sigma):
