@@ -73,6 +73,17 @@ def test_weighted_loss_of_the_exact_denoiser_is_one_at_every_sigma():
         assert loss.item() == pytest.approx(1.0, rel=0.03)
 
 
+def test_edm_loss_element_weight():
+    x0, s, noise = torch.randn(3, 2, 4), torch.tensor([0.5, 1.0, 2.0]), torch.randn(3, 2, 4)
+    denoiser = lambda x, sigma: 0.5 * x  # noqa: E731
+    plain = edm_loss(denoiser, x0, s, noise=noise)
+    assert torch.allclose(edm_loss(denoiser, x0, s, noise=noise, element_weight=torch.ones(1, 2, 4)), plain)
+    w = torch.zeros(3, 2, 4)
+    w[:, 0] = 2.0                                     # only the first row counts, twice
+    err = (denoiser(x0 + s[:, None, None] * noise, s) - x0) ** 2
+    assert torch.allclose(edm_loss(denoiser, x0, s, noise=noise, element_weight=w), (2 * err[:, 0]).sum() / err.numel())
+
+
 def test_edm_loss_trains_a_toy_model():
     # On the ring of Gaussians, F = 0 (D = c_skip x) scores 1.0 on the weighted loss and the exact
     # denoiser about 0.75; a small MLP must get most of the way in a few hundred steps.

@@ -6,7 +6,7 @@ import torch
 from ttlib.data.episodes import load_folder, sample_episodes_dir
 from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder
 from ttlib.vdm.clips import ClipDataset, clip_indices, may_flip
-from ttlib.vdm.model import VideoModel, video_loss
+from ttlib.vdm.model import VideoModel, motion_weights, video_loss
 from ttlib.vdm.sampling import check_first_frame, generate
 from ttlib.vdm.training import init_weights, load_video_model, train_video_stage
 
@@ -98,6 +98,28 @@ def test_loss_is_finite_and_trains_every_part(episodes, ae):
     loss.backward()
     enc = model.conditioner.image_encoder.proj.weight.grad
     assert enc is not None and enc.abs().sum() > 0            # the image token learns with the UNet
+
+
+def test_motion_weights_favour_what_changes_and_keep_the_loss_scale(episodes, ae):
+    z = torch.zeros(2, 4, 4, 3, 5)
+    z[:, 2:, :, 1, 2] = 2.0                          # one cell changes from frame 2 on
+    w = motion_weights(z, 3.0)
+    assert w.shape == (2, 4, 1, 3, 5)
+    assert torch.allclose(w.mean(dim=(1, 2, 3, 4)), torch.ones(2))
+    assert w[0, 3, 0, 1, 2] > 1 > w[0, 3, 0, 0, 0]  # the changed cell counts more, the rest less
+    assert torch.equal(motion_weights(z, 0.0), torch.ones_like(w))
+    with pytest.raises(ValueError, match=">= 0"):
+        motion_weights(z, -1.0)
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False)
+    model = tiny_model("VL")
+    batch = ds.sample(2, torch.Generator().manual_seed(1))
+    torch.manual_seed(0)
+    plain, _ = video_loss(model, batch, cond_dropout=0.0)
+    torch.manual_seed(0)
+    same, _ = video_loss(model, batch, cond_dropout=0.0, motion_weight=0.0)
+    torch.manual_seed(0)
+    weighted, _ = video_loss(model, batch, cond_dropout=0.0, motion_weight=5.0)
+    assert torch.equal(plain, same) and torch.isfinite(weighted) and weighted != plain
 
 
 def test_stage0_weights_start_stage1(tmp_path, episodes, ae, monkeypatch):

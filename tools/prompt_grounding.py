@@ -1,6 +1,6 @@
 """Does the V+L model move the block the prompt names? Same scene, same seed, one prompt per block.
 
-    python tools/prompt_grounding.py [--episodes 8] [--seeds A:B]
+    python tools/prompt_grounding.py [--episodes 8] [--seeds A:B] [--vl CHECKPOINT]
 
 For each in-distribution test scene and each block i in it, the shipped V+L model makes a plan for
 "put the <block i> in front of the <block i+1>" from the same first frame and the same noise seed,
@@ -29,6 +29,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--episodes", type=int, default=8)
     ap.add_argument("--seeds", default="", help="A:B (default: the first N in-distribution test seeds)")
+    ap.add_argument("--vl", default="", help="a V+L checkpoint (default: the shipped one)")
     ap.add_argument("--guidance", default="1,3", help="guidance scale at the first and last frame")
     ap.add_argument("--guidance-drop", default="all", choices=("all", "context"),
                     help="what the unconditional branch lacks (ttlib.vdm.generate)")
@@ -37,7 +38,11 @@ def main() -> None:
     seeds = (list(range(*map(int, args.seeds.split(":")))) if args.seeds
              else list(range(*config.seed_range("test")))[:args.episodes])
     eps, failed = record_scenes(seeds, False, progress=False)
-    model = default_model(CHECKPOINTS["VL"])
+    if args.vl:
+        from ttlib.vdm.training import load_video_model
+        model = load_video_model(args.vl, expect={"mode": "VL"}).eval()
+    else:
+        model = default_model(CHECKPOINTS["VL"])
     hits, chance, kept_named, kept_other = [], [], [], []
     for ep in eps:
         scene, camera = Scene.from_dict(ep.scene), Camera.from_dict(ep.camera)
@@ -60,7 +65,7 @@ def main() -> None:
                   f"({'named' if least == i else 'not named'}); kept "
                   + ", ".join(f"{k}:{v:.2f}" for k, v in sorted(kept.items())), flush=True)
         print(f"  seed {ep.seed}: the block that lost most, per prompt: {moved}", flush=True)
-    print(f"\nguidance {guidance}, unconditional branch without: {args.guidance_drop}")
+    print(f"\nmodel {args.vl or 'shipped V+L'}; guidance {guidance}, unconditional branch without: {args.guidance_drop}")
     print(f"{len(hits)} plans on {len(eps)} scenes: the block that lost most is the named one in "
           f"{np.mean(hits):.2f} of them (chance {np.mean(chance):.2f}); mean share still at its start: "
           f"named block {np.mean(kept_named):.2f}, other blocks {np.mean(kept_other):.2f}")

@@ -1,7 +1,13 @@
 """Go on training the shipped V+L video model (session 3: 600 + 6,000 steps; its loss was still
 falling) for more steps from its EMA weights, into runs/vdm/vdm_VL_more (session 5).
 
-    python tools/vl_continue_run.py [--steps N] [--threads T]     # rerun the same command to resume
+    python tools/vl_continue_run.py [--steps N] [--threads T] [--motion-weight W] [--run-name NAME]
+                                    # rerun the same command to resume
+
+--motion-weight W weights each latent cell of the loss by how much it changes from the first frame
+(`ttlib.vdm.model.motion_weights`, session 7); `tools/prompt_grounding.py --vl RUN/checkpoint.pt`
+then says whether the model moves the block its prompt names. Compare with a run of the same
+steps without it (W = 0), not with the shipped model, which has had fewer steps.
 
 `bench vdm` reads data_samples/checkpoints, so to measure it against the shipped one (session 5):
 clone the repo, `ttlib.reproduce.export_checkpoint` this run's checkpoint.pt over the clone's
@@ -23,10 +29,13 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--motion-weight", type=float, default=0.0)
+    ap.add_argument("--run-name", default="vdm_VL_more", help="the run folder under runs/vdm/")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     ae = load_autoencoder(checkpoint_path("vdm_autoencoder"))
     res = train_video_stage("stage1", config.RUNS / "data" / "train", ae, mode="VL",
-                            init=checkpoint_path("vdm_VL"), run_dir=config.RUNS / "vdm" / "vdm_VL_more",
-                            settings={**MORE, "steps": args.steps}, progress=False)
+                            init=checkpoint_path("vdm_VL"), run_dir=config.RUNS / "vdm" / args.run_name,
+                            settings={**MORE, "steps": args.steps, "motion_weight": args.motion_weight},
+                            progress=False)
     print("done", res.wall_time_s, sum(res.losses[-100:]) / 100)

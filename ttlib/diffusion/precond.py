@@ -50,11 +50,14 @@ class Precond(nn.Module):
         return c_skip * x + c_out * f.to(x.dtype)
 
 
-def edm_loss(denoiser, x0: torch.Tensor, sigmas: torch.Tensor, weight=None, noise=None, **cond):
+def edm_loss(denoiser, x0: torch.Tensor, sigmas: torch.Tensor, weight=None, noise=None,
+             element_weight=None, **cond):
     """E[ weight(sigma) |D(x0 + sigma n; sigma) - x0|^2 ], averaged over the batch and elements.
 
     sigmas: one noise level per sample (B,). weight: a tensor (B,), a callable of sigma, or None for
-    1. noise: the Gaussian n (drawn here when None). ``cond`` is passed on to the denoiser.
+    1. noise: the Gaussian n (drawn here when None). element_weight: None, or a tensor that
+    broadcasts to x0 and multiplies each element's squared error before the mean (where in a
+    sample the error counts more). ``cond`` is passed on to the denoiser.
     """
     sigmas = positive(sigmas, "sigmas").to(device=x0.device, dtype=x0.dtype)
     if sigmas.ndim != 1 or sigmas.shape[0] != x0.shape[0]:
@@ -66,7 +69,10 @@ def edm_loss(denoiser, x0: torch.Tensor, sigmas: torch.Tensor, weight=None, nois
         raise ValueError(f"noise must have the shape of x0 {tuple(x0.shape)}, got {tuple(noise.shape)}")
     s = per_sample(sigmas, x0)
     denoised = check_output(denoiser(x0 + s * noise, sigmas, **cond), x0, "denoiser")
-    err = ((denoised - x0) ** 2).flatten(1).mean(1)  # one number per sample
+    sq = (denoised - x0) ** 2
+    if element_weight is not None:
+        sq = sq * torch.broadcast_to(element_weight.to(sq), sq.shape)
+    err = sq.flatten(1).mean(1)  # one number per sample
     if weight is None:
         w = torch.ones_like(sigmas)
     elif callable(weight):

@@ -106,11 +106,31 @@ class VideoModel(nn.Module):
         return self.denoise(x, sigma, first_latent, context, mask)
 
 
-def video_loss(model, batch: dict, cond_dropout: float = 0.1) -> tuple[torch.Tensor, dict]:
+def motion_weights(latents: torch.Tensor, strength: float) -> torch.Tensor:
+    """Per-cell loss weights (B, T, 1, h, w) that favour where a clip changes from its first frame.
+
+    w = 1 + strength * |z_t - z_0| (mean over latent channels), scaled to mean 1 in each clip, so
+    the loss keeps its size and only its spread over the clip changes. Why: the moved block is 1-2
+    latent cells of 16 x 24 while the arm covers a fifth of the frame, so with every cell weighted
+    alike, moving the wrong block costs the loss almost nothing (notes/STATUS.md, session 7). In
+    the last frames the arm is home and the moved block is all that differs. strength 0: all ones.
+    """
+    if latents.dim() != 5:
+        raise ValueError(f"latents must be (B, T, C, h, w), got {tuple(latents.shape)}")
+    if strength < 0:
+        raise ValueError(f"motion weight strength must be >= 0, got {strength}")
+    change = (latents - latents[:, :1]).abs().mean(dim=2, keepdim=True)      # (B, T, 1, h, w)
+    w = 1.0 + float(strength) * change
+    return w / w.mean(dim=(1, 2, 3, 4), keepdim=True)
+
+
+def video_loss(model, batch: dict, cond_dropout: float = 0.1,
+               motion_weight: float = 0.0) -> tuple[torch.Tensor, dict]:
     """The EDM loss of one batch of clips (``ClipDataset.sample``), with conditioning dropout.
 
     weight 1 / c_out^2 per clip, sigmas ln-normal(P_MEAN, P_STD); the dropped clips lose the context
     and/or the first-frame latent exactly as the unconditional branch of guidance does at sampling.
+    motion_weight > 0 weights each latent cell by :func:`motion_weights` (0: every cell alike, as SVD).
     Random draws come from torch's global generator, which ``ttlib.train.fit`` seeds every step.
     """
     from ttlib.diffusion.noise import sample_log_normal_sigmas
@@ -125,6 +145,7 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1) -> tuple[torch.Ten
     if cond_dropout:
         drop_ctx, drop_lat = conditioning_dropout(b, cond_dropout)
         context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
+    cells = motion_weights(batch["latents"].float(), motion_weight) if motion_weight else None
     loss = edm_loss(lambda x, sigma: net.denoise(x, sigma, first_latent, context, mask), x0, sigmas,
-                    weight=net.denoiser.loss_weight)
+                    weight=net.denoiser.loss_weight, element_weight=cells)
     return loss, {"sigma_median": float(sigmas.median())}

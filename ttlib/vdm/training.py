@@ -118,7 +118,10 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
                   "init": None if init is None else (str(init) if not isinstance(init, torch.nn.Module)
                                                       else "a model given in memory")}
     drop = float(v.get("cond_dropout", 0.1))
-    return fit(model, lambda m, b: video_loss(m, b, drop), data.sample, tcfg, run_dir=run_dir,
+    motion = float(s.get("motion_weight", 0.0))
+    if motion:                      # recorded only when used, so older run folders still resume
+        provenance["motion_weight"] = motion
+    return fit(model, lambda m, b: video_loss(m, b, drop, motion), data.sample, tcfg, run_dir=run_dir,
                config=provenance)
 
 
