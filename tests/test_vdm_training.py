@@ -66,7 +66,7 @@ def test_clip_dataset_batches(episodes, ae):
     assert torch.equal(b["latents"], b2["latents"])
 
 
-def test_latent_cache_is_reused_and_keyed_by_the_autoencoder(tmp_path, episodes, ae):
+def test_latent_cache_is_reused_and_keyed_by_the_encoder(tmp_path, episodes, ae):
     from ttlib.vdm.clips import autoencoder_fingerprint
 
     ds = ClipDataset(episodes, ae, num_frames=4, progress=False, cache_dir=tmp_path)
@@ -79,12 +79,17 @@ def test_latent_cache_is_reused_and_keyed_by_the_autoencoder(tmp_path, episodes,
         assert torch.equal(a, b)
     assert [f.stat().st_mtime_ns for f in files] == [f.stat().st_mtime_ns
                                                      for f in sorted((tmp_path / key).glob("*.pt"))]
-    # Another autoencoder (one weight changed) never reads the first one's latents.
+    # A decoder change leaves every latent as it was: the cache is read, not remade.
     import copy
 
+    new_decoder = copy.deepcopy(ae)
+    with torch.no_grad():
+        next(new_decoder.decoder.parameters()).add_(0.01)
+    assert autoencoder_fingerprint(new_decoder) == key
+    # Another encoder (one weight changed) never reads the first one's latents.
     other = copy.deepcopy(ae)
     with torch.no_grad():
-        next(other.parameters()).add_(0.01)
+        next(other.encoder.parameters()).add_(0.01)
     assert autoencoder_fingerprint(other) != key
     ClipDataset(episodes[:1], other, num_frames=4, progress=False, cache_dir=tmp_path)
     assert len([d for d in tmp_path.iterdir() if d.is_dir()]) == 2

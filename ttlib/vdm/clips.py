@@ -19,8 +19,8 @@ autoencoder (and the flipped frames of flippable episodes too) and keeps the lat
 frame, which gets fresh noise augmentation in every batch, is encoded again per sample.
 Encoding a few hundred episodes takes minutes on a CPU, and every stage encodes the same ones with
 the same frozen autoencoder: with ``cache_dir`` the latents are kept on disk, one file per episode,
-named by a fingerprint of the autoencoder's weights and of the episode's frames (a changed
-autoencoder or a re-recorded episode gets a new file, never a stale one).
+named by a fingerprint of the encoder's weights and of the episode's frames (a changed encoder or
+a re-recorded episode gets a new file, never a stale one; a fine-tuned decoder reuses them).
 """
 from __future__ import annotations
 
@@ -68,13 +68,11 @@ def encode_frames(autoencoder, frames: torch.Tensor, batch_size: int = 64) -> to
 
 
 def autoencoder_fingerprint(autoencoder) -> str:
-    """16 hex digits that change whenever any weight (or the scale factor) of the autoencoder does."""
-    h = hashlib.sha256()
-    for name, t in sorted(autoencoder.state_dict().items()):
-        h.update(name.encode())
-        h.update(t.detach().cpu().contiguous().numpy().tobytes())
-    h.update(repr(float(getattr(autoencoder, "scale_factor", 1.0))).encode())
-    return h.hexdigest()[:16]
+    """The latent cache's key: the encoder's fingerprint (its weights and the scale factor), so a
+    decoder fine-tune, which leaves every latent as it was, reuses the cache."""
+    from .autoencoder import encoder_fingerprint
+
+    return encoder_fingerprint(autoencoder)
 
 
 def frames_fingerprint(frames: torch.Tensor) -> str:
