@@ -22,6 +22,7 @@ def fake_episode(length, seed, hw=(32, 48)):
                              (length, *hw, 3)).copy()
     return SimpleNamespace(frames=frames, actions=rng.normal(size=(length, 7)).astype(np.float32),
                            ee_pose=rng.normal(size=(length, 7)).astype(np.float32),
+                           finger_width=rng.uniform(0.0, 0.08, size=length).astype(np.float32),
                            prompt="put the red cube behind the blue cylinder",
                            gesture={"pick_px": (10, 12), "place_px": (30, 20)})
 
@@ -81,6 +82,37 @@ def test_train_policy_saves_a_checkpoint_that_loads_back(tmp_path):
     assert np.isfinite(validation_l1(model, ds, batches=1, batch_size=2))
     with pytest.raises(ValueError, match="dim: checkpoint has 32, expected 64"):
         load_policy(res.checkpoint, expect={**model.config.to_dict(), "dim": 64})
+
+
+def test_gripper_state_appends_the_fingers_opening_to_the_pose(tmp_path):
+    from ttlib.eval.rollout import DiVARunner
+    from ttlib.policy.inputs import robot_state
+
+    episodes = [fake_episode(10, s) for s in range(3)]
+    ds = PolicyDataset(episodes, chunk=4, num_goals=3, gripper_state=True)
+    item = ds[3]
+    assert item["ee_pose"].shape == (8,)
+    torch.testing.assert_close(item["ee_pose"][:7], torch.as_tensor(episodes[0].ee_pose[3]))
+    assert float(item["ee_pose"][7]) == pytest.approx(float(episodes[0].finger_width[3]))
+    assert PolicyDataset(episodes, chunk=4, num_goals=3)[3]["ee_pose"].shape == (7,)   # the default
+    with pytest.raises(ValueError, match="finger_width"):
+        robot_state(np.zeros(7), None, True)
+    with pytest.raises(ValueError, match="one per pose"):
+        robot_state(np.zeros((2, 7)), np.zeros(3), True)
+    res = train_policy("diva", episodes, steps=2, run_dir=tmp_path / "g", profile_name="ci",
+                       batch_size=4, progress=False, gripper_state=True, **TINY)
+    model = load_policy(res.checkpoint)
+    assert model.config.gripper_state and model.pose_norm.mean.shape == (8,)
+    b = ds.sample(2, torch.Generator().manual_seed(0))
+    assert model.predict_chunk(b["obs_image"], b["ee_pose"], b["goal_frames"]).shape == (2, 4, 7)
+    with pytest.raises(ValueError, match="fingers' opening"):        # a 7-number pose is refused
+        model.predict_chunk(b["obs_image"], b["ee_pose"][:, :7], b["goal_frames"])
+    # in closed loop the runner appends the observation's finger width the same way
+    runner = DiVARunner(model, "diva-oracle")
+    obs = {"frame": np.zeros((32, 48, 3), np.uint8), "ee_pose": episodes[0].ee_pose[3],
+           "finger_width": float(episodes[0].finger_width[3])}
+    _, pose = runner._obs_tensors(obs)
+    torch.testing.assert_close(pose[0], item["ee_pose"])
 
 
 def test_a_second_phase_starts_from_the_first(tmp_path):

@@ -54,7 +54,7 @@ One forward pass of this profile's DiVA on a batch of two training samples, stag
 """)
 code(r"""
 cfg = PolicyConfig.from_profile("diva")
-ds = PolicyDataset(sample, kind="diva", chunk=cfg.chunk, num_goals=cfg.num_goals)
+ds = PolicyDataset(sample, kind="diva", chunk=cfg.chunk, num_goals=cfg.num_goals, gripper_state=cfg.gripper_state)
 batch = ds.sample(2, torch.Generator().manual_seed(0))
 model = DiVA(cfg)
 model.fit_normalizers(ds.all_actions(), ds.all_poses())

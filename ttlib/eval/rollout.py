@@ -127,7 +127,10 @@ class PolicyRunner:
         import torch
 
         frame = torch.from_numpy(np.ascontiguousarray(obs["frame"])).permute(2, 0, 1)[None]
-        pose = torch.as_tensor(np.asarray(obs["ee_pose"], np.float32))[None]
+        from ttlib.policy.inputs import robot_state
+
+        pose = robot_state(np.asarray(obs["ee_pose"], np.float32), obs.get("finger_width"),
+                           self.config.gripper_state)[None]
         return frame.to(self.device), pose.to(self.device)
 
     def reset(self, scene, task, first_frame, info: EpisodeInfo) -> None:

@@ -32,7 +32,7 @@ class ACT(PolicyBase):
         self.use_text = cfg.kind in ("act_vl", "act_vlg")
         self.use_gesture = cfg.kind == "act_vlg"
         self.image_encoder = ImageEncoder(cfg)
-        self.pose_token = nn.Sequential(nn.Linear(cfg.pose_dim, D), nn.GELU(), nn.Linear(D, D))
+        self.pose_token = nn.Sequential(nn.Linear(cfg.state_dim, D), nn.GELU(), nn.Linear(D, D))
         self.pose_embed = nn.Parameter(torch.zeros(1, 1, D))
         if self.use_text:
             self.text_proj = nn.Linear(cfg.text_dim, D)        # positional embedding: zero

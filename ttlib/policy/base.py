@@ -45,7 +45,7 @@ class PolicyBase(nn.Module):
         self.action_norm = ActionNormalizer(cfg.action_dim)
         # Poses are rescaled the same way, with a floor of a centimetre / about a degree: the demos
         # never tilt the gripper, and a floor of 1e-4 blew a closed-loop tilt up into 1,000s of std.
-        self.pose_norm = ActionNormalizer(cfg.pose_dim, min_std=POSE_MIN_STD)
+        self.pose_norm = ActionNormalizer(cfg.state_dim, min_std=POSE_MIN_STD)
         self._trace: list | None = None
 
     def fit_normalizers(self, actions: torch.Tensor, poses: torch.Tensor) -> None:
@@ -65,8 +65,10 @@ class PolicyBase(nn.Module):
     def _check_obs(self, obs_image, ee_pose):
         H, W = self.config.image_hw
         check_shape("obs_image", obs_image, (None, 3, H, W))
-        check_shape("ee_pose", ee_pose, (None, self.config.pose_dim),
-                    " (end-effector xyz + quaternion xyzw)")
+        check_shape("ee_pose", ee_pose, (None, self.config.state_dim),
+                    " (end-effector xyz + quaternion xyzw" +
+                    (", then the fingers' opening: see ttlib.policy.inputs.robot_state)"
+                     if self.config.gripper_state else ")"))
         if ee_pose.shape[0] != obs_image.shape[0]:
             raise ValueError(f"ee_pose has batch {ee_pose.shape[0]} but obs_image has {obs_image.shape[0]}")
 

@@ -48,7 +48,7 @@ class DiVA(PolicyBase):
         self.obs_tokens = TokenLearner(D, cfg.tokens, cfg.token_hidden)
         self.goal_tokens = TokenLearner(D, cfg.tokens, cfg.token_hidden)
         self.register_buffer("goal_time", sinusoidal_1d(cfg.num_goals, D), persistent=False)
-        self.pose_token = nn.Sequential(nn.Linear(cfg.pose_dim, D), nn.GELU(), nn.Linear(D, D))
+        self.pose_token = nn.Sequential(nn.Linear(cfg.state_dim, D), nn.GELU(), nn.Linear(D, D))
         # A learned embedding per encoder slot (16 obs tokens + pose), so slots are told apart.
         self.slot_embed = nn.Parameter(torch.zeros(1, cfg.tokens + 1, D))
         self.encoder = Stack(cfg.enc_layers, D, cfg.heads, cfg.ffn, cross=True, dropout=cfg.dropout)

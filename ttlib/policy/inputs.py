@@ -23,3 +23,19 @@ def to_float_image(x: torch.Tensor) -> torch.Tensor:
     elif not torch.is_floating_point(x):
         raise ValueError(f"images must be uint8 or float in [0, 1], got dtype {x.dtype}")
     return x.float() * 2.0 - 1.0
+
+
+def robot_state(ee_pose, finger_width, gripper_state: bool) -> torch.Tensor:
+    """What the pose token reads: the pose (..., 7), with ``gripper_state`` the fingers' opening
+    (..., ) appended as one more number (..., 8). The same function builds it for training samples
+    and for closed-loop observations, so the two can never disagree."""
+    pose = torch.as_tensor(ee_pose, dtype=torch.float32)
+    if not gripper_state:
+        return pose
+    if finger_width is None:
+        raise ValueError("this policy reads the fingers' opening (gripper_state): give finger_width")
+    width = torch.as_tensor(finger_width, dtype=torch.float32)
+    if width.shape != pose.shape[:-1]:
+        raise ValueError(f"finger_width must have shape {tuple(pose.shape[:-1])} (one per pose), "
+                         f"got {tuple(width.shape)}")
+    return torch.cat([pose, width[..., None]], dim=-1)

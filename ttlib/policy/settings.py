@@ -19,6 +19,12 @@ class PolicyConfig:
     num_goals: int = 8                 # N: goal frames from the plan (DiVA only)
     action_dim: int = 7
     pose_dim: int = 7                  # end-effector xyz + quaternion xyzw
+    # The robot state the pose token reads: the pose, and with gripper_state the fingers' opening
+    # too (metres), as Bridge's 7-D state, which the paper's DiVA reads, carries the gripper. Without
+    # it a frame cannot say whether the hand is about to grasp or has just grasped (the fingers are
+    # a few pixels), and the policy's gripper and motion errors stay high (notes/STATUS.md, session
+    # 7). False: the checkpoints of sessions 1-7.
+    gripper_state: bool = False
     dim: int = 128                     # token width (paper: 512)
     resnet_width: int = 16             # first ResNet stage's channels (paper's ImageNet ResNet: 64)
     resnet_stem_stride: int = 2
@@ -46,6 +52,11 @@ class PolicyConfig:
             raise ValueError(f"unknown policy kind {self.kind!r}; expected one of {KINDS}")
         self.image_hw = tuple(self.image_hw)
         self.resnet_strides = tuple(self.resnet_strides)
+
+    @property
+    def state_dim(self) -> int:
+        """Size of the robot-state input (``ee_pose`` in forward): the pose, + 1 with gripper_state."""
+        return self.pose_dim + (1 if self.gripper_state else 0)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
