@@ -75,7 +75,8 @@ def test_train_policy_saves_a_checkpoint_that_loads_back(tmp_path):
     assert len(res.losses) == 4 and all(np.isfinite(res.losses))
     model = load_policy(res.checkpoint)
     torch.testing.assert_close(model.action_norm.mean, res.model.action_norm.mean)
-    ds = PolicyDataset(episodes, chunk=4, num_goals=3, temporal_noise=False)
+    ds = PolicyDataset(episodes, chunk=4, num_goals=3, temporal_noise=False,
+                       gripper_state=model.config.gripper_state)
     b = ds.sample(2, torch.Generator().manual_seed(0))
     args = (b["obs_image"], b["ee_pose"], b["goal_frames"])
     torch.testing.assert_close(model.predict_chunk(*args), res.model.predict_chunk(*args))
