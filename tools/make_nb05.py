@@ -162,7 +162,18 @@ policy's place success from 0.16 to 0.22 in distribution and from 0.10 to 0.25 o
 test scenes). The same holds for the actions: the expert's roll and pitch commands vary by
 about 5e-5 rad, so normalised they are noise, and the loss leaves out every dimension whose std is
 below `constant_action_std` (1e-3; `model.varying_actions()` says which), and a chunk holds them at
-their mean. Here a short run on the shipped sample; `python -m ttlib reproduce --stages
+their mean.
+
+The pose token reads more than the pose: with `gripper_state` (on in every profile) the fingers'
+opening is appended to it (`ttlib.policy.inputs.robot_state`, the same function for training
+samples and closed-loop observations), as Bridge's robot state, which the paper's DiVA reads,
+carries the gripper. Without it a 64 x 96 frame cannot say whether the hand is about to grasp or has
+just grasped (the fingers are a few pixels). Measured with `tools/gripper_probe.py` on the same
+batches: after 750 steps the training loss is 0.456 with it and 0.574 without, and the held-out L1
+of the gripper command falls from 0.65 to 0.29; the translation errors (about 0.65 std) stay where
+they were, and they are what the policy still gets wrong most.
+
+Here a short run on the shipped sample; `python -m ttlib reproduce --stages
 record_train,record_perturbed,train_diva` trains the laptop model in three phases on 400
 demonstrations, the last with 600 perturbed ones beside them (section 6 says why).
 """)
