@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from ttlib.policy import PolicyDataset, load_policy, train_policy, validation_l1
+from ttlib.policy import PolicyConfig, PolicyDataset, load_policy, train_policy, validation_l1
 from ttlib.policy.gesture_input import gesture_image
 
 TINY = dict(image_hw=(32, 48), num_goals=3, chunk=4, dim=32, resnet_width=4, tokens=4,
@@ -104,6 +104,7 @@ def test_gripper_state_appends_the_fingers_opening_to_the_pose(tmp_path):
                        batch_size=4, progress=False, gripper_state=True, **TINY)
     model = load_policy(res.checkpoint)
     assert model.config.gripper_state and model.pose_norm.mean.shape == (8,)
+    assert "gripper_state" not in PolicyConfig(**TINY).to_dict()     # older configs still compare equal
     b = ds.sample(2, torch.Generator().manual_seed(0))
     assert model.predict_chunk(b["obs_image"], b["ee_pose"], b["goal_frames"]).shape == (2, 4, 7)
     with pytest.raises(ValueError, match="fingers' opening"):        # a 7-number pose is refused

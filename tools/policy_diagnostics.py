@@ -20,6 +20,8 @@ import argparse
 import numpy as np
 import torch
 
+from ttlib.policy.inputs import robot_state
+
 
 def replay(folder: str, n: int) -> None:
     from ttlib.data.episodes import load_folder
@@ -52,8 +54,8 @@ def teacher(checkpoint: str, folder: str, n: int) -> None:
             goals = model.encode_goals(frames[even_goal_indices(len(frames), model.config.num_goals)][None])
         rows = []
         for t in range(0, len(frames), 5):
-            chunk = model.predict_chunk(frames[t:t + 1], torch.from_numpy(ep.ee_pose[t:t + 1]),
-                                        goal_tokens=goals)[0].numpy()
+            state = robot_state(ep.ee_pose[t:t + 1], ep.finger_width[t:t + 1], model.config.gripper_state)
+            chunk = model.predict_chunk(frames[t:t + 1], state, goal_tokens=goals)[0].numpy()
             a = ep.actions[t:t + len(chunk)]
             err = np.abs(chunk[:len(a)] - a)
             rows.append(f"t{t}: {1000 * err[:, :3].mean():.1f}/{1000 * np.abs(a[:, :3]).mean():.1f} mm "
@@ -81,9 +83,11 @@ def trace(checkpoint: str, seed: int, execute: int, steps: int = 80) -> None:
             t += 1
         obs = world.observation()
         block = obs["block_poses"][task.pick, :3]
-        z = runner.model.pose_norm.normalize(torch.as_tensor(np.asarray(obs["ee_pose"], np.float32)))
+        z = runner.model.pose_norm.normalize(robot_state(np.asarray(obs["ee_pose"], np.float32),
+                                                         obs["finger_width"], runner.config.gripper_state))
         print(f"step {t}: end effector {np.round(obs['ee_pose'][:3], 3)}, minus block (mm) "
               f"{np.round(1000 * (obs['ee_pose'][:3] - block))}, gripper command {chunk[-1, 6]:+.2f}, "
+              f"fingers {1000 * obs['finger_width']:.0f} mm, "
               f"largest normalised pose input {float(z.abs().max()):.1f} std")
 
 

@@ -168,22 +168,21 @@ _PROFILES: dict[str, dict] = {
             # to 0.29 (tools/gripper_probe.py, notes/STATUS.md, session 7)
             "gripper_state": True,
             # Phase 1: 4 timesteps share each plan's goal frames (batch 16 = 4 plans x 4 steps).
-            # With the fingers' opening in the input it reaches at 750 steps the loss the pose alone
-            # reached at 4,000, so phases 1-3 were cut from 4,000 + 2,000 + 3,500 steps to
-            # 2,000 + 1,000 + 2,500 (session 7): about 45 minutes on two idle cores with bf16.
-            "steps": 2000, "batch_size": 16, "samples_per_plan": 4, "lr": 3e-4, "weight_decay": 1e-4,
+            # Cut to 2,000 + 1,000 + 2,500 steps with the fingers' opening (session 7, 40 minutes),
+            # it placed 1 of 100 validation scenes (picked 5): the full recipe stays.
+            "steps": 4000, "batch_size": 16, "samples_per_plan": 4, "lr": 3e-4, "weight_decay": 1e-4,
             "grad_clip": 1.0, "ckpt_every": 250,
             # Phase 2 (DiVA): from phase 1's weights, twice the batch (8 plans would cost 2x; 4 plans
             # x 8 steps cost 1.4x) and a cosine decay: the small last steps make actions precise.
             # Phase 1 alone ignores the frames for its first ~1,000 steps (shuffling a batch's
             # frames left the loss unchanged) and ends too imprecise to grasp (notes/STATUS.md).
-            "finetune": {"steps": 1000, "batch_size": 32, "samples_per_plan": 8, "lr": 3e-4,
+            "finetune": {"steps": 2000, "batch_size": 32, "samples_per_plan": 8, "lr": 3e-4,
                          "schedule": "cosine"},
             # Phase 3 (DiVA): from phase 2, the clean demonstrations plus as many perturbed ones
             # (executed with noise, labelled with the expert's clean actions: ttlib.sim.perturb).
             # Phases 1-2 alone follow a demo's path but cannot come back once a chunk ends ~1 cm off
             # it (notes/STATUS.md, session 3).
-            "recover": {"steps": 2500, "batch_size": 32, "samples_per_plan": 8, "lr": 2e-4,
+            "recover": {"steps": 3500, "batch_size": 32, "samples_per_plan": 8, "lr": 2e-4,
                         "schedule": "cosine", "warmup_steps": 100, "data": ("train", "perturbed")},
             # A phase 4 (3,000 more steps on the same data, lr 1e-4, EMA 0.999, after the pose
             # normaliser got its floor) lowered validation place success from 27 to 14 of 100 and

@@ -59,7 +59,10 @@ class PolicyConfig:
         return self.pose_dim + (1 if self.gripper_state else 0)
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        if not self.gripper_state:   # stored only when on, so older checkpoints and run folders still match
+            del d["gripper_state"]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "PolicyConfig":
