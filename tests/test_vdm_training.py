@@ -67,10 +67,10 @@ def test_clip_dataset_batches(episodes, ae):
 
 
 def test_latent_cache_is_reused_and_keyed_by_the_encoder(tmp_path, episodes, ae):
-    from ttlib.vdm.clips import autoencoder_fingerprint
+    from ttlib.vdm.autoencoder import encoder_fingerprint
 
     ds = ClipDataset(episodes, ae, num_frames=4, progress=False, cache_dir=tmp_path)
-    key = autoencoder_fingerprint(ae)
+    key = encoder_fingerprint(ae)
     files = sorted((tmp_path / key).glob("*.pt"))
     assert len(files) == len(episodes)
     # A second dataset reads the files instead of encoding: the latents are the very same.
@@ -85,12 +85,12 @@ def test_latent_cache_is_reused_and_keyed_by_the_encoder(tmp_path, episodes, ae)
     new_decoder = copy.deepcopy(ae)
     with torch.no_grad():
         next(new_decoder.decoder.parameters()).add_(0.01)
-    assert autoencoder_fingerprint(new_decoder) == key
+    assert encoder_fingerprint(new_decoder) == key
     # Another encoder (one weight changed) never reads the first one's latents.
     other = copy.deepcopy(ae)
     with torch.no_grad():
         next(other.encoder.parameters()).add_(0.01)
-    assert autoencoder_fingerprint(other) != key
+    assert encoder_fingerprint(other) != key
     ClipDataset(episodes[:1], other, num_frames=4, progress=False, cache_dir=tmp_path)
     assert len([d for d in tmp_path.iterdir() if d.is_dir()]) == 2
 

@@ -108,10 +108,7 @@ _PROFILES: dict[str, dict] = {
             "chunk": 10, "num_goals": 4, "dim": 64, "resnet_width": 8, "tokens": 16,
             "enc_layers": 2, "dec_layers": 2, "heads": 4, "ffn": 128, "dropout": 0.0,
             "constant_action_std": 1e-3,   # roll / pitch left out of the loss (ttlib.policy.settings)
-            # the fingers' opening joins the pose input (as Bridge's state has the gripper): at 750
-            # phase-1 steps the loss fell from 0.574 to 0.456, the gripper's held-out L1 from 0.65
-            # to 0.29 (tools/gripper_probe.py, notes/STATUS.md, session 7)
-            "gripper_state": True,
+            "gripper_state": True,         # the fingers' opening with the pose (see the laptop profile)
             "steps": 60, "batch_size": 8, "lr": 1e-3, "weight_decay": 1e-4, "grad_clip": 1.0,
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
@@ -228,10 +225,7 @@ _PROFILES: dict[str, dict] = {
             "chunk": 10, "num_goals": 14, "dim": 512, "resnet_width": 64, "tokens": 16,
             "enc_layers": 4, "dec_layers": 7, "heads": 8, "ffn": 2048, "dropout": 0.1,
             "constant_action_std": 1e-3,   # roll / pitch left out of the loss (ttlib.policy.settings)
-            # the fingers' opening joins the pose input (as Bridge's state has the gripper): at 750
-            # phase-1 steps the loss fell from 0.574 to 0.456, the gripper's held-out L1 from 0.65
-            # to 0.29 (tools/gripper_probe.py, notes/STATUS.md, session 7)
-            "gripper_state": True,
+            "gripper_state": True,         # the fingers' opening with the pose (see the laptop profile)
             "steps": 20000, "batch_size": 32, "lr": 1e-4, "weight_decay": 1e-4, "grad_clip": 1.0,
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules

@@ -126,9 +126,9 @@ class PolicyRunner:
     def _obs_tensors(self, obs: dict):
         import torch
 
-        frame = torch.from_numpy(np.ascontiguousarray(obs["frame"])).permute(2, 0, 1)[None]
         from ttlib.policy.inputs import robot_state
 
+        frame = torch.from_numpy(np.ascontiguousarray(obs["frame"])).permute(2, 0, 1)[None]
         pose = robot_state(np.asarray(obs["ee_pose"], np.float32), obs.get("finger_width"),
                            self.config.gripper_state)[None]
         return frame.to(self.device), pose.to(self.device)

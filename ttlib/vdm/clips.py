@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .autoencoder import encoder_fingerprint
 from .frames import frames_to_tensor
 
 FLIP_P = 0.45
@@ -67,14 +68,6 @@ def encode_frames(autoencoder, frames: torch.Tensor, batch_size: int = 64) -> to
     return torch.cat(out)
 
 
-def autoencoder_fingerprint(autoencoder) -> str:
-    """The latent cache's key: the encoder's fingerprint (its weights and the scale factor), so a
-    decoder fine-tune, which leaves every latent as it was, reuses the cache."""
-    from .autoencoder import encoder_fingerprint
-
-    return encoder_fingerprint(autoencoder)
-
-
 def frames_fingerprint(frames: torch.Tensor) -> str:
     return hashlib.sha256(frames.contiguous().numpy().tobytes()).hexdigest()[:16]
 
@@ -84,7 +77,7 @@ def cached_latents(autoencoder, frames: torch.Tensor, flippable: bool, cache_dir
     """(latents, flipped latents or None) of one episode's frames, from ``cache_dir`` when there."""
     path = None
     if cache_dir is not None:
-        ae_key = ae_key or autoencoder_fingerprint(autoencoder)
+        ae_key = ae_key or encoder_fingerprint(autoencoder)
         path = Path(cache_dir) / ae_key / f"{frames_fingerprint(frames)}_{int(flippable)}.pt"
         if path.is_file():
             stored = torch.load(path, weights_only=True)
@@ -122,7 +115,7 @@ class ClipDataset:
         self.num_frames, self.flip_p, self.jitter = int(num_frames), float(flip_p), bool(jitter)
         self.noise_aug_strength = float(noise_aug_strength)
         self.frames, self.latents, self.flipped_latents, self.prompts = [], [], [], []
-        ae_key = autoencoder_fingerprint(self.autoencoder) if cache_dir is not None else None
+        ae_key = encoder_fingerprint(self.autoencoder) if cache_dir is not None else None
         for ep in tqdm(episodes, desc="encoding clips", disable=not progress, leave=False):
             frames = frames_to_tensor(np.asarray(_get(ep, "frames")))        # (L, 3, H, W) uint8
             prompt = _get(ep, prompt_field) or ""
