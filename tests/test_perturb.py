@@ -71,3 +71,15 @@ def test_recorder_keeps_perturbed_demonstrations_apart(tmp_path):
     assert recorder.main_record(args) == 0                      # resumes: both kept
     with pytest.raises(ValueError, match="another configuration"):
         recorder.record(1, range(0, 5), out, image_hw=HW, progress=False)   # clean demos: refused
+
+
+def test_recorder_second_task_folder_pairs_each_first_frame_with_another_prompt(tmp_path):
+    args = ["--episodes", "2", "--seeds", f"{SEED}:{SEED + 10}", "--image-hw", "16x24"]
+    assert recorder.main_record(args + ["--out", str(tmp_path / "demo")]) == 0
+    assert recorder.main_record(args + ["--kind", "second_task", "--out", str(tmp_path / "second")]) == 0
+    manifest = json.loads((tmp_path / "second" / E.MANIFEST).read_text())
+    assert manifest["config"]["kind"] == "second_task"
+    for a, b in zip(E.load_folder(tmp_path / "demo"), E.load_folder(tmp_path / "second")):
+        assert a.seed == b.seed
+        np.testing.assert_array_equal(a.frames[0], b.frames[0])     # the same first frame
+        assert a.task["pick"] != b.task["pick"] and a.prompt != b.prompt

@@ -127,3 +127,16 @@ def test_sampled_scenes_are_valid_and_varied():
 def test_scene_round_trips_through_plain_data():
     sc, _ = T.sample_episode_spec(3)
     assert S.Scene.from_dict(sc.to_dict()) == sc
+
+
+def test_second_task_keeps_the_scene_and_picks_another_block():
+    """The video model's counterfactual data: same scene as the seed's demo, another block picked."""
+    cam = Camera((64, 96))
+    for seed in range(100, 110):
+        scene, first = T.sample_episode_spec(seed, camera=cam)
+        scene2, second = T.second_task_spec(seed, camera=cam)
+        assert scene2.to_dict() == scene.to_dict()
+        assert second is not None and second.pick != first.pick
+        assert T.task_problem(scene, second, cam) is None          # feasible
+    one = S.Scene.from_dict(scene.to_dict())
+    assert T.sample_other_task(one, 0, np.random.default_rng(0), cam).pick != 0

@@ -2,7 +2,7 @@
 falling) for more steps from its EMA weights, into runs/vdm/vdm_VL_more (session 5).
 
     python tools/vl_continue_run.py [--steps N] [--threads T] [--motion-weight W] [--run-name NAME]
-                                    # rerun the same command to resume
+                                    [--data train,train_second]   # rerun the same command to resume
 
 --motion-weight W weights each latent cell of the loss by how much it changes from the first frame
 (`ttlib.vdm.model.motion_weights`, session 7); `tools/prompt_grounding.py --vl RUN/checkpoint.pt`
@@ -19,6 +19,7 @@ import argparse
 import torch
 
 from ttlib import config
+from ttlib.data.episodes import load_folder
 from ttlib.vdm.sampling import checkpoint_path
 from ttlib.vdm.training import load_autoencoder, train_video_stage
 
@@ -31,10 +32,15 @@ if __name__ == "__main__":
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--motion-weight", type=float, default=0.0)
     ap.add_argument("--run-name", default="vdm_VL_more", help="the run folder under runs/vdm/")
+    ap.add_argument("--data", default="train",
+                    help="episode folders under runs/data, comma-separated (session 8: "
+                         "train,train_second gives every first frame two prompts)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     ae = load_autoencoder(checkpoint_path("vdm_autoencoder"))
-    res = train_video_stage("stage1", config.RUNS / "data" / "train", ae, mode="VL",
+    episodes = [ep for name in args.data.split(",")
+                for ep in load_folder(config.RUNS / "data" / name, ood=False)]
+    res = train_video_stage("stage1", episodes, ae, mode="VL",
                             init=checkpoint_path("vdm_VL"), run_dir=config.RUNS / "vdm" / args.run_name,
                             settings={**MORE, "steps": args.steps, "motion_weight": args.motion_weight},
                             progress=False)

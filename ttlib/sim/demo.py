@@ -19,11 +19,13 @@ SIM_VERSION = 1   # bump when the world, the expert or the episode contents chan
 IK_TOLERANCE = 0.005   # metres: an IK solution further than this from its target is a failure
 
 
-def recording_config(camera, control_hz: int, physics_hz: int, ood: bool | None, noise=None) -> dict:
+def recording_config(camera, control_hz: int, physics_hz: int, ood: bool | None, noise=None,
+                     second_task: bool = False) -> dict:
     """What makes two recordings comparable: a folder holds episodes of one configuration only.
 
     ``ood`` is the recording's OOD mode (None: by seed range; True / False: forced). ``noise`` (a
-    :class:`ttlib.sim.perturb.NoiseSettings`) marks perturbed demonstrations and their noise.
+    :class:`ttlib.sim.perturb.NoiseSettings`) marks perturbed demonstrations and their noise;
+    ``second_task`` marks demonstrations of each seed's second task (``tasks.second_task_spec``).
     """
     out = {"sim_version": SIM_VERSION, "image_hw": [camera.height, camera.width],
            "control_hz": int(control_hz), "physics_hz": int(physics_hz),
@@ -32,6 +34,8 @@ def recording_config(camera, control_hz: int, physics_hz: int, ood: bool | None,
            "ood": ood}
     if noise is not None:
         out.update(kind="perturbed", noise=noise.to_dict())
+    if second_task:
+        out.update(kind="second_task")
     return out
 
 
@@ -64,7 +68,8 @@ class StepFilm:
 
 def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: Scene | None = None,
                        task: Task | None = None, render: bool = True,
-                       config_ood: bool | None = None, noise=None) -> tuple[Episode, str | None]:
+                       config_ood: bool | None = None, noise=None,
+                       second_task: bool = False) -> tuple[Episode, str | None]:
     """Run the expert on one scene; returns the episode and None, or the episode and why it failed.
 
     ``ood=None``: the scene is OOD iff the seed lies in the ood_test range. A given ``scene`` and
@@ -73,7 +78,15 @@ def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: 
     episode that misses the paper's success, or whose block does not end at its goal.
     ``noise`` (a :class:`ttlib.sim.perturb.NoiseSettings`): execute the expert's actions with
     seeded noise while recording its clean ones (a perturbed, DART-style demonstration).
+    ``second_task``: run the seed's second task (same scene, another block picked; see
+    ``tasks.second_task_spec``), a failure if the scene has none.
     """
+    if second_task:
+        from .tasks import second_task_spec
+
+        scene, task = second_task_spec(seed, ood, world.camera)
+        if task is None:
+            return None, "the scene has no feasible task that picks another block"
     if scene is None or task is None:
         s_scene, s_task = sample_episode_spec(seed, ood, world.camera)
         scene, task = scene or s_scene, task or s_task
@@ -114,5 +127,6 @@ def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: 
         deictic_prompt=deictic_prompt(task), task=task.to_dict(), scene=scene.to_dict(),
         gesture=gesture, camera=cam.to_dict(), seed=int(seed), ood=bool(scene.ood),
         success={k: bool(v) for k, v in ok.items()}, goal=[float(v) for v in goal],
-        config=recording_config(cam, world.control_hz, world.physics_hz, config_ood, noise))
+        config=recording_config(cam, world.control_hz, world.physics_hz, config_ood, noise,
+                                second_task))
     return ep, failure

@@ -30,6 +30,10 @@ failed and why). The CLI is ``python -m ttlib data record --episodes N --seeds A
   ``kind="perturbed"`` records demonstrations whose executed actions carry seeded noise while the
   expert's clean actions are recorded (``ttlib.sim.perturb``, DART): extra training data for the
   policies, from states a little off the expert's path. Seeds e.g. ``--seeds 300000:302000``.
+  ``kind="second_task"`` records, for each seed, a demonstration of a *second* task on the same
+  scene that picks another block (``ttlib.sim.tasks.second_task_spec``): with the training seeds,
+  every training first frame then comes with two prompts, so the video model must read the prompt
+  to know which block moves (one prompt per first frame lets it memorise the frame instead).
 """
 from __future__ import annotations
 
@@ -43,7 +47,7 @@ from ttlib.data.episodes import (FORMAT, MANIFEST, episode_filename, file_sha256
                                  read_manifest, save_episode, write_manifest)
 
 _WORLD = None   # one simulator per worker process
-KINDS = ("demo", "motion", "perturbed")
+KINDS = ("demo", "motion", "perturbed", "second_task")
 
 
 def _worker_world(image_hw, control_hz: int = 10, physics_hz: int = 240):
@@ -80,7 +84,12 @@ def _record_one(job):
             from ttlib.sim.perturb import NoiseSettings
 
             noise = NoiseSettings(**cfg["noise"])
-        ep, failure = run_expert_episode(world, seed, ood=ood, config_ood=ood, noise=noise)
+        ep, failure = run_expert_episode(world, seed, ood=ood, config_ood=ood, noise=noise,
+                                         second_task=cfg.get("kind") == "second_task")
+        if ep is None:                       # a second task the scene does not have
+            return {"seed": seed, "failure": failure, "length": 0,
+                    "seconds": time.perf_counter() - t0, "render_seconds": 0.0, "frames": 0,
+                    "ood": None, "prompt": None, "task": None, "success": None}
     report = {"seed": seed, "failure": failure, "length": len(ep),
               "seconds": time.perf_counter() - t0, "render_seconds": world.render_seconds - r0,
               "frames": world.frames_rendered - f0, "ood": ep.ood, "prompt": ep.prompt,
@@ -122,7 +131,8 @@ def default_config(image_hw=None, ood: bool | None = None, kind: str = "demo") -
             from ttlib.sim.perturb import NoiseSettings
 
             noise = NoiseSettings()
-        made = recording_config(cam, sim.control_hz, sim.physics_hz, ood, noise)
+        made = recording_config(cam, sim.control_hz, sim.physics_hz, ood, noise,
+                                second_task=kind == "second_task")
     return {"format": FORMAT, **made}
 
 
@@ -280,7 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--image-hw", default=None, help="frame size HxW (default: the profile's)")
     ap.add_argument("--kind", choices=KINDS, default="demo",
                     help="demo: expert pick-and-place demonstrations (default); motion: generic "
-                         "motion for the video model's stage 0 (wander, push, drop, place)")
+                         "motion for the video model's stage 0 (wander, push, drop, place); "
+                         "perturbed: demonstrations executed with noise; second_task: each seed's "
+                         "scene with a second task that picks another block")
     return ap
 
 

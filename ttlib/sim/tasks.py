@@ -221,6 +221,35 @@ def sample_task(scene: Scene, rng: np.random.Generator, camera: Camera | None = 
     return None
 
 
+def sample_other_task(scene: Scene, avoid_pick: int, rng: np.random.Generator,
+                      camera: Camera | None = None) -> Task | None:
+    """A random feasible task whose picked block is not ``avoid_pick``, or None if there is none.
+
+    The video model's counterfactual data: the same first frame with a second prompt naming another
+    block, so that the first frame alone no longer decides which block moves.
+    """
+    named = position_adjectives(scene, camera) if scene.ood else None
+    pairs = [pr for pr in itertools.permutations(range(len(scene.blocks)), 2) if pr[0] != avoid_pick]
+    for r in rng.permutation(len(RELATIONS)):
+        for k in rng.permutation(len(pairs)):
+            pick, ref = pairs[k]
+            if named is not None and (pick not in named or ref not in named):
+                continue
+            task = Task(RELATIONS[r], int(pick), int(ref))
+            if task_problem(scene, task, camera) is None:
+                return task
+    return None
+
+
+def second_task_spec(seed: int, ood: bool | None = None,
+                     camera: Camera | None = None) -> tuple[Scene, Task | None]:
+    """The scene of ``seed`` (as :func:`sample_episode_spec` makes it) and a second task on it that
+    picks another block than the seed's own task (drawn from ``default_rng([seed, 2])``; None if the
+    scene has no such task)."""
+    scene, first = sample_episode_spec(seed, ood, camera)
+    return scene, sample_other_task(scene, first.pick, np.random.default_rng([int(seed), 2]), camera)
+
+
 def is_ood_seed(seed: int) -> bool:
     """The default OOD rule: a seed in ``config.seed_range("ood_test")`` makes an OOD scene."""
     from ttlib import config
