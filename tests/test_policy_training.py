@@ -117,6 +117,38 @@ def test_gripper_state_appends_the_fingers_opening_to_the_pose(tmp_path):
     torch.testing.assert_close(pose[0], item["ee_pose"])
 
 
+def test_velocity_state_is_the_move_since_the_previous_query_in_training_and_closed_loop(tmp_path):
+    from ttlib.eval.rollout import DiVARunner
+    from ttlib.policy.inputs import chunk_motion, robot_state
+
+    episodes = [fake_episode(12, s) for s in range(3)]
+    ds = PolicyDataset(episodes, chunk=4, num_goals=3, gripper_state=True, velocity_state=True)
+    ee = torch.as_tensor(episodes[0].ee_pose, dtype=torch.float32)
+    assert ds[0]["ee_pose"].shape == (11,)
+    torch.testing.assert_close(ds[0]["ee_pose"][8:], torch.zeros(3))              # nothing moved yet
+    torch.testing.assert_close(ds[6]["ee_pose"][8:], ee[6, :3] - ee[2, :3])       # chunk = 4 steps back
+    torch.testing.assert_close(ds[2]["ee_pose"][8:], ee[2, :3] - ee[0, :3])       # clamped at the start
+    torch.testing.assert_close(chunk_motion(ee, 4)[6], ee[6, :3] - ee[2, :3])
+    with pytest.raises(ValueError, match="xyz move"):
+        robot_state(np.zeros(7), None, False, np.zeros(2))
+    res = train_policy("diva", episodes, steps=2, run_dir=tmp_path / "v", profile_name="ci",
+                       batch_size=4, progress=False, gripper_state=True, velocity_state=True, **TINY)
+    model = load_policy(res.checkpoint)
+    assert model.config.state_dim == 11 and model.pose_norm.mean.shape == (11,)
+    assert "velocity_state" not in PolicyConfig(**TINY).to_dict()     # older configs still compare equal
+    # closed loop: queried at t = 0, 4, 8 (one chunk apart), the runner sees what training saw
+    runner = DiVARunner(model, "diva-oracle")
+    runner._motion = None
+    for t in (0, 4, 8):
+        obs = {"frame": np.zeros((32, 48, 3), np.uint8), "ee_pose": episodes[0].ee_pose[t],
+               "finger_width": float(episodes[0].finger_width[t])}
+        _, pose = runner._obs_tensors(obs)
+        torch.testing.assert_close(pose[0], ds[t]["ee_pose"])
+    runner._motion = None                                  # what reset does: a new episode
+    _, pose = runner._obs_tensors(obs)
+    torch.testing.assert_close(pose[0, 8:], torch.zeros(3))
+
+
 def test_a_second_phase_starts_from_the_first(tmp_path):
     episodes = [fake_episode(10, s) for s in range(3)]
     first = train_policy("diva", episodes, steps=2, run_dir=tmp_path / "p1", profile_name="ci",

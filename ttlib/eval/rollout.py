@@ -126,15 +126,21 @@ class PolicyRunner:
     def _obs_tensors(self, obs: dict):
         import torch
 
-        from ttlib.policy.inputs import robot_state
+        from ttlib.policy.inputs import MotionMemory, robot_state
 
         frame = torch.from_numpy(np.ascontiguousarray(obs["frame"])).permute(2, 0, 1)[None]
-        pose = robot_state(np.asarray(obs["ee_pose"], np.float32), obs.get("finger_width"),
-                           self.config.gripper_state)[None]
+        ee = np.asarray(obs["ee_pose"], np.float32)
+        motion = None
+        if getattr(self.config, "velocity_state", False):
+            # queried once per executed chunk, so the move since the last query is chunk_motion's
+            self._motion = getattr(self, "_motion", None) or MotionMemory()
+            motion = self._motion(ee)
+        pose = robot_state(ee, obs.get("finger_width"), self.config.gripper_state, motion)[None]
         return frame.to(self.device), pose.to(self.device)
 
     def reset(self, scene, task, first_frame, info: EpisodeInfo) -> None:
         self._check_camera(info)
+        self._motion = None             # a new episode: no previous query
 
     def act(self, obs: dict) -> np.ndarray:
         frame, pose = self._obs_tensors(obs)

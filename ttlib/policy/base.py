@@ -67,8 +67,9 @@ class PolicyBase(nn.Module):
         check_shape("obs_image", obs_image, (None, 3, H, W))
         check_shape("ee_pose", ee_pose, (None, self.config.state_dim),
                     " (end-effector xyz + quaternion xyzw" +
-                    (", then the fingers' opening: see ttlib.policy.inputs.robot_state)"
-                     if self.config.gripper_state else ")"))
+                    (", then the fingers' opening" if self.config.gripper_state else "") +
+                    (", then the xyz move since the last query" if self.config.velocity_state else "") +
+                    ": see ttlib.policy.inputs.robot_state)")
         if ee_pose.shape[0] != obs_image.shape[0]:
             raise ValueError(f"ee_pose has batch {ee_pose.shape[0]} but obs_image has {obs_image.shape[0]}")
 

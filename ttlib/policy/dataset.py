@@ -3,7 +3,8 @@
 One sample is one moment t of one demonstration:
     obs_image    the frame at t                               (3, H, W) uint8
     ee_pose      the robot state at t: the end-effector pose (7,), with gripper_state the
-                 fingers' opening appended (8,) (ttlib.policy.inputs.robot_state)
+                 fingers' opening appended (8,), with velocity_state the xyz move over the last
+                 chunk (+3) (ttlib.policy.inputs.robot_state)
     actions      the k actions from t on, the last one repeated past the end     (k, 7)
     action_mask  which of those k are real (False = padding)  (k,)
     goal_frames  N frames of the whole demonstration, one per group (temporal noise)  (N, 3, H, W)
@@ -21,7 +22,7 @@ import torch
 
 from .gesture_input import gesture_image
 from .goals import even_goal_indices, temporal_noise_goal_indices
-from .inputs import robot_state
+from .inputs import chunk_motion, robot_state
 
 
 def _get(ep, name):
@@ -32,7 +33,7 @@ def _get(ep, name):
 class PolicyDataset:
     def __init__(self, episodes: list, kind: str = "diva", chunk: int = 10, num_goals: int = 8,
                  temporal_noise: bool = True, prompt_field: str = "prompt", text_len: int = 24,
-                 gripper_state: bool = False):
+                 gripper_state: bool = False, velocity_state: bool = False):
         if not episodes:
             raise ValueError("PolicyDataset needs at least one episode")
         self.kind, self.chunk, self.num_goals = kind, chunk, num_goals
@@ -46,7 +47,9 @@ class PolicyDataset:
             self.frames.append(frames.permute(0, 3, 1, 2).contiguous())          # (L, 3, H, W)
             self.actions.append(torch.as_tensor(np.asarray(_get(ep, "actions")), dtype=torch.float32))
             width = np.asarray(_get(ep, "finger_width")) if gripper_state else None
-            self.poses.append(robot_state(np.asarray(_get(ep, "ee_pose")), width, gripper_state))
+            pose = np.asarray(_get(ep, "ee_pose"))
+            motion = chunk_motion(pose, chunk) if velocity_state else None
+            self.poses.append(robot_state(pose, width, gripper_state, motion))
         # Every (episode, t) pair is one sample.
         self.index = [(e, t) for e, a in enumerate(self.actions) for t in range(len(a))]
         self.text_tokens = self.text_mask = self.gestures = None

@@ -25,6 +25,12 @@ class PolicyConfig:
     # a few pixels), and the policy's gripper and motion errors stay high (notes/STATUS.md, session
     # 7). False: the checkpoints of sessions 1-7.
     gripper_state: bool = False
+    # And with velocity_state the hand's move since the policy's previous query (xyz, metres: the
+    # pose now minus the pose ``chunk`` steps ago, zero at the start), read from the poses in
+    # training and from the runner's previous observation in closed loop. One frame and one pose
+    # cannot say where the hand is heading; the checkpoints of session 3 read it by accident from a
+    # quaternion sign flip and lost it when that was fixed (notes/STATUS.md, sessions 6-8).
+    velocity_state: bool = False
     dim: int = 128                     # token width (paper: 512)
     resnet_width: int = 16             # first ResNet stage's channels (paper's ImageNet ResNet: 64)
     resnet_stem_stride: int = 2
@@ -55,13 +61,15 @@ class PolicyConfig:
 
     @property
     def state_dim(self) -> int:
-        """Size of the robot-state input (``ee_pose`` in forward): the pose, + 1 with gripper_state."""
-        return self.pose_dim + (1 if self.gripper_state else 0)
+        """Size of the robot-state input (``ee_pose`` in forward): the pose, + 1 with gripper_state,
+        + 3 with velocity_state."""
+        return self.pose_dim + (1 if self.gripper_state else 0) + (3 if self.velocity_state else 0)
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
-        if not self.gripper_state:   # stored only when on, so older checkpoints and run folders still match
-            del d["gripper_state"]
+        for name in ("gripper_state", "velocity_state"):
+            if not d[name]:   # stored only when on, so older checkpoints and run folders still match
+                del d[name]
         return d
 
     @classmethod
