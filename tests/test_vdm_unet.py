@@ -102,3 +102,30 @@ def test_first_frame_wrapper_and_bad_shapes():
 def test_profile_configs_build():
     for name in ("ci", "laptop", "gpu"):
         UNetConfig.from_profile(name)
+
+
+def test_pooled_context_starts_as_a_no_op_then_makes_the_prompt_reach_every_block():
+    from dataclasses import replace
+
+    from ttlib.vdm.model import VideoModel
+    from ttlib.vdm.training import init_weights
+
+    torch.manual_seed(0)
+    pooled = replace(TINY, pooled_context=True)
+    assert "pooled_context" not in TINY.to_dict() and pooled.to_dict()["pooled_context"]
+    plain, net = VideoUNet(TINY), VideoUNet(pooled)
+    missing, _ = net.load_state_dict(plain.state_dict(), strict=False)
+    assert missing and all("context_embed" in k for k in missing)
+    x, tid = torch.randn(2, 3, 8, 8, 12), make_time_ids(2, 7, 200, 0.1)
+    ctx, mask = torch.randn(2, 5, 384), torch.tensor([[1, 1, 0, 0, 1], [1, 1, 1, 1, 1]]).bool()
+    torch.testing.assert_close(net(x, torch.zeros(2), ctx, tid, context_mask=mask),
+                               plain(x, torch.zeros(2), ctx, tid, context_mask=mask))   # zero last layer
+    torch.nn.init.normal_(net.context_embed[2].weight)
+    a = net(x, torch.zeros(2), ctx, tid, context_mask=mask)
+    masked_out = ctx.clone()
+    masked_out[0, 2:4] = 100.0                                 # padding: never pooled
+    torch.testing.assert_close(net(x, torch.zeros(2), masked_out, tid, context_mask=mask)[0], a[0])
+    # the same weights into a VideoModel: init_weights accepts a source without the new path
+    small = dict(channels=[8, 16, 16], attention=[False, True, True], head_dim=8)
+    base = VideoModel(unet=small, mode="V")
+    init_weights(VideoModel(unet={**small, "pooled_context": True}, mode="VL"), base)

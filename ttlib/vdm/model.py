@@ -60,12 +60,17 @@ class VideoModel(nn.Module):
                    target=s.get("target", "latents"))
 
     @classmethod
-    def from_profile(cls, mode: str | None = None, name: str | None = None) -> "VideoModel":
+    def from_profile(cls, mode: str | None = None, name: str | None = None,
+                     unet: dict | None = None) -> "VideoModel":
+        """The profile's video model; ``unet``: UNetConfig fields that replace the profile's."""
         from ttlib.config import profile_dict
 
         p = profile_dict(name)
         v = p["vdm"]
-        return cls(unet=UNetConfig.from_profile(name), image_hw=p["sim"]["image_hw"],
+        ucfg = UNetConfig.from_profile(name)
+        if unet:
+            ucfg = UNetConfig(**{**ucfg.to_dict(), **unet})
+        return cls(unet=ucfg, image_hw=p["sim"]["image_hw"],
                    mode=mode or v["mode"], text_len=v["text_len"], image_width=v["image_encoder_width"],
                    num_frames=v["frames"], fps=v["fps"], motion_bucket_id=v["motion_bucket_id"],
                    noise_aug_strength=v["noise_aug_strength"], target=v.get("target", "latents"))

@@ -81,7 +81,8 @@ def load_autoencoder(path) -> KLAutoencoder:
 def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=None,
                       mode: str | None = None, init=None, steps: int | None = None,
                       profile_name: str | None = None, limit: int | None = None, seed: int = 0,
-                      progress: bool = True, cache_dir="auto", settings: dict | None = None):
+                      progress: bool = True, cache_dir="auto", settings: dict | None = None,
+                      unet: dict | None = None):
     """Train stage "stage0" or "stage1" with ``ttlib.train.fit``; returns fit's TrainResult.
 
     episodes: a folder (or list) of episodes; for stage 1 the demonstrations (OOD scenes left out).
@@ -89,7 +90,8 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     weights start the run (stage 1 starts from stage 0), or a VideoModel. cache_dir: where the
     clips' latents are kept between stages ("auto": ``latent_cache`` beside run_dir; None: none).
     settings: training settings that replace the profile's for this stage (steps, batch_size, lr,
-    schedule, warmup_steps, ema_decay, ckpt_every), e.g. a longer run.
+    schedule, warmup_steps, ema_decay, ckpt_every), e.g. a longer run. unet: UNetConfig fields
+    that replace the profile's (e.g. ``{"pooled_context": True}``).
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
@@ -99,7 +101,7 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     v = profile_dict(profile_name)["vdm"]
     mode = "V" if stage == "stage0" else (mode or v["mode"])
     s = {**v[stage], **(settings or {})}
-    model = VideoModel.from_profile(mode, profile_name)
+    model = VideoModel.from_profile(mode, profile_name, unet=unet)
     if init is not None:
         init_weights(model, init)
     if cache_dir == "auto":
@@ -136,6 +138,8 @@ def init_weights(model: VideoModel, source) -> None:
         ckpt, path = load_checkpoint(source), source
         state = ckpt["ema"] if ckpt.get("ema") is not None else ckpt["model"]
     missing, unexpected = model.load_state_dict(state, strict=False)
+    # a pooled-context path the source lacks starts at its init (its last layer is zero: a no-op)
+    missing = [k for k in missing if ".context_embed." not in k]
     if missing or unexpected:
         raise ValueError(f"{path} does not fit this video model: missing {missing[:5]}, "
                          f"unexpected {unexpected[:5]}")

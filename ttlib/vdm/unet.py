@@ -43,6 +43,11 @@ class UNetConfig:
     out_channels: int = LATENT_CHANNELS
     time_id_dim: int = 64        # sinusoidal size of each added time id
     num_time_ids: int = 3
+    # The context's masked mean, through an MLP, added to the time embedding (as SDXL adds its
+    # pooled text embedding): every res block at every resolution then hears the prompt, where
+    # cross-attention reaches only the two attention levels. Its last layer starts at zero, so a
+    # model loaded from one without it starts out the same. False: the checkpoints of sessions 1-8.
+    pooled_context: bool = False
 
     def __post_init__(self):
         self.channels, self.attention = tuple(self.channels), tuple(self.attention)
@@ -67,6 +72,8 @@ class UNetConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["channels"], d["attention"] = list(self.channels), list(self.attention)
+        if not self.pooled_context:   # stored only when on, so older checkpoints' settings still match
+            del d["pooled_context"]
         return d
 
     @classmethod
@@ -76,7 +83,8 @@ class UNetConfig:
 
         u = profile_dict(name)["vdm"]["unet"]
         return cls(channels=u["channels"], layers_per_block=u["layers_per_block"],
-                   attention=u["attention"], head_dim=u["head_dim"])
+                   attention=u["attention"], head_dim=u["head_dim"],
+                   pooled_context=bool(u.get("pooled_context", False)))
 
 
 class TimeEmbedding(nn.Module):
@@ -175,6 +183,12 @@ class VideoUNet(nn.Module):
         ch, n = cfg.channels, cfg.layers_per_block
         self.time_embed = TimeEmbedding(ch[0], cfg.emb_dim, cfg.time_id_dim, cfg.num_time_ids)
         self.conv_in = nn.Conv2d(cfg.in_channels, ch[0], 3, padding=1)
+        self.context_embed = None
+        if cfg.pooled_context:
+            self.context_embed = nn.Sequential(nn.Linear(cfg.context_dim, cfg.emb_dim), nn.SiLU(),
+                                               nn.Linear(cfg.emb_dim, cfg.emb_dim))
+            nn.init.zeros_(self.context_embed[2].weight)
+            nn.init.zeros_(self.context_embed[2].bias)
 
         common = dict(emb_dim=cfg.emb_dim, head_dim=cfg.head_dim, context_dim=cfg.context_dim)
         self.down_blocks = nn.ModuleList()
@@ -200,12 +214,20 @@ class VideoUNet(nn.Module):
         self.conv_out = nn.Conv2d(ch[0], cfg.out_channels, 3, padding=1)
 
     # -- the three parts ------------------------------------------------------------------------
-    def embed(self, c_noise, time_ids, batch: int, num_frames: int) -> torch.Tensor:
-        """The time embedding, one row per folded frame (B*T, emb_dim)."""
+    def embed(self, c_noise, time_ids, batch: int, num_frames: int, context=None,
+              context_mask=None) -> torch.Tensor:
+        """The time embedding, one row per folded frame (B*T, emb_dim); with ``pooled_context``
+        the context's mean over its real tokens is embedded and added."""
         c_noise = torch.as_tensor(c_noise, dtype=torch.float32, device=time_ids.device).reshape(-1)
         if c_noise.numel() == 1:
             c_noise = c_noise.expand(batch)
-        return self.time_embed(c_noise, time_ids).repeat_interleave(num_frames, 0)
+        emb = self.time_embed(c_noise, time_ids)
+        if self.context_embed is not None and context is not None:
+            w = (torch.ones(context.shape[:2], device=context.device) if context_mask is None
+                 else context_mask.to(context.device).float())
+            pooled = (context * w[..., None]).sum(1) / w.sum(1, keepdim=True).clamp(min=1.0)
+            emb = emb + self.context_embed(pooled.to(emb.dtype))
+        return emb.repeat_interleave(num_frames, 0)
 
     def down(self, h, emb, context, mask, num_frames):
         """conv_in's output (B*T, C0, h, w) -> (lowest map, list of skips, conv_in's map first)."""
@@ -233,7 +255,7 @@ class VideoUNet(nn.Module):
         skips; mid_residual: added to the middle's output; context_mask (B, L) bool, True = real."""
         self._check_inputs(x, context, time_ids)
         b, t = x.shape[:2]
-        emb = self.embed(c_noise, time_ids, b, t)
+        emb = self.embed(c_noise, time_ids, b, t, context, context_mask)
         h = self.conv_in(x.reshape(b * t, *x.shape[2:]))
         h, skips = self.down(h, emb, context, context_mask, t)
         if down_residuals is not None:
