@@ -147,6 +147,10 @@ def test_velocity_state_is_the_move_since_the_previous_query_in_training_and_clo
     runner._motion = None                                  # what reset does: a new episode
     _, pose = runner._obs_tensors(obs)
     torch.testing.assert_close(pose[0, 8:], torch.zeros(3))
+    # a next phase must be given the same model settings: a clear error, not a shape mismatch
+    with pytest.raises(ValueError, match="velocity_state: init has True, this run False"):
+        train_policy("diva", episodes, steps=1, run_dir=tmp_path / "v2", profile_name="ci",
+                     batch_size=4, progress=False, init=res.checkpoint, gripper_state=True, **TINY)
 
 
 def test_a_second_phase_starts_from_the_first(tmp_path):

@@ -36,11 +36,11 @@ if __name__ == "__main__":
     res = train_policy("diva", train, steps=steps[0], run_dir=root / "diva", progress=False, **over)
     wall = res.wall_time_s
     res = train_policy("diva", train, run_dir=root / "diva_finetune", init=res.checkpoint,
-                       phase={**p["finetune"], "steps": steps[1]}, progress=False)
+                       phase={**p["finetune"], "steps": steps[1]}, progress=False, **over)
     wall += res.wall_time_s
     rec = {k: v for k, v in p["recover"].items() if k != "data"}
     res = train_policy("diva", [config.RUNS / "data" / d for d in p["recover"]["data"]],
                        run_dir=root / "diva_recover", init=res.checkpoint,
-                       phase={**rec, "steps": steps[2]}, progress=False)
+                       phase={**rec, "steps": steps[2]}, progress=False, **over)
     wall += res.wall_time_s
     print("done", wall, sum(res.losses[-100:]) / 100)

@@ -8,6 +8,8 @@ buffers of the model, so the checkpoint carries them with the weights.
 """
 from __future__ import annotations
 
+import dataclasses
+
 from pathlib import Path
 
 import torch
@@ -82,6 +84,13 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
         from ttlib.train import load_checkpoint
 
         start = load_checkpoint(init)
+        theirs = start.get("config", {}).get(CHECKPOINT_KEY)
+        if theirs is not None and PolicyConfig.from_dict(theirs) != cfg:
+            diffs = [f"{k}: init has {v!r}, this run {getattr(cfg, k)!r}"
+                     for k, v in dataclasses.asdict(PolicyConfig.from_dict(theirs)).items()
+                     if getattr(cfg, k) != v]
+            raise ValueError(f"{init} holds another policy configuration than this run's:\n  "
+                             + "\n  ".join(diffs) + "\npass the same model settings to every phase")
         model.load_state_dict(start["ema"] if start.get("ema") is not None else start["model"])
     tcfg = TrainConfig(
         steps=(train_settings.get("act_steps", train_settings["steps"]) if kind.startswith("act")
