@@ -147,6 +147,17 @@ def test_velocity_state_is_the_move_since_the_previous_query_in_training_and_clo
     runner._motion = None                                  # what reset does: a new episode
     _, pose = runner._obs_tensors(obs)
     torch.testing.assert_close(pose[0, 8:], torch.zeros(3))
+    # velocity_noise: training samples' move is noised, the rest of the state is not
+    noisy = PolicyDataset(episodes, chunk=4, num_goals=3, gripper_state=True, velocity_state=True,
+                          velocity_noise=0.05)
+    noisy.samples_per_plan = 2
+    b = noisy.sample(4, torch.Generator().manual_seed(0))
+    item = noisy.item(6, torch.Generator().manual_seed(1))
+    torch.testing.assert_close(item["ee_pose"][:8], ds[6]["ee_pose"][:8])
+    assert not torch.allclose(item["ee_pose"][8:], ds[6]["ee_pose"][8:])
+    assert b["ee_pose"].shape == (4, 11)
+    with pytest.raises(ValueError, match="needs velocity_state"):
+        PolicyDataset(episodes, chunk=4, num_goals=3, velocity_noise=0.05)
     # a next phase must be given the same model settings: a clear error, not a shape mismatch
     with pytest.raises(ValueError, match="velocity_state: init has True, this run False"):
         train_policy("diva", episodes, steps=1, run_dir=tmp_path / "v2", profile_name="ci",

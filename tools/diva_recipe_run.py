@@ -21,6 +21,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", required=True, help="the folder the three run folders go into")
     ap.add_argument("--velocity-state", action="store_true", help="PolicyConfig.velocity_state")
+    ap.add_argument("--velocity-noise", type=float, default=0.0, help="PolicyConfig.velocity_noise (m)")
     ap.add_argument("--no-gripper-state", action="store_true", help="PolicyConfig.gripper_state off")
     ap.add_argument("--steps", default="", help="phase steps A,B,C (default: the profile's)")
     ap.add_argument("--threads", type=int, default=2)
@@ -30,6 +31,8 @@ if __name__ == "__main__":
     steps = [int(s) for s in args.steps.split(",")] if args.steps else [
         p["steps"], p["finetune"]["steps"], p["recover"]["steps"]]
     over = {"velocity_state": args.velocity_state}
+    if args.velocity_noise:
+        over["velocity_noise"] = args.velocity_noise
     if args.no_gripper_state:
         over["gripper_state"] = False
     root, train = Path(args.root), config.RUNS / "data" / "train"

@@ -4,7 +4,7 @@ One sample is one moment t of one demonstration:
     obs_image    the frame at t                               (3, H, W) uint8
     ee_pose      the robot state at t: the end-effector pose (7,), with gripper_state the
                  fingers' opening appended (8,), with velocity_state the xyz move over the last
-                 chunk (+3) (ttlib.policy.inputs.robot_state)
+                 chunk (+3; with velocity_noise noised) (ttlib.policy.inputs.robot_state)
     actions      the k actions from t on, the last one repeated past the end     (k, 7)
     action_mask  which of those k are real (False = padding)  (k,)
     goal_frames  N frames of the whole demonstration, one per group (temporal noise)  (N, 3, H, W)
@@ -33,11 +33,15 @@ def _get(ep, name):
 class PolicyDataset:
     def __init__(self, episodes: list, kind: str = "diva", chunk: int = 10, num_goals: int = 8,
                  temporal_noise: bool = True, prompt_field: str = "prompt", text_len: int = 24,
-                 gripper_state: bool = False, velocity_state: bool = False):
+                 gripper_state: bool = False, velocity_state: bool = False,
+                 velocity_noise: float = 0.0):
         if not episodes:
             raise ValueError("PolicyDataset needs at least one episode")
         self.kind, self.chunk, self.num_goals = kind, chunk, num_goals
         self.temporal_noise = temporal_noise
+        if velocity_noise < 0 or (velocity_noise and not velocity_state):
+            raise ValueError(f"velocity_noise must be >= 0 and needs velocity_state, got {velocity_noise}")
+        self.velocity_noise = float(velocity_noise)
         self.frames, self.actions, self.poses = [], [], []
         for ep in episodes:
             frames = torch.as_tensor(np.asarray(_get(ep, "frames")))
@@ -90,6 +94,14 @@ class PolicyDataset:
             return temporal_noise_goal_indices(L, self.num_goals, generator)
         return even_goal_indices(L, self.num_goals)
 
+    def _state(self, e: int, t: int, generator=None) -> torch.Tensor:
+        """The robot state of sample (e, t), its last three numbers (the move) noised if asked."""
+        state = self.poses[e][t]
+        if not self.velocity_noise:
+            return state
+        noise = torch.randn(3, generator=generator) * self.velocity_noise
+        return torch.cat([state[:-3], state[-3:] + noise])
+
     def item(self, i: int, generator: torch.Generator | None = None) -> dict:
         """Sample i; the goal frames' temporal noise is drawn from `generator`."""
         e, t = self.index[i]
@@ -97,7 +109,7 @@ class PolicyDataset:
         steps = torch.arange(t, t + self.chunk)
         out = {
             "obs_image": self.frames[e][t],
-            "ee_pose": self.poses[e][t],
+            "ee_pose": self._state(e, t, generator),
             "actions": acts[steps.clamp(max=len(acts) - 1)],     # repeat the last action past the end
             "action_mask": steps < len(acts),
         }
@@ -132,16 +144,16 @@ class PolicyDataset:
             goals = self.goal_indices(e, generator)
             ts = torch.randint(0, len(self.actions[e]), (g,), generator=generator)
             for t in ts:
-                items.append(self._item_at(e, int(t), goals))
+                items.append(self._item_at(e, int(t), goals, generator))
                 groups.append(a)
         items, groups = items[:batch_size], groups[:batch_size]
         out = {k: torch.stack([it[k] for it in items]) for k in items[0]}
         out["goal_group"] = torch.tensor(groups)
         return out
 
-    def _item_at(self, e: int, t: int, goals: torch.Tensor) -> dict:
+    def _item_at(self, e: int, t: int, goals: torch.Tensor, generator=None) -> dict:
         acts = self.actions[e]
         steps = torch.arange(t, t + self.chunk)
-        return {"obs_image": self.frames[e][t], "ee_pose": self.poses[e][t],
+        return {"obs_image": self.frames[e][t], "ee_pose": self._state(e, t, generator),
                 "actions": acts[steps.clamp(max=len(acts) - 1)], "action_mask": steps < len(acts),
                 "goal_frames": self.frames[e][goals]}

@@ -31,6 +31,11 @@ class PolicyConfig:
     # cannot say where the hand is heading; the checkpoints of session 3 read it by accident from a
     # quaternion sign flip and lost it when that was fixed (notes/STATUS.md, sessions 6-8).
     velocity_state: bool = False
+    # Gaussian noise (metres, std) added to that move in training samples only. A clean move lets
+    # the policy copy its last motion and ignore every image (session 8: with it, shuffling the
+    # frames or the plan left the loss unchanged: the "copycat" of causal confusion); a noisy one
+    # is a hint it must check against the frames.
+    velocity_noise: float = 0.0
     dim: int = 128                     # token width (paper: 512)
     resnet_width: int = 16             # first ResNet stage's channels (paper's ImageNet ResNet: 64)
     resnet_stem_stride: int = 2
@@ -67,7 +72,7 @@ class PolicyConfig:
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
-        for name in ("gripper_state", "velocity_state"):
+        for name in ("gripper_state", "velocity_state", "velocity_noise"):
             if not d[name]:   # stored only when on, so older checkpoints and run folders still match
                 del d[name]
         return d

@@ -47,10 +47,12 @@ def dataset_for(cfg: PolicyConfig, episodes, temporal_noise: bool = True,
         return PolicyDataset.from_folder(episodes, limit=limit, kind=cfg.kind, chunk=cfg.chunk,
                                          num_goals=cfg.num_goals, temporal_noise=temporal_noise,
                                          text_len=cfg.text_len, gripper_state=cfg.gripper_state,
-                                         velocity_state=cfg.velocity_state)
+                                         velocity_state=cfg.velocity_state,
+                                         velocity_noise=cfg.velocity_noise)
     return PolicyDataset(list(episodes)[:limit], kind=cfg.kind, chunk=cfg.chunk, num_goals=cfg.num_goals,
                          temporal_noise=temporal_noise, text_len=cfg.text_len,
-                         gripper_state=cfg.gripper_state, velocity_state=cfg.velocity_state)
+                         gripper_state=cfg.gripper_state, velocity_state=cfg.velocity_state,
+                         velocity_noise=cfg.velocity_noise)
 
 
 def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=None,
