@@ -139,4 +139,4 @@ def test_second_task_keeps_the_scene_and_picks_another_block():
         assert second is not None and second.pick != first.pick
         assert T.task_problem(scene, second, cam) is None          # feasible
     one = S.Scene.from_dict(scene.to_dict())
-    assert T.sample_other_task(one, 0, np.random.default_rng(0), cam).pick != 0
+    assert T.sample_task(one, np.random.default_rng(0), cam, avoid_pick=0).pick != 0

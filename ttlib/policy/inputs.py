@@ -68,9 +68,6 @@ class MotionMemory:
     def __init__(self):
         self.previous = None
 
-    def reset(self) -> None:
-        self.previous = None
-
     def __call__(self, ee_pose) -> torch.Tensor:
         xyz = torch.as_tensor(ee_pose, dtype=torch.float32)[..., :3]
         move = torch.zeros_like(xyz) if self.previous is None else xyz - self.previous

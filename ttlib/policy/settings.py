@@ -29,7 +29,8 @@ class PolicyConfig:
     # pose now minus the pose ``chunk`` steps ago, zero at the start), read from the poses in
     # training and from the runner's previous observation in closed loop. One frame and one pose
     # cannot say where the hand is heading; the checkpoints of session 3 read it by accident from a
-    # quaternion sign flip and lost it when that was fixed (notes/STATUS.md, sessions 6-8).
+    # quaternion component the pose normaliser amplified, and lost it when that was fixed
+    # (notes/STATUS.md, sessions 6-8).
     velocity_state: bool = False
     # Gaussian noise (metres, std) added to that move in training samples only. A clean move lets
     # the policy copy its last motion and ignore every image (session 8: with it, shuffling the

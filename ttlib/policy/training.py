@@ -87,10 +87,10 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
 
         start = load_checkpoint(init)
         theirs = start.get("config", {}).get(CHECKPOINT_KEY)
-        if theirs is not None and PolicyConfig.from_dict(theirs) != cfg:
+        theirs = None if theirs is None else PolicyConfig.from_dict(theirs)
+        if theirs is not None and theirs != cfg:
             diffs = [f"{k}: init has {v!r}, this run {getattr(cfg, k)!r}"
-                     for k, v in dataclasses.asdict(PolicyConfig.from_dict(theirs)).items()
-                     if getattr(cfg, k) != v]
+                     for k, v in dataclasses.asdict(theirs).items() if getattr(cfg, k) != v]
             raise ValueError(f"{init} holds another policy configuration than this run's:\n  "
                              + "\n  ".join(diffs) + "\npass the same model settings to every phase")
         model.load_state_dict(start["ema"] if start.get("ema") is not None else start["model"])

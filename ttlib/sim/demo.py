@@ -12,7 +12,7 @@ from ttlib.sim import metrics
 from ttlib.sim.expert import ScriptedExpert
 from ttlib.sim.scene import Scene
 from ttlib.sim.tasks import (Task, check_task, deictic_prompt, goal_position, regular_prompt,
-                             sample_episode_spec)
+                             sample_episode_spec, second_task_spec)
 from ttlib.sim.world import World
 
 SIM_VERSION = 1   # bump when the world, the expert or the episode contents change
@@ -82,8 +82,6 @@ def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: 
     ``tasks.second_task_spec``), a failure if the scene has none.
     """
     if second_task:
-        from .tasks import second_task_spec
-
         scene, task = second_task_spec(seed, ood, world.camera)
         if task is None:
             return None, "the scene has no feasible task that picks another block"

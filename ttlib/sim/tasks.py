@@ -203,30 +203,12 @@ def deictic_prompt(task: Task) -> str:
 
 
 # -- sampling -----------------------------------------------------------------------------------
-def sample_task(scene: Scene, rng: np.random.Generator, camera: Camera | None = None) -> Task | None:
+def sample_task(scene: Scene, rng: np.random.Generator, camera: Camera | None = None,
+                avoid_pick: int | None = None) -> Task | None:
     """A random feasible task (relations in random order, then block pairs), or None if none is.
 
     In an OOD scene only pairs whose two blocks both have a position adjective are used.
-    """
-    named = position_adjectives(scene, camera) if scene.ood else None
-    pairs = list(itertools.permutations(range(len(scene.blocks)), 2))
-    for r in rng.permutation(len(RELATIONS)):
-        for k in rng.permutation(len(pairs)):
-            pick, ref = pairs[k]
-            if named is not None and (pick not in named or ref not in named):
-                continue
-            task = Task(RELATIONS[r], int(pick), int(ref))
-            if task_problem(scene, task, camera) is None:
-                return task
-    return None
-
-
-def sample_other_task(scene: Scene, avoid_pick: int, rng: np.random.Generator,
-                      camera: Camera | None = None) -> Task | None:
-    """A random feasible task whose picked block is not ``avoid_pick``, or None if there is none.
-
-    The video model's counterfactual data: the same first frame with a second prompt naming another
-    block, so that the first frame alone no longer decides which block moves.
+    ``avoid_pick``: a block the task must not pick (a second task on the same scene, below).
     """
     named = position_adjectives(scene, camera) if scene.ood else None
     pairs = [pr for pr in itertools.permutations(range(len(scene.blocks)), 2) if pr[0] != avoid_pick]
@@ -245,9 +227,10 @@ def second_task_spec(seed: int, ood: bool | None = None,
                      camera: Camera | None = None) -> tuple[Scene, Task | None]:
     """The scene of ``seed`` (as :func:`sample_episode_spec` makes it) and a second task on it that
     picks another block than the seed's own task (drawn from ``default_rng([seed, 2])``; None if the
-    scene has no such task)."""
+    scene has no such task). The video model's counterfactual data: the same first frame with a
+    second prompt naming another block, so the first frame alone no longer decides which one moves."""
     scene, first = sample_episode_spec(seed, ood, camera)
-    return scene, sample_other_task(scene, first.pick, np.random.default_rng([int(seed), 2]), camera)
+    return scene, sample_task(scene, np.random.default_rng([int(seed), 2]), camera, avoid_pick=first.pick)
 
 
 def is_ood_seed(seed: int) -> bool:
