@@ -25,7 +25,8 @@ the same machine small and trains it:
    it (V, the paper's vision-only baseline);
 6. **sampling** with EDM's Heun solver and classifier-free guidance ramped over the frames;
 7. **measuring** the plans: PSNR, SSIM, a Frechet distance over the course's own video features, and
-   an **alignment judge** that decides whether a plan does what was asked.
+   an **alignment judge** that decides whether a plan does what was asked;
+8. asking the prompt directly: does the block that moves change when only the prompt does?
 
 In the `ci` profile everything trains for a few steps (the pictures show the mechanics, not a good
 model); in the `laptop` profile the notebook loads the checkpoints `python -m ttlib reproduce` ships.
@@ -307,6 +308,73 @@ for name, plan in [("stage 0", plan_0), ("V+L", plan_vl)]:
     print(f"{name:8} PSNR {m['psnr_db']:.2f} dB  SSIM {m['ssim']:.3f}  aligned {jj.aligned} ({jj.reason})")
 """)
 md(r"""
+## 8 · Does the plan follow the prompt?
+
+A plan can score well on PSNR and still ignore its prompt: the arm moves *some* block the way the demos
+do. To ask the prompt directly, hold everything else fixed. From one first frame and one noise seed,
+make one plan per block, each prompt naming that block ("put the <block i> in front of the
+<block i+1>"). The judge's colour masks give every block's share still at its start in each plan's last
+frame; stacked, they form the **kept matrix** $K_{ib}$ (row $i$: the prompt names block $i$). A model
+that reads its prompt has a low diagonal. Two summaries:
+
+$$\text{hit rate} = \tfrac1n \textstyle\sum_i [\arg\min_b K_{ib} = i], \qquad
+\text{contrast} = \tfrac1n \sum_b \Big(K_{bb} - \tfrac{1}{n-1}\sum_{i \ne b} K_{ib}\Big).$$
+
+The hit rate's chance level is $1/n$. The contrast compares each block with itself, so a block that
+moves whatever the prompt says (say, the one nearest the arm) adds nothing: below 0, naming a block
+makes it move.
+""")
+code(r"""
+from ttlib.eval.grounding import grounding_prompts, grounding_summary, kept_shares
+from ttlib.sim.camera import Camera
+from ttlib.sim.scene import Scene
+
+scene, camera = Scene.from_dict(ep.scene), Camera.from_dict(ep.camera)
+rows, lasts = [], []
+for task, prompt in grounding_prompts(scene, camera):
+    plan = generate(ep.frames[0], prompt, steps=steps, seed=0, model=vl_model, autoencoder=ae)
+    rows.append(kept_shares(plan, scene, task, camera)); lasts.append((prompt, plan[-1]))
+kept = np.stack(rows)
+fig, axes = plt.subplots(1, len(lasts) + 1, figsize=(3.2 * (len(lasts) + 1), 2.4))
+for ax, (prompt, last) in zip(axes, lasts):
+    ax.imshow(last); ax.set_axis_off(); ax.set_title(prompt.replace(" in front of", "\nin front of"), fontsize=7)
+axes[-1].imshow(kept, vmin=0, vmax=1, cmap="viridis"); axes[-1].set_xlabel("block"); axes[-1].set_ylabel("prompt names block")
+axes[-1].set_title("kept matrix K", fontsize=8)
+print(grounding_summary(kept))
+""")
+md(r"""
+**Exercise 3.** Write the contrast from the kept matrix (the equation above).
+""")
+code(r"""
+def my_contrast(kept):
+    ### BEGIN SOLUTION
+    k = np.asarray(kept, dtype=float)
+    n = len(k)
+    others = (k.sum(axis=0) - np.diag(k)) / (n - 1)
+    return float(np.mean(np.diag(k) - others))
+    ### END SOLUTION
+""")
+code(r"""
+rng = np.random.default_rng(0)
+checks.check(my_contrast, lambda k: grounding_summary(k)["contrast"],
+             [kept, rng.uniform(size=(4, 4)), np.eye(3), np.ones((2, 2))], name="my_contrast")
+""")
+md(r"""
+What the course measured on the shipped laptop V+L (`tools/prompt_grounding.py`, 8 test scenes,
+32 plans): the block that moves most is the named one in 0.22 of the plans, against chance 0.25. The
+denoiser does read the prompt (`tools/prompt_loss_gap.py`: the loss with another block's prompt is 4 to
+10 % higher than with the right one, at every noise level), but not enough to choose the block:
+`tools/x0_grounding.py` judges the denoiser's own guess of the clean video at each Heun step, and the
+block that moves is already fixed, without the prompt, in its first guess at $\sigma = 80$. This is the
+main reason the V+L plans in the table below are rarely aligned. This&That starts from SVD, pretrained
+on millions of videos, and fine-tunes it for thousands of GPU steps; the course's model learns the
+binding of colour words to places in the first frame from 400 demonstrations on two CPU cores.
+**Exercise 4 (open).** Each training first frame comes with one prompt, so a model can lower its loss by
+guessing which block moves from the scene alone. `python -m ttlib data record --kind second_task` records
+a second task on the same scenes; how would you change training so that the prompt is the only way to
+tell the two clips apart, and how would you check with the kept matrix that it worked?
+""")
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)
@@ -320,7 +388,7 @@ else:
     print("no results/vdm.json yet: run `python -m ttlib bench vdm --json results/vdm.json`")
 """)
 md(r"""
-**Exercise 3 (open).** Deictic prompts ("put this to there") name no block. Compare the alignment of
+**Exercise 5 (open).** Deictic prompts ("put this to there") name no block. Compare the alignment of
 V+L plans under regular and deictic prompts in the table above: what should a model do with "this"
 when nothing points at it? Notebook 03 adds the pointing.
 """)

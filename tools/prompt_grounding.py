@@ -20,10 +20,9 @@ import numpy as np
 def main() -> None:
     from ttlib import config
     from ttlib.bench.vdm import CHECKPOINTS, record_scenes
-    from ttlib.eval.alignment import intent_from_task, judge
+    from ttlib.eval.grounding import grounding_prompts, grounding_summary, kept_shares
     from ttlib.sim.camera import Camera
     from ttlib.sim.scene import Scene
-    from ttlib.sim.tasks import Task, regular_prompt
     from ttlib.vdm.sampling import default_model, generate
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -43,32 +42,30 @@ def main() -> None:
         model = load_video_model(args.vl, expect={"mode": "VL"}).eval()
     else:
         model = default_model(CHECKPOINTS["VL"])
-    hits, chance, kept_named, kept_other = [], [], [], []
+    hits, contrast, kept_named, kept_other = [], [], [], []
     for ep in eps:
         scene, camera = Scene.from_dict(ep.scene), Camera.from_dict(ep.camera)
-        n = len(scene.blocks)
-        moved = []
-        for i in range(n):
-            task = Task("in_front_of", i, (i + 1) % n)
-            prompt = regular_prompt(scene, task, camera)
+        rows = []
+        for task, prompt in grounding_prompts(scene, camera):
             plan = generate(ep.frames[0], prompt, seed=int(ep.seed), model=model, guidance=guidance,
                             guidance_drop=args.guidance_drop)
-            j = judge(plan, intent_from_task(scene, task, camera))
-            kept = {i: j.pick_left, **j.others_kept}
-            least = min(kept, key=kept.get)
-            moved.append(least)
-            hits.append(least == i)
-            chance.append(1 / n)
+            kept = kept_shares(plan, scene, task, camera)
+            rows.append(kept)
+            i, least = task.pick, int(kept.argmin())
             kept_named.append(kept[i])
-            kept_other.extend(v for k, v in kept.items() if k != i)
+            kept_other.extend(np.delete(kept, i))
             print(f"seed {ep.seed} {prompt!r}: lost most = block {least} "
                   f"({'named' if least == i else 'not named'}); kept "
-                  + ", ".join(f"{k}:{v:.2f}" for k, v in sorted(kept.items())), flush=True)
-        print(f"  seed {ep.seed}: the block that lost most, per prompt: {moved}", flush=True)
+                  + ", ".join(f"{b}:{v:.2f}" for b, v in enumerate(kept)), flush=True)
+        s = grounding_summary(np.stack(rows))
+        hits.append(s["hit_rate"])
+        contrast.append(s["contrast"])
+        print(f"  seed {ep.seed}: the block that lost most, per prompt: {s['moved_most']}", flush=True)
     print(f"\nmodel {args.vl or 'shipped V+L'}; guidance {guidance}, unconditional branch without: {args.guidance_drop}")
-    print(f"{len(hits)} plans on {len(eps)} scenes: the block that lost most is the named one in "
-          f"{np.mean(hits):.2f} of them (chance {np.mean(chance):.2f}); mean share still at its start: "
-          f"named block {np.mean(kept_named):.2f}, other blocks {np.mean(kept_other):.2f}")
+    print(f"{len(kept_named)} plans on {len(eps)} scenes: the block that lost most is the named one in "
+          f"{np.mean(hits):.2f} of them (chance 0.25); mean share still at its start: "
+          f"named block {np.mean(kept_named):.2f}, other blocks {np.mean(kept_other):.2f}; a block's "
+          f"share when named minus when not (ttlib.eval.grounding): {np.mean(contrast):+.3f}")
 
 
 if __name__ == "__main__":

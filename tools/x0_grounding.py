@@ -22,10 +22,9 @@ import torch
 def main() -> None:
     from ttlib import config
     from ttlib.bench.vdm import CHECKPOINTS, record_scenes
-    from ttlib.eval.alignment import intent_from_task, judge
+    from ttlib.eval.grounding import grounding_prompts, grounding_summary, kept_shares
     from ttlib.sim.camera import Camera
     from ttlib.sim.scene import Scene
-    from ttlib.sim.tasks import Task, regular_prompt
     from ttlib.vdm.frames import to_uint8
     from ttlib.vdm.sampling import default_autoencoder, default_model, generate
 
@@ -52,45 +51,38 @@ def main() -> None:
         return d
 
     model.denoise = recording
-    hits = {k: [] for k in shown + ["final"]}
-    contrast = {k: [] for k in shown + ["final"]}
+    keys = shown + ["final"]
+    hits, contrast = {k: [] for k in keys}, {k: [] for k in keys}
     for ep in eps:
         scene, camera = Scene.from_dict(ep.scene), Camera.from_dict(ep.camera)
-        n = len(scene.blocks)
-        kept_by = {k: np.zeros((n, n)) for k in shown + ["final"]}   # [named block, block]
-        for i in range(n):
-            task = Task("in_front_of", i, (i + 1) % n)
-            intent = intent_from_task(scene, task, camera)
+        kept = {k: [] for k in keys}            # per step: rows of the kept matrix
+        for task, prompt in grounding_prompts(scene, camera):
             calls.clear()
             with torch.no_grad():
-                plan = generate(ep.frames[0], regular_prompt(scene, task, camera), seed=int(ep.seed),
-                                model=model, autoencoder=ae)
-            # Heun: two evaluations per step except the last (one); step k's first is call 2k
-            row = []
-            for k in shown:
-                sigma, x0 = calls[2 * k]
-                with torch.no_grad():
-                    frames = to_uint8(ae.decode(x0[0])).permute(0, 2, 3, 1).cpu().numpy()
-                frames[0] = ep.frames[0]
-                row.append((k, sigma, frames))
-            row.append(("final", 0.0, plan))
+                plan = generate(ep.frames[0], prompt, seed=int(ep.seed), model=model, autoencoder=ae)
             line = []
-            for k, sigma, frames in row:
-                j = judge(frames, intent)
-                kept = {i: j.pick_left, **j.others_kept}
-                least = min(kept, key=kept.get)
-                hits[k].append(least == i)
-                kept_by[k][i] = [kept[b] for b in range(n)]
-                line.append(f"{k}@{sigma:.2g}:{least}")
-            print(f"seed {ep.seed} prompt names block {i}: block that left most per step "
+            for k in keys:
+                if k == "final":
+                    sigma, frames = 0.0, plan
+                else:  # Heun: two evaluations per step except the last; step k's first is call 2k
+                    sigma, x0 = calls[2 * k]
+                    with torch.no_grad():
+                        frames = to_uint8(ae.decode(x0[0])).permute(0, 2, 3, 1).cpu().numpy()
+                    frames[0] = ep.frames[0]
+                row = kept_shares(frames, scene, task, camera)
+                kept[k].append(row)
+                line.append(f"{k}@{sigma:.2g}:{int(row.argmin())}")
+            print(f"seed {ep.seed} prompt names block {task.pick}: block that left most per step "
                   + " ".join(line), flush=True)
-        for k, m in kept_by.items():   # each block kept when named, minus when another is named
-            contrast[k].extend(m[b, b] - np.delete(m[:, b], b).mean() for b in range(n))
-    print(f"\nmodel {args.vl or 'shipped V+L'}; {len(hits['final'])} plans; the named block left most "
+        for k in keys:
+            s = grounding_summary(np.stack(kept[k]))
+            hits[k].append(s["hit_rate"])
+            contrast[k].append(s["contrast"])
+    print(f"\nmodel {args.vl or 'shipped V+L'}; {4 * len(eps)} plans; the named block left most "
           "(chance 0.25), by Heun step of the x0 guess:")
     print("  and the share of a block still at its start when the prompt names it, minus when it names "
           "another block (below 0: naming a block makes it move)")
-    for k in shown + ["final"]:
+    for k in keys:
         print(f"  step {k!s:>5}: named block left most {np.mean(hits[k]):.2f}; kept when named minus "
               f"when not {np.mean(contrast[k]):+.3f}")
 
