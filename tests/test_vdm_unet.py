@@ -129,3 +129,39 @@ def test_pooled_context_starts_as_a_no_op_then_makes_the_prompt_reach_every_bloc
     small = dict(channels=[8, 16, 16], attention=[False, True, True], head_dim=8)
     base = VideoModel(unet=small, mode="V")
     init_weights(VideoModel(unet={**small, "pooled_context": True}, mode="VL"), base)
+
+
+def test_cross_only_level_starts_as_a_no_op_then_each_pixel_reads_the_context():
+    from dataclasses import replace
+
+    from ttlib.vdm.model import VideoModel
+    from ttlib.vdm.training import init_weights
+
+    torch.manual_seed(0)
+    cross = replace(TINY, attention=("cross", True, True))
+    assert cross.to_dict()["attention"] == ["cross", True, True]
+    plain, net = VideoUNet(TINY), VideoUNet(cross)
+    missing, unexpected = net.load_state_dict(plain.state_dict(), strict=False)
+    assert missing and all(".text_attn." in k for k in missing) and not unexpected
+    assert net.down_blocks[0].attn is None and len(net.down_blocks[0].text_attn) == 1
+    assert len(net.up_blocks[-1].text_attn) == 2            # one per skip the top level eats
+    x, c, ctx, tid = inputs(b=2)
+    torch.testing.assert_close(net(x, c, ctx, tid), plain(x, c, ctx, tid))   # zero output layer
+    for block in (net.down_blocks[0], net.up_blocks[-1]):
+        for layer in block.text_attn:
+            torch.nn.init.normal_(layer.attn.out.weight, std=0.5)
+    # the top level now reads the context too: changing it moves the output otherwise than in
+    # the same network without the cross-only layers
+    other = ctx.clone()
+    other[:, 1] += 3.0
+    assert not torch.allclose(net(x, c, ctx, tid), plain(x, c, ctx, tid), atol=1e-4)
+    assert not torch.allclose(net(x, c, ctx, tid) - net(x, c, other, tid),
+                              plain(x, c, ctx, tid) - plain(x, c, other, tid), atol=1e-4)
+    small = dict(channels=[8, 16, 16], attention=[False, True, True], head_dim=8)
+    init_weights(VideoModel(unet={**small, "attention": ["cross", True, True]}, mode="VL"),
+                 VideoModel(unet=small, mode="V"))
+
+
+def test_bad_attention_entry_says_what_is_allowed():
+    with pytest.raises(ValueError, match="True, False or 'cross'"):
+        UNetConfig(channels=(8, 16), attention=("yes", True), head_dim=8)

@@ -118,3 +118,28 @@ class SpatioTemporalTransformer(nn.Module):
         t = t.reshape(b, h * w, num_frames, c).transpose(1, 2).reshape(bt, h * w, c)
         mixed = self.proj_out(self.blend(s, t))
         return x + mixed.transpose(1, 2).reshape(bt, c, h, w)
+
+
+class CrossAttentionOnly(nn.Module):
+    """(B*T, C, h, w) -> same shape: every pixel attends to the context, and that is all (no
+    self-attention over the pixels, no temporal part, no MLP).
+
+    Its cost is (h*w) x L per frame, not (h*w)^2, so it fits at the full latent resolution (16 x 24),
+    where a 5 cm block covers about 2 x 2 latent pixels and its colour is still its own: the place
+    where "the red cube" can be matched to the pixels that show it. ``UNetConfig(attention=("cross",
+    True, True))`` puts one after each res block of level 0 (session 9). Its output projection starts
+    at zero, so a model initialised from one without it starts out the same.
+    """
+
+    def __init__(self, dim: int, heads: int, context_dim: int):
+        super().__init__()
+        self.norm = nn.LayerNorm(dim)
+        self.attn = Attention(dim, heads, kv_dim=context_dim)
+        nn.init.zeros_(self.attn.out.weight)
+        nn.init.zeros_(self.attn.out.bias)
+
+    def forward(self, x, context, mask, num_frames: int):
+        bt, c, h, w = x.shape
+        tokens = self.norm(x.flatten(2).transpose(1, 2))                   # (B*T, h*w, C)
+        o = self.attn(tokens, context, mask, kv_repeat=num_frames)
+        return x + o.transpose(1, 2).reshape(bt, c, h, w)

@@ -138,8 +138,9 @@ def init_weights(model: VideoModel, source) -> None:
         ckpt, path = load_checkpoint(source), source
         state = ckpt["ema"] if ckpt.get("ema") is not None else ckpt["model"]
     missing, unexpected = model.load_state_dict(state, strict=False)
-    # a pooled-context path the source lacks starts at its init (its last layer is zero: a no-op)
-    missing = [k for k in missing if ".context_embed." not in k]
+    # a pooled-context path or cross-attention-only layers the source lacks start at their init
+    # (their last layer is zero: a no-op)
+    missing = [k for k in missing if ".context_embed." not in k and ".text_attn." not in k]
     if missing or unexpected:
         raise ValueError(f"{path} does not fit this video model: missing {missing[:5]}, "
                          f"unexpected {unexpected[:5]}")

@@ -24,7 +24,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .attention import SpatioTemporalTransformer
+from .attention import CrossAttentionOnly, SpatioTemporalTransformer
 from .blocks import Downsample, SpatioTemporalResBlock, Upsample, group_norm, sinusoidal_embedding
 
 LATENT_CHANNELS = 4
@@ -33,7 +33,9 @@ LATENT_CHANNELS = 4
 @dataclass
 class UNetConfig:
     """Sizes of the video UNet. ``attention[i]``: transformer blocks at level i (level 0 is full
-    latent resolution; keep it False on a CPU). ``num_time_ids``: fps, motion bucket, noise aug."""
+    latent resolution; keep it False on a CPU), or ``"cross"``: cross-attention to the context only
+    (:class:`~ttlib.vdm.attention.CrossAttentionOnly`, cheap at any resolution). ``num_time_ids``:
+    fps, motion bucket, noise aug."""
     channels: tuple = (64, 128, 128)
     layers_per_block: int = 1
     attention: tuple = (False, True, True)
@@ -55,7 +57,9 @@ class UNetConfig:
             raise ValueError(f"channels {self.channels} and attention {self.attention} need one "
                              "entry per level")
         for c, a in zip(self.channels, self.attention):
-            if a and c % self.head_dim:
+            if a not in (True, False, "cross"):
+                raise ValueError(f"attention entries are True, False or 'cross', got {a!r}")
+            if a is True and c % self.head_dim:
                 raise ValueError(f"a level with attention needs channels divisible by head_dim "
                                  f"{self.head_dim}, got {c}")
         if self.layers_per_block < 1:
@@ -110,6 +114,20 @@ class TimeEmbedding(nn.Module):
         return self.noise_mlp(noise.to(dtype)) + self.ids_mlp(ids.to(dtype))
 
 
+def attention_layers(attention, channels, n, head_dim, context_dim):
+    """(attn, text_attn) of a level: ``n`` full transformers when ``attention`` is True, ``n``
+    cross-attention-only layers when it is "cross" (kept under another name, so a checkpoint
+    without them loads and they start at their zero init), else neither."""
+    heads = channels // head_dim
+    if attention == "cross":   # one head where head_dim does not divide (the laptop's 24 channels)
+        heads = heads if channels % head_dim == 0 else 1
+        return None, nn.ModuleList([CrossAttentionOnly(channels, heads, context_dim) for _ in range(n)])
+    if attention:
+        return nn.ModuleList([SpatioTemporalTransformer(channels, heads, context_dim)
+                              for _ in range(n)]), None
+    return None, None
+
+
 class DownBlock(nn.Module):
     """``layers`` spatio-temporal res blocks (each with a transformer if ``attention``), then a
     downsample unless it is the last level. Returns the output and every map it made (the skips)."""
@@ -118,16 +136,16 @@ class DownBlock(nn.Module):
         super().__init__()
         self.res = nn.ModuleList([SpatioTemporalResBlock(c_in if i == 0 else c_out, c_out, emb_dim)
                                   for i in range(layers)])
-        self.attn = nn.ModuleList([SpatioTemporalTransformer(c_out, c_out // head_dim, context_dim)
-                                   for _ in range(layers)]) if attention else None
+        self.attn, self.text_attn = attention_layers(attention, c_out, layers, head_dim, context_dim)
         self.down = Downsample(c_out) if downsample else None
 
     def forward(self, h, emb, context, mask, num_frames):
         skips = []
         for i, res in enumerate(self.res):
             h = res(h, emb, num_frames)
-            if self.attn is not None:
-                h = self.attn[i](h, context, mask, num_frames)
+            attn = self.attn or self.text_attn
+            if attn is not None:
+                h = attn[i](h, context, mask, num_frames)
             skips.append(h)
         if self.down is not None:
             h = self.down(h)
@@ -159,15 +177,16 @@ class UpBlock(nn.Module):
         ins = [c_in] + [c_out] * (len(skip_channels) - 1)
         self.res = nn.ModuleList([SpatioTemporalResBlock(i + s, c_out, emb_dim)
                                   for i, s in zip(ins, skip_channels)])
-        self.attn = nn.ModuleList([SpatioTemporalTransformer(c_out, c_out // head_dim, context_dim)
-                                   for _ in skip_channels]) if attention else None
+        self.attn, self.text_attn = attention_layers(attention, c_out, len(skip_channels), head_dim,
+                                                     context_dim)
         self.up = Upsample() if upsample else None
 
     def forward(self, h, skips, emb, context, mask, num_frames):
         for i, res in enumerate(self.res):
             h = res(torch.cat([h, skips.pop()], dim=1), emb, num_frames)
-            if self.attn is not None:
-                h = self.attn[i](h, context, mask, num_frames)
+            attn = self.attn or self.text_attn
+            if attn is not None:
+                h = attn[i](h, context, mask, num_frames)
         if self.up is not None:
             h = self.up(h)
         return h
