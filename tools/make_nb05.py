@@ -173,6 +173,19 @@ batches: after 750 steps the training loss is 0.456 with it and 0.574 without, a
 of the gripper command falls from 0.65 to 0.29; the translation errors (about 0.65 std) stay where
 they were, and they are what the policy still gets wrong most.
 
+The robot state also carries the hand's **motion**: with `velocity_state` (on in the laptop profile)
+the xyz move since the policy's previous query joins it (`ttlib.policy.inputs.chunk_motion` for a
+training sample, `MotionMemory` in the closed loop; a test checks that the two agree). A still frame
+cannot tell an arm on its way down from one on its way up. Clean, this input is a trap the course
+measured: the last move predicts the next chunk so well that the policy copies it and looks at no
+image (its loss did not change when the frames or the plan were swapped between samples), and in
+closed loop it reached no block (0 of 100 validation scenes). This is *causal confusion* (de Haan et
+al., 2019), the copycat problem of behaviour cloning with history. With `velocity_noise` (5 cm of
+Gaussian noise on the move, in training samples only) the move is a hint and no longer an answer,
+and the images are needed again: the same three-phase recipe placed **75 of 100** validation scenes
+(picked 79), against 27 for the earlier DiVA that had no motion input and 1 for the recipe with the
+fingers alone (a shorter run; notes/STATUS.md, sessions 7 to 9).
+
 Here a short run on the shipped sample; `python -m ttlib reproduce --stages
 record_train,record_perturbed,train_diva` trains the laptop model in three phases on 400
 demonstrations, the last with 600 perturbed ones beside them (section 6 says why).

@@ -164,6 +164,11 @@ _PROFILES: dict[str, dict] = {
             # phase-1 steps the loss fell from 0.574 to 0.456, the gripper's held-out L1 from 0.65
             # to 0.29 (tools/gripper_probe.py, notes/STATUS.md, session 7)
             "gripper_state": True,
+            # The hand's xyz move since the previous query joins it too, with 5 cm of Gaussian noise
+            # in training only (session 9): clean, the policy copied its last move and looked at no
+            # image (0 of 100 validation scenes); noised, the full recipe placed 75 of 100 against
+            # the 27 of session 3's DiVA (tools/select_policy.py, notes/STATUS.md, sessions 8-9).
+            "velocity_state": True, "velocity_noise": 0.05,
             # Phase 1: 4 timesteps share each plan's goal frames (batch 16 = 4 plans x 4 steps).
             # Cut to 2,000 + 1,000 + 2,500 steps with the fingers' opening (session 7, 40 minutes),
             # it placed 1 of 100 validation scenes (picked 5): the full recipe stays.
