@@ -12,9 +12,9 @@ import numpy as np
 from PIL import Image
 
 from ttlib.bench.vdm import CHECKPOINTS, record_scenes
+from ttlib.eval.grounding import grounding_prompts
 from ttlib.sim.camera import Camera
 from ttlib.sim.scene import Scene
-from ttlib.sim.tasks import Task, regular_prompt
 from ttlib.vdm.sampling import default_model, generate
 
 if __name__ == "__main__":
@@ -26,8 +26,7 @@ if __name__ == "__main__":
     ep = eps[0]
     scene, cam = Scene.from_dict(ep.scene), Camera.from_dict(ep.camera)
     model, rows, n = default_model(CHECKPOINTS["VL"]), [], len(scene.blocks)
-    for i in range(n):
-        prompt = regular_prompt(scene, Task("in_front_of", i, (i + 1) % n), cam)
+    for i, (_, prompt) in enumerate(grounding_prompts(scene, cam)):
         print(f"row {i}: {prompt}")
         plan = generate(ep.frames[0], prompt, seed=seed, model=model, guidance=g, guidance_drop=drop)
         rows.append(np.concatenate(list(plan), axis=1))

@@ -140,10 +140,9 @@ class DownBlock(nn.Module):
         self.down = Downsample(c_out) if downsample else None
 
     def forward(self, h, emb, context, mask, num_frames):
-        skips = []
+        skips, attn = [], self.attn or self.text_attn
         for i, res in enumerate(self.res):
             h = res(h, emb, num_frames)
-            attn = self.attn or self.text_attn
             if attn is not None:
                 h = attn[i](h, context, mask, num_frames)
             skips.append(h)
@@ -182,9 +181,9 @@ class UpBlock(nn.Module):
         self.up = Upsample() if upsample else None
 
     def forward(self, h, skips, emb, context, mask, num_frames):
+        attn = self.attn or self.text_attn
         for i, res in enumerate(self.res):
             h = res(torch.cat([h, skips.pop()], dim=1), emb, num_frames)
-            attn = self.attn or self.text_attn
             if attn is not None:
                 h = attn[i](h, context, mask, num_frames)
         if self.up is not None:
