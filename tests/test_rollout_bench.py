@@ -27,7 +27,11 @@ def test_expert_row_json_and_table(tmp_path, capsys):
     row = res["rows"]["expert"]
     assert row["in_distribution"] == {"pick": 1.0, "place": 1.0, "episodes": 1}
     assert row["ood"]["episodes"] == 1 and res["seconds_per_episode"] > 0
-    assert "| Scripted expert (upper bound) | 100/100 | 100/100 | 1/1 |" in capsys.readouterr().out
+    assert row["failure_modes"]["in_distribution"]["success"] == 1
+    assert sum(row["failure_modes"]["ood"].values()) == 1
+    out = capsys.readouterr().out
+    assert "| Scripted expert (upper bound) | 100/100 | 100/100 | 1/1 |" in out
+    assert "| Failure mode |" in out and "| Scripted expert (upper bound) | 0/0 | 0/0 |" in out
 
 
 def test_bad_methods_and_missing_checkpoints_are_reported(tmp_path, capsys):

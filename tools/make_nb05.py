@@ -219,8 +219,15 @@ md(r"""
 `ttlib.eval.rollout` runs a policy in the world: query a chunk, execute its 10 actions open loop, query
 again, for up to 250 steps, stopping 5 steps after the first success (the paper's protocol). The
 oracle plan is $N$ evenly spaced frames of the scene's own expert demonstration.
+
+A success rate says how often; a failed episode's *mode* says what to fix. `ttlib.eval.failures`
+names it from the episode's record: **wrong block** (another block was lifted: the plan was misread),
+**no reach** (the gripper never came within 2 cm of the block it should pick: where it goes is wrong),
+**no grasp** (it came that close but never lifted the block: the last centimetres or the gripper's
+timing), **misplaced** (picked, but never brought within the place tolerance).
 """)
 code(r"""
+from ttlib.eval.failures import failure_mode
 from ttlib.eval.rollout import make_runner, rollout_episode
 
 runner = make_runner("diva-oracle", checkpoint=shipped) if use_shipped else None
@@ -231,7 +238,7 @@ if runner is not None:
     for seed, ood in [(test0 + i, False) for i in range(n)] + [(ood0 + i, True) for i in range(n)]:
         r = rollout_episode(runner, seed, ood=ood, max_steps=60 if P.name == "ci" else 250, record_video=True)
         videos.append(r["frames"]); captions.append(f"{'OOD ' if ood else ''}seed {seed}: {r['prompt']} -> "
-                                                    f"pick {r['pick']}, place {r['success']}")
+                                                    f"pick {r['pick']}, place {r['success']} ({failure_mode(r)})")
     display(videos_html(videos, captions, fps=10, scale=2))
 """)
 md(r"""
@@ -303,7 +310,8 @@ The full measurement is a benchmark:
 python -m ttlib bench rollouts --methods expert,diva-oracle --episodes 100
 ```
 
-It prints the paper's Table 3 layout (pick / place, in distribution / OOD). The ACT baselines
+It prints the paper's Table 3 layout (pick / place, in distribution / OOD), then how each method's
+failed episodes failed (the modes above, counted per test set). The ACT baselines
 (`act-v`, `act-vl`, `act-vlg`) use the same encoder family without the video plan.
 """)
 write("solutions/05_diva_tokenlearner.ipynb", C)

@@ -74,6 +74,7 @@ def choose_seeds(episodes: int, seeds: range | None = None, ood_seeds: range | N
 
 def method_row(results: list[dict], wall: float) -> dict:
     """One row of the table: rates per test set, timing, and what went wrong where."""
+    from ttlib.eval.failures import failure_counts
     from ttlib.eval.rollout import summarize
 
     ind = [r for r in results if not r["ood"]]
@@ -84,6 +85,7 @@ def method_row(results: list[dict], wall: float) -> dict:
             "demo_seconds_per_episode": sum(r["demo_seconds"] for r in results) / n,
             "policy_seconds_per_episode": sum(r["policy_seconds"] for r in results) / n,
             "mean_steps": sum(r["steps"] for r in results) / n, "wall_seconds": wall,
+            "failure_modes": {"in_distribution": failure_counts(ind), "ood": failure_counts(ood)},
             "policy_failures": sorted([r["seed"], r["ood"], r["reason"]] for r in results
                                       if r["reason"].startswith(("policy failed", "no gesture"))),
             "demo_failures": sorted([r["seed"], r["ood"], r["demo_failure"]] for r in results
@@ -141,6 +143,20 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
+def failure_table(res: dict) -> str:
+    """How each method's failed episodes failed (ttlib.eval.failures), in-distribution / OOD."""
+    from ttlib.eval.failures import MODES
+
+    modes = [m for m in MODES if m != "success"]
+    lines = ["| Failure mode | " + " | ".join(modes) + " |", "|---|" + "---|" * len(modes)]
+    for m, row in res["rows"].items():
+        f = row.get("failure_modes")
+        if f:
+            lines.append(f"| {LABELS.get(m, m)} | " + " | ".join(
+                f"{f['in_distribution'][k]}/{f['ood'][k]}" for k in modes) + " |")
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ttlib import config
 
@@ -179,6 +195,7 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(table(res))
+    print(failure_table(res))
     for m, row in res["rows"].items():
         for seed, ood, why in row["policy_failures"]:
             print(f"  {m} {'OOD' if ood else 'in'} seed {seed}: {why}")

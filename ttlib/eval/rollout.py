@@ -351,7 +351,8 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
 
     ``ood=None``: OOD iff the seed lies in the ood_test range (as when recording). Returns
     ``{seed, ood, pick, place, success, steps, reason, first_success, ...}``, where ``place`` is the
-    place rule alone and ``success`` is pick and place; ``trajectory`` is the picked block's
+    place rule alone and ``success`` is pick and place; ``closest_approach_m`` and ``other_lift_m``
+    feed :func:`ttlib.eval.failures.failure_mode`; ``trajectory`` is the picked block's
     (steps + 1, 3) path; ``frames`` (steps + 1, H, W, 3) when ``record_video``. A chunk that is not
     finite, or a :class:`RolloutFailure` from the runner, ends the episode as a failure with the
     reason, never an exception.
@@ -374,6 +375,10 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
         obs = world.observation(render=True)
         frames = [obs["frame"]] if record_video else None
         watch = SuccessWatch(obs["block_poses"][task.pick, :3], info.goal, task.kind, stop_after_success)
+        start_z = np.asarray(obs["block_poses"])[:, 2].copy()
+        others = [i for i in range(len(start_z)) if i != task.pick]
+        closest = float(np.linalg.norm(obs["ee_pose"][:2] - obs["block_poses"][task.pick, :2]))
+        other_lift = 0.0                            # for ttlib.eval.failures: why an episode failed
         policy_s, reason = 0.0, None
         want_frames = bool(getattr(runner, "needs_frames", True))
         try:
@@ -397,6 +402,9 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
                 steps += 1
                 poses = world.block_poses()
                 watch.add(poses[task.pick, :3])
+                closest = min(closest, float(np.linalg.norm(world.ee_pose()[:2] - poses[task.pick, :2])))
+                if others:
+                    other_lift = max(other_lift, float((poses[others, 2] - start_z[others]).max()))
                 if record_video:
                     frames.append(world.render())
                 if steps >= max_steps or watch.done:
@@ -412,6 +420,7 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
                "first_success": watch.first_success, "relation": task.relation,
                "prompt": info.prompt, "demo_failure": info.demo_failure,
                "trajectory": np.asarray(watch.traj, np.float32),
+               "closest_approach_m": closest, "other_lift_m": other_lift,
                "seconds": time.perf_counter() - t0, "demo_seconds": t_demo, "policy_seconds": policy_s}
         if record_video:
             out["frames"] = np.asarray(frames, dtype=np.uint8)

@@ -1,0 +1,36 @@
+"""A fourth DiVA phase on top of a finished one (session 10): the recover phase's data again, a lower
+learning rate, and an average of the weights (EMA), to test whether more training still helps.
+
+    python tools/diva_polish_run.py --init runs/policy_velnoise_full/diva_recover/checkpoint.pt \
+        --run-dir runs/policy_velnoise_full/diva_polish [--steps 3500] [--lr 1e-4] [--ema 0.999]
+        # rerun the same command to resume
+
+Session 9 measured that the recipe's length matters a great deal (2,000 + 1,000 + 2,500 steps:
+12 / 100 placed on validation; 4,000 + 2,000 + 3,500: 75 / 100). The model settings come from the
+profile (they must match the init's). Nothing is shipped; then `tools/select_policy.py`.
+"""
+import argparse
+from pathlib import Path
+
+import torch
+
+from ttlib import config
+from ttlib.policy.training import train_policy
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--init", required=True)
+    ap.add_argument("--run-dir", required=True)
+    ap.add_argument("--steps", type=int, default=3500)
+    ap.add_argument("--lr", type=float, default=1e-4)
+    ap.add_argument("--ema", type=float, default=0.999, help="EMA decay (0: none)")
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    rec = config.profile_dict()["policy"]["recover"]
+    phase = {**{k: v for k, v in rec.items() if k != "data"}, "steps": args.steps, "lr": args.lr}
+    if args.ema:
+        phase["ema_decay"] = args.ema
+    res = train_policy("diva", [config.RUNS / "data" / d for d in rec["data"]], run_dir=Path(args.run_dir),
+                       init=args.init, phase=phase, progress=False)
+    print("done", res.wall_time_s, sum(res.losses[-100:]) / 100)

@@ -1,0 +1,62 @@
+"""Why a DiVA rollout fails: each failed validation episode sorted into one failure mode (session 10).
+
+    python tools/failure_modes.py CKPT [--seeds 1000030:1000080] [--out results/failure_modes.txt]
+
+Runs the oracle-plan rollout (the benchmark's rules) on validation seeds, one thread, and names the
+failure of each failed episode with ttlib.eval.failures (wrong block, no reach, no grasp,
+misplaced), with its task and how far the block ended from the goal. `bench rollouts` reports the
+same counts on the test scenes.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import time
+
+import numpy as np
+import torch
+
+
+def main() -> None:
+    from ttlib import config
+    from ttlib.eval.failures import failure_mode
+    from ttlib.eval.rollout import make_runner, make_world, rollout_episode
+    from ttlib.sim.tasks import goal_position, sample_episode_spec
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("checkpoint")
+    ap.add_argument("--seeds", default="1000030:1000080")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    seeds = config.parse_seeds(args.seeds)
+    lo, hi = config.seed_range("val")
+    if seeds.start < lo or seeds.stop > hi:
+        raise SystemExit(f"--seeds must lie in the validation range {lo}:{hi}, got {args.seeds}")
+    torch.set_num_threads(1)
+    world, runner = make_world(), make_runner("diva-oracle", args.checkpoint)
+    counts, by_kind, lines, t0 = collections.Counter(), collections.Counter(), [], time.perf_counter()
+    for s in seeds:
+        scene, task = sample_episode_spec(s, False, world.camera)
+        goal = goal_position(scene, task, world.camera)
+        r = rollout_episode(runner, s, ood=False, world=world)
+        mode = failure_mode(r)
+        final = float(np.linalg.norm(r["trajectory"][-1, :2] - np.asarray(goal)[:2]))
+        counts[mode] += 1
+        by_kind[(task.kind, mode == "success")] += 1
+        if mode != "success":
+            lines.append(f"seed {s} ({task.kind}, {r['prompt']!r}): {mode}, closest "
+                         f"{100 * r['closest_approach_m']:.1f} cm, final {100 * final:.1f} cm from the goal, "
+                         f"{r['steps']} steps")
+    lines.append(f"{args.checkpoint} on validation seeds {args.seeds} ({time.perf_counter() - t0:.0f} s): "
+                 + ", ".join(f"{k} {v}" for k, v in counts.most_common()))
+    lines.append("success by task kind: " + ", ".join(
+        f"{k}: {by_kind[(k, True)]}/{by_kind[(k, True)] + by_kind[(k, False)]}" for k in ("near", "stack")))
+    text = "\n".join(lines)
+    print(text)
+    if args.out:
+        with open(args.out, "a") as f:
+            f.write(text + "\n\n")
+
+
+if __name__ == "__main__":
+    main()
