@@ -262,7 +262,7 @@ def test_dataset_groups_samples_by_plan():
     assert torch.equal(batch["goal_frames"][0], batch["goal_frames"][3])
 
 
-def test_pose_normaliser_floor_keeps_a_closed_loop_tilt_small():
+def test_pose_normaliser_floor_and_hold_keep_a_closed_loop_tilt_small():
     # The demos never tilt the gripper: two quaternion components are constant. A tilt of 0.01 in
     # closed loop must read as about one std, not thousands (what a floor of 1e-4 gave, session 4).
     torch.manual_seed(0)
@@ -272,12 +272,19 @@ def test_pose_normaliser_floor_keeps_a_closed_loop_tilt_small():
     model.fit_normalizers(torch.randn(500, 7), poses)
     tilted = poses[:1].clone()
     tilted[0, 5] += 0.01
-    z = model.pose_norm.normalize(tilted)
-    assert z[0, 5].abs() <= 1.01
+    plain = ActionNormalizer(7, min_std=model.pose_norm.min_std).fit(poses)   # floor, no hold
+    assert plain.normalize(tilted)[0, 5].abs() <= 1.01
+    # The pose normaliser goes further: a component that never varied is held at 0 (its training
+    # value), however far a closed-loop tilt moves it; every other component passes unchanged.
+    assert model.pose_norm.held.tolist() == [False] * 5 + [True] * 2
+    big = tilted.clone()
+    big[0, 5:] += 0.1                       # a finger hit the block: ~11 std without the hold
+    z = model.pose_norm.normalize(big)
+    assert z[0, 5:].abs().max() == 0
     assert z[0, :5].sub(model.pose_norm.normalize(poses[:1])[0, :5]).abs().max() == 0
-    # A checkpoint saved before the floor stored std = 1e-4; the floor holds for it too.
+    # A checkpoint saved before the floor stored std = 1e-4; the floor and the hold hold for it too.
     model.pose_norm.std[5:] = 1e-4
-    assert model.pose_norm.normalize(tilted)[0, 5].abs() <= 1.01
+    assert plain.normalize(tilted)[0, 5].abs() <= 1.01 and model.pose_norm.normalize(big)[0, 5] == 0
 
 
 def test_constant_action_dimensions_are_left_out_of_the_loss_and_held_at_their_mean():

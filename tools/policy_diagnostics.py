@@ -75,7 +75,7 @@ def trace(checkpoint: str, seed: int, execute: int, steps: int = 80) -> None:
     world.reset(scene)
     obs = world.observation()
     runner.reset(scene, task, obs["frame"], info)
-    t = 0
+    t, before = 0, torch.as_tensor(np.asarray(obs["ee_pose"], np.float32)[:3])
     while t < steps:
         chunk = runner.act(obs)[:execute]
         for a in chunk:
@@ -83,12 +83,14 @@ def trace(checkpoint: str, seed: int, execute: int, steps: int = 80) -> None:
             t += 1
         obs = world.observation()
         block = obs["block_poses"][task.pick, :3]
-        z = runner.model.pose_norm.normalize(robot_state(np.asarray(obs["ee_pose"], np.float32),
-                                                         obs["finger_width"], runner.config.gripper_state))
+        ee = np.asarray(obs["ee_pose"], np.float32)
+        move = (torch.as_tensor(ee[:3]) - before) if runner.config.velocity_state else None
+        before = torch.as_tensor(ee[:3])
+        z = runner.model.pose_norm.normalize(robot_state(ee, obs["finger_width"], runner.config.gripper_state, move))
         print(f"step {t}: end effector {np.round(obs['ee_pose'][:3], 3)}, minus block (mm) "
               f"{np.round(1000 * (obs['ee_pose'][:3] - block))}, gripper command {chunk[-1, 6]:+.2f}, "
               f"fingers {1000 * obs['finger_width']:.0f} mm, "
-              f"largest normalised pose input {float(z.abs().max()):.1f} std")
+              f"largest normalised pose input {float(z.abs().max()):.1f} std (input {int(z.abs().argmax())})")
 
 
 def main() -> None:

@@ -44,8 +44,9 @@ class PolicyBase(nn.Module):
         self.config = cfg
         self.action_norm = ActionNormalizer(cfg.action_dim)
         # Poses are rescaled the same way, with a floor of a centimetre / about a degree: the demos
-        # never tilt the gripper, and a floor of 1e-4 blew a closed-loop tilt up into 1,000s of std.
-        self.pose_norm = ActionNormalizer(cfg.state_dim, min_std=POSE_MIN_STD)
+        # never tilt the gripper, and a floor of 1e-4 blew a closed-loop tilt up into 1,000s of std;
+        # the components that never varied are held at their training value (see normalizer.py).
+        self.pose_norm = ActionNormalizer(cfg.state_dim, min_std=POSE_MIN_STD, hold_constant=True)
         self._trace: list | None = None
 
     def fit_normalizers(self, actions: torch.Tensor, poses: torch.Tensor) -> None:

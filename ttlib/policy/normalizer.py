@@ -10,6 +10,14 @@ closed loop into thousands of standard deviations. `min_std` is therefore a floo
 units, applied whenever the std is used: 1e-4 for actions (what the simulator can resolve), 1e-2
 for poses (a centimetre, about a degree of a unit quaternion). Measured in session 4: with the
 pose floor at 1e-4 the shipped DiVA's quaternion inputs reached 1,800 std in closed loop.
+
+The floor alone still lets a tilt through: when a grasp misses and a finger hits the block, the
+gripper tilts by ~0.1 and the input reads ~11 std, far outside anything the policy saw (in the
+demonstrations those two components never move more than 0.0025). With ``hold_constant`` (the pose
+normaliser's setting) a dimension whose std sits at the floor is *held*: it always reads 0, its
+training value, because it carried no information in training and in closed loop carries only
+disturbances. Measured in session 10: the shipped DiVA, same weights, placed 83 of 100 validation
+scenes with the hold against 75 without (tools/failure_modes.py: most "no grasp" failures went).
 """
 from __future__ import annotations
 
@@ -18,9 +26,9 @@ from torch import nn
 
 
 class ActionNormalizer(nn.Module):
-    def __init__(self, dim: int = 7, min_std: float = 1e-4):
+    def __init__(self, dim: int = 7, min_std: float = 1e-4, hold_constant: bool = False):
         super().__init__()
-        self.min_std = min_std
+        self.min_std, self.hold_constant = min_std, hold_constant
         self.register_buffer("mean", torch.zeros(dim))
         self.register_buffer("std", torch.ones(dim))
 
@@ -33,7 +41,15 @@ class ActionNormalizer(nn.Module):
         return self
 
     def normalize(self, actions: torch.Tensor) -> torch.Tensor:
-        return (actions - self.mean) / self.scale
+        z = (actions - self.mean) / self.scale
+        if self.hold_constant:
+            z = torch.where(self.held, torch.zeros_like(z), z)
+        return z
+
+    @property
+    def held(self) -> torch.Tensor:
+        """(dim,) bool: the dimensions that did not vary in training (std at the floor or below)."""
+        return self.std <= self.min_std
 
     def unnormalize(self, actions: torch.Tensor) -> torch.Tensor:
         return actions * self.scale + self.mean
