@@ -164,6 +164,17 @@ about 5e-5 rad, so normalised they are noise, and the loss leaves out every dime
 below `constant_action_std` (1e-3; `model.varying_actions()` says which), and a chunk holds them at
 their mean.
 
+The floor is not the end of it. When the fingers close on a block off its centre (here 16 mm off
+and 27 mm high), the gripper tilts by about 0.1, and even over a floor of 1e-2 that reads as 11 std,
+on inputs that in the demonstrations never moved more than 0.0025. The policy, seeing a state it
+never saw, let go and rose for 60 steps (`python tools/policy_diagnostics.py trace --seed 1000044`,
+a validation scene). An input that never varied in training carried no information there, and in
+closed loop it carries only disturbances, so the pose normaliser **holds** it: every component
+whose std sits at the floor always reads 0, its training value (`pose_norm.held` says which). In the
+same scene, same weights, the hand now keeps its grip and carries the block across the table. Over
+100 validation scenes the hold raised the shipped DiVA's placed count from 75 to 83, most of it by
+fewer "no grasp" failures (section 5).
+
 The pose token reads more than the pose: with `gripper_state` (on in every profile) the fingers'
 opening is appended to it (`ttlib.policy.inputs.robot_state`, the same function for training
 samples and closed-loop observations), as Bridge's robot state, which the paper's DiVA reads,
@@ -194,6 +205,9 @@ code(r"""
 steps = 40 if P.name == "ci" else 400
 res = train_policy("diva", sample, steps=steps, progress=True)
 res.plot(title=f"DiVA ({P.name} profile), {steps} steps");
+held = res.model.pose_norm.held
+print("pose inputs held at their training value:", held.nonzero().flatten().tolist(), "of", held.numel(),
+      "(the two quaternion components the demonstrations never tilt)")
 """)
 code(r"""
 from pathlib import Path

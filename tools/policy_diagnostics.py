@@ -63,7 +63,7 @@ def teacher(checkpoint: str, folder: str, n: int) -> None:
         print(f"seed {ep.seed} (error / demo move, per axis and step):", "  ".join(rows))
 
 
-def trace(checkpoint: str, seed: int, execute: int, steps: int = 80) -> None:
+def trace(checkpoint: str, seed: int, execute: int, steps: int = 120) -> None:
     from ttlib.eval.rollout import episode_info, make_runner, make_world
     from ttlib.sim.tasks import sample_episode_spec
 
