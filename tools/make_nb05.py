@@ -172,8 +172,8 @@ a validation scene). An input that never varied in training carried no informati
 closed loop it carries only disturbances, so the pose normaliser **holds** it: every component
 whose std sits at the floor always reads 0, its training value (`pose_norm.held` says which). In the
 same scene, same weights, the hand now keeps its grip and carries the block across the table. Over
-100 validation scenes the hold raised the shipped DiVA's placed count from 75 to 83, most of it by
-fewer "no grasp" failures (section 5).
+100 validation scenes the hold raised the shipped DiVA's placed count from 75 to 83; on the first 50
+the "no grasp" failures (section 5) fell from 5 to 1.
 
 The pose token reads more than the pose: with `gripper_state` (on in every profile) the fingers'
 opening is appended to it (`ttlib.policy.inputs.robot_state`, the same function for training

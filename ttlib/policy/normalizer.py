@@ -17,7 +17,8 @@ demonstrations those two components never move more than 0.0025). With ``hold_co
 normaliser's setting) a dimension whose std sits at the floor is *held*: it always reads 0, its
 training value, because it carried no information in training and in closed loop carries only
 disturbances. Measured in session 10: the shipped DiVA, same weights, placed 83 of 100 validation
-scenes with the hold against 75 without (tools/failure_modes.py: most "no grasp" failures went).
+scenes with the hold against 75 without (tools/failure_modes.py: on seeds 1000030:1000080 the
+"no grasp" failures fell from 5 to 1).
 """
 from __future__ import annotations
 
