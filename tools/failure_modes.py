@@ -1,11 +1,12 @@
 """Why a DiVA rollout fails: each failed validation episode sorted into one failure mode (session 10).
 
-    python tools/failure_modes.py CKPT [--seeds 1000030:1000080] [--out results/failure_modes.txt]
+    python tools/failure_modes.py CKPT [--seeds 1000030:1000080] [--ood] [--out results/failure_modes.txt]
 
 Runs the oracle-plan rollout (the benchmark's rules) on validation seeds, one thread, and names the
 failure of each failed episode with ttlib.eval.failures (wrong block, no reach, no grasp,
 misplaced), with its task and how far the block ended from the goal. `bench rollouts` reports the
-same counts on the test scenes.
+same counts on the test scenes. --ood: the same validation seeds as OOD scenes (four identical
+blocks), so OOD fixes can be chosen without the test seeds.
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("checkpoint")
     ap.add_argument("--seeds", default="1000030:1000080")
+    ap.add_argument("--ood", action="store_true", help="OOD scenes on the validation seeds")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     seeds = config.parse_seeds(args.seeds)
@@ -36,9 +38,9 @@ def main() -> None:
     world, runner = make_world(), make_runner("diva-oracle", args.checkpoint)
     counts, by_kind, lines, t0 = collections.Counter(), collections.Counter(), [], time.perf_counter()
     for s in seeds:
-        scene, task = sample_episode_spec(s, False, world.camera)
+        scene, task = sample_episode_spec(s, args.ood, world.camera)
         goal = goal_position(scene, task, world.camera)
-        r = rollout_episode(runner, s, ood=False, world=world)
+        r = rollout_episode(runner, s, ood=args.ood, world=world)
         mode = failure_mode(r)
         final = float(np.linalg.norm(r["trajectory"][-1, :2] - np.asarray(goal)[:2]))
         counts[mode] += 1
@@ -47,7 +49,7 @@ def main() -> None:
             lines.append(f"seed {s} ({task.kind}, {r['prompt']!r}): {mode}, closest "
                          f"{100 * r['closest_approach_m']:.1f} cm, final {100 * final:.1f} cm from the goal, "
                          f"{r['steps']} steps")
-    lines.append(f"{args.checkpoint} on validation seeds {args.seeds} ({time.perf_counter() - t0:.0f} s): "
+    lines.append(f"{args.checkpoint} on {'OOD ' if args.ood else ''}validation seeds {args.seeds} ({time.perf_counter() - t0:.0f} s): "
                  + ", ".join(f"{k} {v}" for k, v in counts.most_common()))
     lines.append("success by task kind: " + ", ".join(
         f"{k}: {by_kind[(k, True)]}/{by_kind[(k, True)] + by_kind[(k, False)]}" for k in ("near", "stack")))
