@@ -108,6 +108,18 @@ def test_seeds_name_scenes_and_ood_follows_the_seed_range():
     T.regular_prompt(sc, task)   # every block it names has its adjective
 
 
+def test_seed_ranges_parse_and_can_be_held_to_one_split():
+    from ttlib import config
+
+    lo, hi = config.seed_range("val")
+    assert config.parse_seeds(f"{lo}:{lo + 50}", within="val") == range(lo, lo + 50)
+    assert config.parse_seeds("5:9") == range(5, 9)
+    with pytest.raises(ValueError, match="val range"):
+        config.parse_seeds(f"{hi - 10}:{hi + 10}", within="val")
+    with pytest.raises(ValueError, match="greater"):
+        config.parse_seeds("9:5")
+
+
 def test_sampled_scenes_are_valid_and_varied():
     relations, pairs = set(), set()
     for seed in range(60):

@@ -1,12 +1,14 @@
 """Why a DiVA rollout fails: each failed validation episode sorted into one failure mode (session 10).
 
-    python tools/failure_modes.py CKPT [--seeds 1000030:1000080] [--ood] [--out results/failure_modes.txt]
+    python tools/failure_modes.py CKPT [--seeds 1000030:1000080] [--ood] [--clamp K] [--out results/failure_modes.txt]
 
 Runs the oracle-plan rollout (the benchmark's rules) on validation seeds, one thread, and names the
 failure of each failed episode with ttlib.eval.failures (wrong block, no reach, no grasp,
 misplaced), with its task and how far the block ended from the goal. `bench rollouts` reports the
 same counts on the test scenes. --ood: the same validation seeds as OOD scenes (four identical
-blocks), so OOD fixes can be chosen without the test seeds.
+blocks), so OOD fixes can be chosen without the test seeds. --clamp K: every normalised pose input
+clamped to [-K, K] on top of the pose normaliser's hold (session 10, K = 4: 45 + 39 of 100 placed
+against 45 + 38 with the hold alone, so nothing of it is in ttlib).
 """
 from __future__ import annotations
 
@@ -28,14 +30,18 @@ def main() -> None:
     ap.add_argument("checkpoint")
     ap.add_argument("--seeds", default="1000030:1000080")
     ap.add_argument("--ood", action="store_true", help="OOD scenes on the validation seeds")
+    ap.add_argument("--clamp", type=float, default=None, help="clamp the normalised pose inputs to +-K")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
-    seeds = config.parse_seeds(args.seeds)
-    lo, hi = config.seed_range("val")
-    if seeds.start < lo or seeds.stop > hi:
-        raise SystemExit(f"--seeds must lie in the validation range {lo}:{hi}, got {args.seeds}")
+    try:
+        seeds = config.parse_seeds(args.seeds, within="val")
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
     torch.set_num_threads(1)
     world, runner = make_world(), make_runner("diva-oracle", args.checkpoint)
+    if args.clamp is not None:
+        plain, k = runner.model.pose_norm.normalize, args.clamp
+        runner.model.pose_norm.normalize = lambda x: plain(x).clamp(-k, k)
     counts, by_kind, lines, t0 = collections.Counter(), collections.Counter(), [], time.perf_counter()
     for s in seeds:
         scene, task = sample_episode_spec(s, args.ood, world.camera)
@@ -49,7 +55,8 @@ def main() -> None:
             lines.append(f"seed {s} ({task.kind}, {r['prompt']!r}): {mode}, closest "
                          f"{100 * r['closest_approach_m']:.1f} cm, final {100 * final:.1f} cm from the goal, "
                          f"{r['steps']} steps")
-    lines.append(f"{args.checkpoint} on {'OOD ' if args.ood else ''}validation seeds {args.seeds} ({time.perf_counter() - t0:.0f} s): "
+    lines.append(f"{args.checkpoint}{f' clamped to +-{args.clamp:g}' if args.clamp is not None else ''} on "
+                 f"{'OOD ' if args.ood else ''}validation seeds {args.seeds} ({time.perf_counter() - t0:.0f} s): "
                  + ", ".join(f"{k} {v}" for k, v in counts.most_common()))
     lines.append("success by task kind: " + ", ".join(
         f"{k}: {by_kind[(k, True)]}/{by_kind[(k, True)] + by_kind[(k, False)]}" for k in ("near", "stack")))

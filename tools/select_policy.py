@@ -25,10 +25,10 @@ def main() -> None:
     ap.add_argument("checkpoints", nargs="+")
     ap.add_argument("--seeds", default="1000000:1000030", help="validation seeds A:B (default: the first 30)")
     args = ap.parse_args()
-    seeds = config.parse_seeds(args.seeds)
-    lo, hi = config.seed_range("val")
-    if seeds.start < lo or seeds.stop > hi:
-        raise SystemExit(f"--seeds must lie in the validation range {lo}:{hi}, got {args.seeds}")
+    try:
+        seeds = config.parse_seeds(args.seeds, within="val")
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
     torch.set_num_threads(1)
     world = make_world()
     for ckpt in args.checkpoints:

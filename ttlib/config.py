@@ -47,14 +47,19 @@ def split_of_seed(seed: int) -> str:
     raise ValueError(f"seed {seed} is in no named range {SEED_RANGES}")
 
 
-def parse_seeds(text: str) -> range:
-    """Parse ``"A:B"`` (half-open) into a range, e.g. ``"2000000:2000100"``."""
+def parse_seeds(text: str, within: str | None = None) -> range:
+    """Parse ``"A:B"`` (half-open) into a range, e.g. ``"2000000:2000100"``; with ``within`` (a
+    named split, e.g. ``"val"``) the range must lie inside that split."""
     try:
         a, b = (int(x) for x in text.split(":"))
     except ValueError:
         raise ValueError(f"--seeds must look like A:B with integers, got {text!r}") from None
     if b <= a:
         raise ValueError(f"--seeds {text!r}: B must be greater than A")
+    if within is not None:
+        lo, hi = seed_range(within)
+        if a < lo or b > hi:
+            raise ValueError(f"--seeds must lie in the {within} range {lo}:{hi}, got {text}")
     return range(a, b)
 
 
