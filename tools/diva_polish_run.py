@@ -2,8 +2,12 @@
 learning rate, and an average of the weights (EMA), to test whether more training still helps.
 
     python tools/diva_polish_run.py --init runs/policy_velnoise_full/diva_recover/checkpoint.pt \
-        --run-dir runs/policy_velnoise_full/diva_polish [--steps 3500] [--lr 1e-4] [--ema 0.999]
-        # rerun the same command to resume
+        --run-dir runs/policy_velnoise_full/diva_polish [--steps 3500] [--lr 1e-4] [--ema 0.999] \
+        [--data train,perturbed]      # rerun the same command to resume
+
+--data: episode folders under runs/data (default: the recover phase's); session 11 added
+train_more (500 more clean demonstrations, seeds 500:2000) and perturbed_more (300 more perturbed
+ones), 900 + 900 as the paper's 900 demonstrations.
 
 Session 9 measured that the recipe's length matters a great deal (2,000 + 1,000 + 2,500 steps:
 12 / 100 placed on validation; 4,000 + 2,000 + 3,500: 75 / 100). The model settings come from the
@@ -24,6 +28,7 @@ if __name__ == "__main__":
     ap.add_argument("--steps", type=int, default=3500)
     ap.add_argument("--lr", type=float, default=1e-4)
     ap.add_argument("--ema", type=float, default=0.999, help="EMA decay (0: none)")
+    ap.add_argument("--data", default="", help="folders under runs/data, comma-separated")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -31,6 +36,7 @@ if __name__ == "__main__":
     phase = {**{k: v for k, v in rec.items() if k != "data"}, "steps": args.steps, "lr": args.lr}
     if args.ema:
         phase["ema_decay"] = args.ema
-    res = train_policy("diva", [config.RUNS / "data" / d for d in rec["data"]], run_dir=Path(args.run_dir),
+    data = args.data.split(",") if args.data else rec["data"]
+    res = train_policy("diva", [config.RUNS / "data" / d for d in data], run_dir=Path(args.run_dir),
                        init=args.init, phase=phase, progress=False)
     print("done", res.wall_time_s, sum(res.losses[-100:]) / 100)

@@ -191,9 +191,13 @@ _PROFILES: dict[str, dict] = {
             # it (notes/STATUS.md, session 3).
             "recover": {"steps": 3500, "batch_size": 32, "samples_per_plan": 8, "lr": 2e-4,
                         "schedule": "cosine", "warmup_steps": 100, "data": ("train", "perturbed")},
-            # A phase 4 (3,000 more steps on the same data, lr 1e-4, EMA 0.999, after the pose
-            # normaliser got its floor) lowered validation place success from 27 to 14 of 100 and
-            # was dropped (notes/STATUS.md, session 4).
+            # Phase 4 (DiVA, session 11): from phase 3, the same settings on 900 clean + 900 perturbed
+            # demonstrations (runs/data/train_more, perturbed_more: the paper trains on 900). On
+            # validation scenes it placed 84 / 100 in distribution (phase 3: 83) and 85 / 100 OOD
+            # (phase 3: 72). More steps on the same data did not help (sessions 4 and 10).
+            "more": {"steps": 2500, "batch_size": 32, "samples_per_plan": 8, "lr": 2e-4,
+                     "schedule": "cosine", "warmup_steps": 100,
+                     "data": ("train", "train_more", "perturbed", "perturbed_more")},
             # The ACT baselines get phase 1's recipe for fewer steps: what the 2-core budget left.
             "act_steps": 600,
         },

@@ -83,6 +83,32 @@ stage_record_perturbed.__doc__ = ("Record runs/data/perturbed: demonstrations ex
                                   "with the expert's clean actions (ttlib.sim.perturb, DART).")
 
 
+# DiVA's phase 4 (session 11): 500 more clean demonstrations and 300 more perturbed ones, so that it
+# sees 900 + 900 as the paper's 900; kept apart from runs/data/train, which the video model reads.
+TRAIN_MORE_EPISODES = {"ci": 4, "laptop": 500, "gpu": 500}
+TRAIN_MORE_SEEDS = "500:2000"           # training range, after the 400 of runs/data/train (100:500)
+PERTURBED_MORE_EPISODES = {"ci": 4, "laptop": 300, "gpu": 300}
+PERTURBED_MORE_SEEDS = "300600:302000"  # after the 600 of runs/data/perturbed
+
+_record_train_more = _record_stage("train_more", TRAIN_MORE_EPISODES, TRAIN_MORE_SEEDS, "more training episodes")
+
+
+def stage_record_train_more(args) -> dict:
+    """Record runs/data/train_more: 500 more demonstrations for DiVA's phase 4 (not shipped; resumes)."""
+    import json
+
+    manifest = config.RUNS / "data" / "train" / "manifest.json"
+    seeds = [e["seed"] for e in json.loads(manifest.read_text())["episodes"]] if manifest.is_file() else []
+    start = int(TRAIN_MORE_SEEDS.split(":")[0])
+    if seeds and max(seeds) >= start:     # the recorder skips failed seeds, so runs/data/train can run long
+        raise RuntimeError(f"runs/data/train already holds seeds up to {max(seeds)}, inside train_more's "
+                           f"{TRAIN_MORE_SEEDS}: the two folders would share scenes")
+    return _record_train_more(args)
+stage_record_perturbed_more = _record_stage("perturbed_more", PERTURBED_MORE_EPISODES, PERTURBED_MORE_SEEDS,
+                                            "more perturbed demonstrations", kind="perturbed")
+stage_record_perturbed_more.__doc__ = "Record runs/data/perturbed_more: 300 more perturbed demonstrations for DiVA's phase 4."
+
+
 HALF_MIN_NUMEL = 1024   # weight tensors at least this big ship in float16
 
 
@@ -127,23 +153,25 @@ def _train_policy_stage(kind: str):
             res = train_policy(kind, config.RUNS / "data" / "train", run_dir=config.RUNS / "policy" / "diva_finetune",
                                init=res.checkpoint, phase=finetune)
             wall += res.wall_time_s
-        recover = config.profile_dict()["policy"].get("recover")
-        if kind == "diva" and recover:    # phase 3: clean + perturbed demonstrations, from phase 2
-            phase = {k: v for k, v in recover.items() if k != "data"}
-            for d in recover["data"]:
+        # phase 3: clean + perturbed demonstrations, from phase 2; phase 4: the same on 900 + 900
+        for name, folder in (("recover", "diva_recover"), ("more", "diva_more_data")):
+            spec = config.profile_dict()["policy"].get(name)
+            if kind != "diva" or not spec:
+                continue
+            phase = {k: v for k, v in spec.items() if k != "data"}
+            for d in spec["data"]:
                 if not (config.RUNS / "data" / d).is_dir():
-                    raise FileNotFoundError(f"DiVA's last phase trains on runs/data/{d}, which is not there: "
-                                            f"run `python -m ttlib reproduce --stages record_{d}` first")
-            res = train_policy(kind, [config.RUNS / "data" / d for d in recover["data"]],
-                               run_dir=config.RUNS / "policy" / "diva_recover", init=res.checkpoint,
-                               phase=phase)
+                    raise FileNotFoundError(f"DiVA's {name} phase trains on runs/data/{d}, which is not "
+                                            f"there: run `python -m ttlib reproduce --stages record_{d}` first")
+            res = train_policy(kind, [config.RUNS / "data" / d for d in spec["data"]],
+                               run_dir=config.RUNS / "policy" / folder, init=res.checkpoint, phase=phase)
             wall += res.wall_time_s
         last = res.losses[-100:]
         return {"checkpoint": _ship(res.checkpoint, kind, {"final_loss_mean_100": sum(last) / max(1, len(last)),
                                                            "train_wall_time_s": wall}),
                 "wall_time_s": wall}
     run.__doc__ = (f"Train the {kind} policy on runs/data/train"
-                   + (" (last phase: + runs/data/perturbed)" if kind == "diva" else "")
+                   + (" (last phases: + runs/data/perturbed, train_more, perturbed_more)" if kind == "diva" else "")
                    + f"; ship it to data_samples/checkpoints/{kind}.")
     return run
 
@@ -258,6 +286,8 @@ STAGES = {
     "bench_edm": _bench("edm", []),
     "record_motion": stage_record_motion,
     "record_perturbed": stage_record_perturbed,
+    "record_train_more": stage_record_train_more,
+    "record_perturbed_more": stage_record_perturbed_more,
     "train_vdm_autoencoder": stage_train_vdm_autoencoder,
     "train_vdm_decoder": stage_train_vdm_decoder,
     "train_vdm_stage0": _train_vdm_stage("stage0", "V", "motion", None),
@@ -271,7 +301,7 @@ STAGES = {
 # What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
 # that need them. On 2 fp32 cores the whole job takes about 9 hours; each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
-                  "record_motion",
+                  "record_train_more", "record_perturbed_more", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]
