@@ -10,7 +10,7 @@ from ttlib import config, reproduce
 def test_every_diva_phase_folder_is_recorded_first(profile):
     policy = config.profile_dict(profile)["policy"]
     order = reproduce.DEFAULT_STAGES
-    for phase in ("recover", "more"):
+    for phase in ("recover", "more", "extra"):
         for folder in policy.get(phase, {}).get("data", ()):
             stage = f"record_{folder}"
             assert stage in reproduce.STAGES, stage
@@ -24,3 +24,13 @@ def test_train_more_refuses_seeds_that_train_already_holds(tmp_path, monkeypatch
         json.dumps({"episodes": [{"seed": 100}, {"seed": 612}]}))
     with pytest.raises(RuntimeError, match="up to 612"):
         reproduce.stage_record_train_more(None)
+
+
+def test_train_extra_refuses_seeds_that_train_more_already_holds(tmp_path, monkeypatch):
+    monkeypatch.setattr(config, "RUNS", tmp_path)
+    (tmp_path / "data" / "train_more").mkdir(parents=True)
+    (tmp_path / "data" / "train_more" / "manifest.json").write_text(
+        json.dumps({"episodes": [{"seed": 500}, {"seed": 2003}]}))
+    with pytest.raises(RuntimeError, match="train_more already holds seeds up to 2003"):
+        reproduce.stage_record_train_extra(None)
+

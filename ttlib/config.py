@@ -198,6 +198,13 @@ _PROFILES: dict[str, dict] = {
             "more": {"steps": 2500, "batch_size": 32, "samples_per_plan": 8, "lr": 2e-4,
                      "schedule": "cosine", "warmup_steps": 100,
                      "data": ("train", "train_more", "perturbed", "perturbed_more")},
+            # Phase 5 (DiVA, session 12): from phase 4, 1,000 more clean and 1,000 more perturbed
+            # demonstrations (runs/data/train_extra, perturbed_extra): 1,900 + 1,900 in all, and more
+            # steps for the larger set. Validation figures: notes/STATUS.md, session 12.
+            "extra": {"steps": 4000, "batch_size": 32, "samples_per_plan": 8, "lr": 2e-4,
+                      "schedule": "cosine", "warmup_steps": 100,
+                      "data": ("train", "train_more", "train_extra", "perturbed", "perturbed_more",
+                               "perturbed_extra")},
             # The ACT baselines get phase 1's recipe for fewer steps: what the 2-core budget left.
             "act_steps": 600,
         },

@@ -93,20 +93,47 @@ PERTURBED_MORE_SEEDS = "300600:302000"  # after the 600 of runs/data/perturbed
 _record_train_more = _record_stage("train_more", TRAIN_MORE_EPISODES, TRAIN_MORE_SEEDS, "more training episodes")
 
 
-def stage_record_train_more(args) -> dict:
-    """Record runs/data/train_more: 500 more demonstrations for DiVA's phase 4 (not shipped; resumes)."""
+def _refuse_shared_seeds(earlier: str, seeds: str, later: str):
+    """Stop if runs/data/<earlier> already reaches the first seed of ``seeds`` (the recorder skips
+    failed seeds, so a folder can run past its count): the two folders would share scenes."""
     import json
 
-    manifest = config.RUNS / "data" / "train" / "manifest.json"
-    seeds = [e["seed"] for e in json.loads(manifest.read_text())["episodes"]] if manifest.is_file() else []
-    start = int(TRAIN_MORE_SEEDS.split(":")[0])
-    if seeds and max(seeds) >= start:     # the recorder skips failed seeds, so runs/data/train can run long
-        raise RuntimeError(f"runs/data/train already holds seeds up to {max(seeds)}, inside train_more's "
-                           f"{TRAIN_MORE_SEEDS}: the two folders would share scenes")
+    manifest = config.RUNS / "data" / earlier / "manifest.json"
+    held = [e["seed"] for e in json.loads(manifest.read_text())["episodes"]] if manifest.is_file() else []
+    if held and max(held) >= int(seeds.split(":")[0]):
+        raise RuntimeError(f"runs/data/{earlier} already holds seeds up to {max(held)}, inside {later}'s "
+                           f"{seeds}: the two folders would share scenes")
+
+
+def stage_record_train_more(args) -> dict:
+    """Record runs/data/train_more: 500 more demonstrations for DiVA's phase 4 (not shipped; resumes)."""
+    _refuse_shared_seeds("train", TRAIN_MORE_SEEDS, "train_more")
     return _record_train_more(args)
 stage_record_perturbed_more = _record_stage("perturbed_more", PERTURBED_MORE_EPISODES, PERTURBED_MORE_SEEDS,
                                             "more perturbed demonstrations", kind="perturbed")
 stage_record_perturbed_more.__doc__ = "Record runs/data/perturbed_more: 300 more perturbed demonstrations for DiVA's phase 4."
+
+
+# DiVA's phase 5 (session 12): 1,000 more of each, seeds after the folders above, so that it trains on
+# 1,900 clean + 1,900 perturbed demonstrations (phase 4's extra scenes helped OOD scenes most).
+TRAIN_EXTRA_EPISODES = {"ci": 4, "laptop": 1000, "gpu": 1000}
+TRAIN_EXTRA_SEEDS = "2000:4000"           # after train_more's range (500:2000)
+PERTURBED_EXTRA_EPISODES = {"ci": 4, "laptop": 1000, "gpu": 1000}
+PERTURBED_EXTRA_SEEDS = "302000:304000"   # after perturbed_more's range (300600:302000)
+_record_train_extra = _record_stage("train_extra", TRAIN_EXTRA_EPISODES, TRAIN_EXTRA_SEEDS,
+                                    "extra training episodes")
+
+
+def stage_record_train_extra(args) -> dict:
+    """Record runs/data/train_extra: 1,000 more demonstrations for DiVA's phase 5 (not shipped; resumes)."""
+    _refuse_shared_seeds("train_more", TRAIN_EXTRA_SEEDS, "train_extra")
+    return _record_train_extra(args)
+
+
+stage_record_perturbed_extra = _record_stage("perturbed_extra", PERTURBED_EXTRA_EPISODES, PERTURBED_EXTRA_SEEDS,
+                                             "extra perturbed demonstrations", kind="perturbed")
+stage_record_perturbed_extra.__doc__ = ("Record runs/data/perturbed_extra: 1,000 more perturbed demonstrations "
+                                        "for DiVA's phase 5.")
 
 
 HALF_MIN_NUMEL = 1024   # weight tensors at least this big ship in float16
@@ -154,7 +181,9 @@ def _train_policy_stage(kind: str):
                                init=res.checkpoint, phase=finetune)
             wall += res.wall_time_s
         # phase 3: clean + perturbed demonstrations, from phase 2; phase 4: the same on 900 + 900
-        for name, folder in (("recover", "diva_recover"), ("more", "diva_more_data")):
+        # phase 5: + train_extra, perturbed_extra (1,900 + 1,900)
+        for name, folder in (("recover", "diva_recover"), ("more", "diva_more_data"),
+                             ("extra", "diva_extra_data")):
             spec = config.profile_dict()["policy"].get(name)
             if kind != "diva" or not spec:
                 continue
@@ -171,7 +200,7 @@ def _train_policy_stage(kind: str):
                                                            "train_wall_time_s": wall}),
                 "wall_time_s": wall}
     run.__doc__ = (f"Train the {kind} policy on runs/data/train"
-                   + (" (last phases: + runs/data/perturbed, train_more, perturbed_more)" if kind == "diva" else "")
+                   + (" (last phases: + runs/data/perturbed, train_more, perturbed_more, train_extra, perturbed_extra)" if kind == "diva" else "")
                    + f"; ship it to data_samples/checkpoints/{kind}.")
     return run
 
@@ -288,6 +317,8 @@ STAGES = {
     "record_perturbed": stage_record_perturbed,
     "record_train_more": stage_record_train_more,
     "record_perturbed_more": stage_record_perturbed_more,
+    "record_train_extra": stage_record_train_extra,
+    "record_perturbed_extra": stage_record_perturbed_extra,
     "train_vdm_autoencoder": stage_train_vdm_autoencoder,
     "train_vdm_decoder": stage_train_vdm_decoder,
     "train_vdm_stage0": _train_vdm_stage("stage0", "V", "motion", None),
@@ -301,7 +332,8 @@ STAGES = {
 # What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
 # that need them. On 2 fp32 cores the whole job takes about 9 hours; each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
-                  "record_train_more", "record_perturbed_more", "record_motion",
+                  "record_train_more", "record_perturbed_more", "record_train_extra",
+                  "record_perturbed_extra", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]
