@@ -48,7 +48,9 @@ class PolicyDataset:
             if frames.dim() != 4 or frames.shape[-1] != 3 or frames.dtype != torch.uint8:
                 raise ValueError(f"episode frames must be (L, H, W, 3) uint8, got {tuple(frames.shape)} "
                                  f"{frames.dtype}")
-            self.frames.append(frames.permute(0, 3, 1, 2).contiguous())          # (L, 3, H, W)
+            # (L, 3, H, W) as a view of the loaded array, not a copy: 3,800 episodes would
+            # otherwise need twice their ~5 GB while the dataset is built (batches copy anyway)
+            self.frames.append(frames.permute(0, 3, 1, 2))
             self.actions.append(torch.as_tensor(np.asarray(_get(ep, "actions")), dtype=torch.float32))
             width = np.asarray(_get(ep, "finger_width")) if gripper_state else None
             pose = np.asarray(_get(ep, "ee_pose"))
