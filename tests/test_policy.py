@@ -311,3 +311,17 @@ def test_constant_action_dimensions_are_left_out_of_the_loss_and_held_at_their_m
     assert torch.equal(chunk[..., 3:5], model.action_norm.mean[3:5].expand_as(chunk[..., 3:5]))
     # the default (0) keeps every dimension, as the checkpoints of sessions 1-4 were trained
     assert DiVA(tiny()).varying_actions().all()
+
+
+def test_dataset_frames_are_views_of_the_loaded_episodes():
+    """No second copy of every frame while the dataset is built (1,000 episodes: 1.8 GB against 3.1)."""
+    import numpy as np
+
+    from ttlib.data.episodes import load_folder, sample_episodes_dir
+    from ttlib.policy.dataset import PolicyDataset
+
+    eps = load_folder(sample_episodes_dir(), limit=2)
+    ds = PolicyDataset(eps, kind="diva", chunk=10, num_goals=4)
+    assert np.shares_memory(ds.frames[0].numpy(), eps[0].frames)
+    assert tuple(ds.frames[0].shape[1:]) == (3, *eps[0].frames.shape[1:3])     # channel-first
+    assert torch.equal(ds.item(0)["obs_image"], torch.as_tensor(eps[0].frames[0]).permute(2, 0, 1))

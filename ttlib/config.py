@@ -200,7 +200,8 @@ _PROFILES: dict[str, dict] = {
                      "data": ("train", "train_more", "perturbed", "perturbed_more")},
             # Phase 5 (DiVA, session 12): from phase 4, 1,000 more clean and 1,000 more perturbed
             # demonstrations (runs/data/train_extra, perturbed_extra): 1,900 + 1,900 in all, and more
-            # steps for the larger set. Validation figures: notes/STATUS.md, session 12.
+            # steps for the larger set. Validation: 91 / 100 placed in distribution, 91 / 100 OOD
+            # (phase 4: 84 / 85); a sixth phase on 2,900 + 2,900 placed 90 / 89, so it stops here.
             "extra": {"steps": 4000, "batch_size": 32, "samples_per_plan": 8, "lr": 2e-4,
                       "schedule": "cosine", "warmup_steps": 100,
                       "data": ("train", "train_more", "train_extra", "perturbed", "perturbed_more",
