@@ -17,20 +17,15 @@ def test_every_diva_phase_folder_is_recorded_first(profile):
             assert order.index(stage) < order.index("train_diva"), stage
 
 
-def test_train_more_refuses_seeds_that_train_already_holds(tmp_path, monkeypatch):
+@pytest.mark.parametrize("stage, earlier, seeds, match", [
+    ("stage_record_train_more", "train", [100, 612], "train already holds seeds up to 612"),
+    ("stage_record_train_extra", "train_more", [500, 2003], "train_more already holds seeds up to 2003"),
+])
+def test_a_record_stage_refuses_seeds_the_folder_before_it_holds(tmp_path, monkeypatch, stage, earlier,
+                                                                 seeds, match):
     monkeypatch.setattr(config, "RUNS", tmp_path)
-    (tmp_path / "data" / "train").mkdir(parents=True)
-    (tmp_path / "data" / "train" / "manifest.json").write_text(
-        json.dumps({"episodes": [{"seed": 100}, {"seed": 612}]}))
-    with pytest.raises(RuntimeError, match="up to 612"):
-        reproduce.stage_record_train_more(None)
-
-
-def test_train_extra_refuses_seeds_that_train_more_already_holds(tmp_path, monkeypatch):
-    monkeypatch.setattr(config, "RUNS", tmp_path)
-    (tmp_path / "data" / "train_more").mkdir(parents=True)
-    (tmp_path / "data" / "train_more" / "manifest.json").write_text(
-        json.dumps({"episodes": [{"seed": 500}, {"seed": 2003}]}))
-    with pytest.raises(RuntimeError, match="train_more already holds seeds up to 2003"):
-        reproduce.stage_record_train_extra(None)
-
+    (tmp_path / "data" / earlier).mkdir(parents=True)
+    (tmp_path / "data" / earlier / "manifest.json").write_text(
+        json.dumps({"episodes": [{"seed": s} for s in seeds]}))
+    with pytest.raises(RuntimeError, match=match):
+        getattr(reproduce, stage)(None)

@@ -109,6 +109,8 @@ def stage_record_train_more(args) -> dict:
     """Record runs/data/train_more: 500 more demonstrations for DiVA's phase 4 (not shipped; resumes)."""
     _refuse_shared_seeds("train", TRAIN_MORE_SEEDS, "train_more")
     return _record_train_more(args)
+
+
 stage_record_perturbed_more = _record_stage("perturbed_more", PERTURBED_MORE_EPISODES, PERTURBED_MORE_SEEDS,
                                             "more perturbed demonstrations", kind="perturbed")
 stage_record_perturbed_more.__doc__ = "Record runs/data/perturbed_more: 300 more perturbed demonstrations for DiVA's phase 4."
