@@ -41,6 +41,28 @@ def test_noise_is_seeded_held_and_spares_the_gripper():
         ActionNoise(0, NoiseSettings(hold=0))
 
 
+def test_delayed_turn_holds_the_approach_turn_at_zero_for_its_drawn_steps():
+    a = np.array([0.01, 0.0, -0.01, 0.0, 0.0, 0.15, 1.0], np.float32)
+    s = NoiseSettings(drift_std=0.0, step_std=0.0, turn_delay_max=20)
+    delays = {ActionNoise(seed, s).turn_delay for seed in range(40)}
+    assert min(delays) >= 0 and max(delays) <= 20 and len(delays) > 5    # drawn per episode
+    n = next(ActionNoise(seed, s) for seed in range(40) if ActionNoise(seed, s).turn_delay >= 3)
+    d = n.turn_delay
+    out = [n.perturb(a, "approach") for _ in range(d + 2)]
+    assert all(x[5] == 0 for x in out[:d]) and out[d][5] == a[5]         # late, then as asked
+    assert all(np.array_equal(x[[0, 1, 2, 3, 4, 6]], a[[0, 1, 2, 3, 4, 6]]) for x in out)
+    # only the approach's turn waits: a turn in any other phase passes unchanged
+    assert ActionNoise(0, NoiseSettings(drift_std=0.0, step_std=0.0, turn_delay_max=20)).perturb(a, "home")[5] == a[5]
+    # the translation noise of a seed is the same with and without the delayed turn
+    t1, t2 = ActionNoise(5, NoiseSettings()), ActionNoise(5, NoiseSettings(turn_delay_max=20))
+    assert all(np.array_equal(t1.perturb(a, "lift")[:3], t2.perturb(a, "lift")[:3]) for _ in range(12))
+    # folders recorded before the delayed turn keep their configuration
+    assert "turn_delay_max" not in NoiseSettings().to_dict()
+    assert NoiseSettings(turn_delay_max=20).to_dict()["turn_delay_max"] == 20
+    with pytest.raises(ValueError, match="noise settings"):
+        ActionNoise(0, NoiseSettings(turn_delay_max=-1))
+
+
 def test_labels_are_the_experts_clean_actions_and_the_path_moves_off(world):
     noise = NoiseSettings(drift_std=0.003, step_std=0.001)
     noisy, failure = run_expert_episode(world, SEED, render=False, noise=noise)
@@ -71,6 +93,19 @@ def test_recorder_keeps_perturbed_demonstrations_apart(tmp_path):
     assert recorder.main_record(args) == 0                      # resumes: both kept
     with pytest.raises(ValueError, match="another configuration"):
         recorder.record(1, range(0, 5), out, image_hw=HW, progress=False)   # clean demos: refused
+
+
+def test_recorder_perturbed_turn_folder_is_a_kind_of_its_own(tmp_path):
+    from ttlib.sim.perturb import TURN_DELAY_MAX
+
+    out = tmp_path / "turn"
+    args = ["--kind", "perturbed_turn", "--episodes", "1", "--seeds", f"{SEED}:{SEED + 10}", "--out",
+            str(out), "--image-hw", "16x24"]
+    assert recorder.main_record(args) == 0
+    cfg = json.loads((out / E.MANIFEST).read_text())["config"]
+    assert cfg["kind"] == "perturbed_turn" and cfg["noise"]["turn_delay_max"] == TURN_DELAY_MAX
+    assert recorder.main_record(["--kind", "perturbed", *args[2:]]) != 0     # refused: another kind
+    assert len(E.load_folder(out)) == 1
 
 
 def test_recorder_second_task_folder_pairs_each_first_frame_with_another_prompt(tmp_path):

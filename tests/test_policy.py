@@ -262,6 +262,34 @@ def test_dataset_groups_samples_by_plan():
     assert torch.equal(batch["goal_frames"][0], batch["goal_frames"][3])
 
 
+def _sampled_timesteps(ds, batch):
+    """The (episode, t) of each sample in a batch, found by its robot state."""
+    found = []
+    for pose in batch["ee_pose"]:
+        hits = [(e, t) for e, p in enumerate(ds.poses) for t in range(len(p)) if torch.equal(p[t], pose)]
+        found.append(hits[0])
+    return found
+
+
+def test_start_samples_draw_that_many_timesteps_of_each_plan_from_its_first_steps():
+    from ttlib.data.episodes import load_folder, sample_episodes_dir
+    from ttlib.policy.dataset import PolicyDataset
+
+    eps = load_folder(sample_episodes_dir(), limit=3)
+    ds = PolicyDataset(eps, kind="diva", chunk=10, num_goals=4)
+    ds.samples_per_plan, ds.start_samples = 4, (2, 3)
+    g = torch.Generator().manual_seed(0)
+    early = []
+    for _ in range(5):
+        ts = [t for _, t in _sampled_timesteps(ds, ds.sample(8, g))]
+        assert all(t < 3 for t in ts[0:2] + ts[4:6])     # the first 2 of each plan of 4
+        early += ts[2:4] + ts[6:8]
+    assert max(early) >= 3                               # the rest are drawn from the whole episode
+    ds.start_samples = (4, 3)                            # all of a plan's samples: not allowed
+    with pytest.raises(ValueError, match="start_samples"):
+        ds.sample(8, g)
+
+
 def test_pose_normaliser_floor_and_hold_keep_a_closed_loop_tilt_small():
     # The demos never tilt the gripper: two quaternion components are constant. A tilt of 0.01 in
     # closed loop must read as about one std, not thousands (what a floor of 1e-4 gave, session 4).
@@ -311,6 +339,45 @@ def test_constant_action_dimensions_are_left_out_of_the_loss_and_held_at_their_m
     assert torch.equal(chunk[..., 3:5], model.action_norm.mean[3:5].expand_as(chunk[..., 3:5]))
     # the default (0) keeps every dimension, as the checkpoints of sessions 1-4 were trained
     assert DiVA(tiny()).varying_actions().all()
+
+
+def test_action_weights_scale_each_dimension_of_the_loss_and_are_checked():
+    from ttlib.policy.base import policy_loss
+
+    torch.manual_seed(0)
+    cfg = tiny()
+    model = DiVA(cfg).eval()
+    model.fit_normalizers(torch.randn(400, 7), torch.randn(400, 7))
+    batch = batch_for(cfg)
+    torch.manual_seed(1)
+    plain, logs = policy_loss(model, batch)
+    torch.manual_seed(1)
+    ones, _ = policy_loss(model, batch, action_weights=[1.0] * 7)
+    assert torch.allclose(plain, ones)
+    # weight 0 on the yaw: its error no longer counts; weight 3: it counts three times
+    moved = {**batch, "actions": batch["actions"].clone()}
+    moved["actions"][..., 5] += 1.0
+    w0 = [1, 1, 1, 1, 1, 0, 1]
+    torch.manual_seed(1)
+    a, _ = policy_loss(model, batch, action_weights=w0)
+    torch.manual_seed(1)
+    b, logs_b = policy_loss(model, moved, action_weights=w0)
+    assert torch.allclose(a, b) and logs_b["l1"] != logs["l1"]      # the logged l1 stays plain
+    # l2_weights add a squared error on top: on the yaw only, a unit shift of its target adds the
+    # change in (pred - target)**2 and nothing else
+    torch.manual_seed(1)
+    pred = model.forward_batch(batch)
+    target = model.action_norm.normalize(batch["actions"].float())
+    w2 = [0, 0, 0, 0, 0, 0.5, 0]
+    torch.manual_seed(1)
+    c, logs_c = policy_loss(model, batch, l2_weights=w2)
+    want = plain + 0.5 * (pred[..., 5] - target[..., 5]).square().mean() / 7
+    assert torch.allclose(c, want, atol=1e-5) and logs_c["l1"] == logs["l1"]
+    for bad in ([1.0] * 6, [1, 1, 1, 1, 1, -1, 1], [1, 1, 1, 1, 1, float("nan"), 1]):
+        with pytest.raises(ValueError, match="action_weights"):
+            policy_loss(model, batch, action_weights=bad)
+        with pytest.raises(ValueError, match="l2_weights"):
+            policy_loss(model, batch, l2_weights=bad)
 
 
 def test_dataset_frames_are_views_of_the_loaded_episodes():

@@ -30,10 +30,22 @@ if __name__ == "__main__":
     ap.add_argument("--ema", type=float, default=0.999, help="EMA decay (0: none)")
     ap.add_argument("--data", default="", help="folders under runs/data, comma-separated")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--start-samples", default="", help="n,w: n of each plan's timesteps from its first w steps")
+    ap.add_argument("--action-weights", default="", help="7 comma-separated weights of the L1 loss")
+    ap.add_argument("--l2-weights", default="", help="7 comma-separated weights of an added squared error")
+    ap.add_argument("--warmup", type=int, default=None, help="warm-up steps (default: the recover phase's)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     rec = config.profile_dict()["policy"]["recover"]
     phase = {**{k: v for k, v in rec.items() if k != "data"}, "steps": args.steps, "lr": args.lr}
+    if args.start_samples:
+        phase["start_samples"] = tuple(int(v) for v in args.start_samples.split(","))
+    if args.action_weights:
+        phase["action_weights"] = tuple(float(v) for v in args.action_weights.split(","))
+    if args.l2_weights:
+        phase["l2_weights"] = tuple(float(v) for v in args.l2_weights.split(","))
+    if args.warmup is not None:
+        phase["warmup_steps"] = args.warmup
     if args.ema:
         phase["ema_decay"] = args.ema
     data = args.data.split(",") if args.data else rec["data"]

@@ -8,7 +8,9 @@ misplaced), with its task and how far the block ended from the goal. `bench roll
 same counts on the test scenes. --ood: the same validation seeds as OOD scenes (four identical
 blocks), so OOD fixes can be chosen without the test seeds. --clamp K: every normalised pose input
 clamped to [-K, K] on top of the pose normaliser's hold (session 10, K = 4: 45 + 39 of 100 placed
-against 45 + 38 with the hold alone, so nothing of it is in ttlib).
+against 45 + 38 with the hold alone, so nothing of it is in ttlib). --binary-gripper: each gripper
+command snapped to +-1 (session 13: 87 + 89 of 100 placed against 91 + 91 continuous, so the
+rollout keeps the policy's own command).
 """
 from __future__ import annotations
 
@@ -31,6 +33,8 @@ def main() -> None:
     ap.add_argument("--seeds", default="1000030:1000080")
     ap.add_argument("--ood", action="store_true", help="OOD scenes on the validation seeds")
     ap.add_argument("--clamp", type=float, default=None, help="clamp the normalised pose inputs to +-K")
+    ap.add_argument("--binary-gripper", action="store_true",
+                    help="each gripper command snapped to +-1 (the expert's only two values)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     try:
@@ -42,6 +46,14 @@ def main() -> None:
     if args.clamp is not None:
         plain, k = runner.model.pose_norm.normalize, args.clamp
         runner.model.pose_norm.normalize = lambda x: plain(x).clamp(-k, k)
+    if args.binary_gripper:
+        plain_act = runner.act
+
+        def snapped(obs):
+            a = plain_act(obs).copy()
+            a[:, 6] = np.where(a[:, 6] >= 0, 1.0, -1.0)
+            return a
+        runner.act = snapped
     counts, by_kind, lines, t0 = collections.Counter(), collections.Counter(), [], time.perf_counter()
     for s in seeds:
         scene, task = sample_episode_spec(s, args.ood, world.camera)
@@ -51,15 +63,18 @@ def main() -> None:
         final = float(np.linalg.norm(r["trajectory"][-1, :2] - np.asarray(goal)[:2]))
         counts[mode] += 1
         by_kind[(task.kind, mode == "success")] += 1
+        by_kind[(scene.blocks[task.pick].shape, mode == "success")] += 1
         if mode != "success":
             lines.append(f"seed {s} ({task.kind}, {r['prompt']!r}): {mode}, closest "
                          f"{100 * r['closest_approach_m']:.1f} cm, final {100 * final:.1f} cm from the goal, "
                          f"{r['steps']} steps")
-    lines.append(f"{args.checkpoint}{f' clamped to +-{args.clamp:g}' if args.clamp is not None else ''} on "
+    lines.append(f"{args.checkpoint}{f' clamped to +-{args.clamp:g}' if args.clamp is not None else ''}{' binary gripper' if args.binary_gripper else ''} on "
                  f"{'OOD ' if args.ood else ''}validation seeds {args.seeds} ({time.perf_counter() - t0:.0f} s): "
                  + ", ".join(f"{k} {v}" for k, v in counts.most_common()))
     lines.append("success by task kind: " + ", ".join(
-        f"{k}: {by_kind[(k, True)]}/{by_kind[(k, True)] + by_kind[(k, False)]}" for k in ("near", "stack")))
+        f"{k}: {by_kind[(k, True)]}/{by_kind[(k, True)] + by_kind[(k, False)]}" for k in ("near", "stack"))
+        + "; by the picked block's shape: " + ", ".join(
+        f"{k}: {by_kind[(k, True)]}/{by_kind[(k, True)] + by_kind[(k, False)]}" for k in ("cube", "cylinder")))
     text = "\n".join(lines)
     print(text)
     if args.out:

@@ -22,19 +22,43 @@ def masked_l1(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | Non
     return (err * m).sum() / (m.sum() * err.shape[-1]).clamp_min(1.0)
 
 
-def policy_loss(model, batch: dict) -> tuple[torch.Tensor, dict]:
+def _dimension_weights(name: str, weights, dims: int) -> torch.Tensor | None:
+    if weights is None:
+        return None
+    w = torch.as_tensor(weights, dtype=torch.float32)
+    if w.shape != (dims,) or not bool(torch.isfinite(w).all()) or bool((w < 0).any()):
+        raise ValueError(f"{name} must be {dims} finite numbers >= 0, got {weights}")
+    return w
+
+
+def policy_loss(model, batch: dict, action_weights=None, l2_weights=None) -> tuple[torch.Tensor, dict]:
     """L1 between predicted and demonstrated (normalised) actions; padded steps are ignored.
 
     `model` may be wrapped (DistributedDataParallel): the forward pass goes through the wrapper.
+    `action_weights` (7 numbers, default all 1) weighs each action dimension's L1 error;
+    `l2_weights` (7 numbers) adds ``w * (pred - target)**2`` per dimension. L1 drives a prediction
+    to the *median* of what the policy cannot tell apart: for an action that is zero in most
+    samples (the gripper's turn to a cube's yaw, ~3% of them) it stays exactly 0 until the images
+    separate the turning samples from the rest, so the features that would separate them get no
+    pull. A squared error pulls towards the *mean*, which weak evidence already moves. The logged
+    ``l1`` is always the plain mean, so runs with and without weights compare.
     """
     net = model.module if hasattr(model, "module") else model
     pred = model(*net.batch_inputs(batch))
     target = net.action_norm.normalize(batch["actions"].float())
     varying = net.varying_actions()
+    w1 = _dimension_weights("action_weights", action_weights, varying.numel())
+    w2 = _dimension_weights("l2_weights", l2_weights, varying.numel())
     if not bool(varying.all()):   # leave out the dimensions the demos hold constant
         pred, target = pred[..., varying], target[..., varying]
-    loss = masked_l1(pred.float(), target, batch.get("action_mask"))
-    return loss, {"l1": float(loss.detach())}
+        w1, w2 = (None if w is None else w[varying] for w in (w1, w2))
+    mask = batch.get("action_mask")
+    pred = pred.float()
+    plain = masked_l1(pred, target, mask)
+    loss = plain if w1 is None else masked_l1(pred * w1, target * w1, mask)
+    if w2 is not None:
+        loss = loss + masked_l1((pred - target).square() * w2, torch.zeros_like(target), mask)
+    return loss, {"l1": float(plain.detach())}
 
 
 class PolicyBase(nn.Module):

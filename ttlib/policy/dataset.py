@@ -133,8 +133,17 @@ class PolicyDataset:
         With ``samples_per_plan = g > 1`` the batch holds ``batch_size / g`` episodes, g timesteps of
         each sharing one draw of goal frames, and ``goal_group`` says which samples share a plan: DiVA
         then encodes each plan's goal frames once, which is most of a training step's cost.
+
+        With ``start_samples = (n, w)`` (n < g), n of each plan's g timesteps are drawn from the
+        episode's first w steps instead of all of it. The expert turns the gripper to a cube's yaw
+        in its first ~3 steps only, so uniform draws hold a turn in ~3% of samples and the policy
+        learned to never turn (session 13: predicted turn 0.000 rad against 0.36 in the demos).
         """
         g = max(1, int(getattr(self, "samples_per_plan", 1)))
+        n_start, window = getattr(self, "start_samples", None) or (0, 1)
+        if n_start and (g == 1 or self.kind != "diva" or not 0 < n_start < g or window < 1):
+            raise ValueError(f"start_samples (n, w) needs DiVA with samples_per_plan g > n >= 1 and "
+                             f"w >= 1; got {(n_start, window)} with g = {g}, kind {self.kind!r}")
         if g == 1 or self.kind != "diva":
             idx = torch.randint(0, len(self), (batch_size,), generator=generator)
             items = [self.item(int(i), generator) for i in idx]
@@ -144,7 +153,10 @@ class PolicyDataset:
         for a, i in enumerate(anchors):
             e, _ = self.index[int(i)]
             goals = self.goal_indices(e, generator)
-            ts = torch.randint(0, len(self.actions[e]), (g,), generator=generator)
+            L = len(self.actions[e])
+            ts = torch.randint(0, L, (g - n_start,), generator=generator)
+            if n_start:
+                ts = torch.cat([torch.randint(0, min(window, L), (n_start,), generator=generator), ts])
             for t in ts:
                 items.append(self._item_at(e, int(t), goals, generator))
                 groups.append(a)

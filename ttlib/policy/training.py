@@ -9,6 +9,7 @@ buffers of the model, so the checkpoint carries them with the weights.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 from pathlib import Path
 
@@ -67,7 +68,8 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     `limit` keeps the first few (of each folder); OOD scenes are skipped. Sizes and unset training
     settings come from the profile's `policy` section; keyword overrides change model sizes.
     init: a checkpoint whose weights (and action/pose normalisers) start the run; phase: training
-    settings that replace the profile's (steps, batch_size, samples_per_plan, lr, schedule), e.g.
+    settings that replace the profile's (steps, batch_size, samples_per_plan, start_samples, lr,
+    schedule), e.g.
     the profile's ``finetune`` phase.
     """
     from ttlib.config import profile_dict
@@ -79,6 +81,8 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     cfg = PolicyConfig.from_profile(kind, profile_name, **model_overrides)
     data = dataset_for(cfg, episodes_dir, temporal_noise, limit)
     data.samples_per_plan = int(train_settings.get("samples_per_plan", 1))
+    if train_settings.get("start_samples"):
+        data.start_samples = tuple(int(v) for v in train_settings["start_samples"])
     model = make_policy(cfg)
     if init is None:
         model.fit_normalizers(data.all_actions(), data.all_poses())
@@ -107,10 +111,15 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
         progress=progress)
     provenance = {CHECKPOINT_KEY: cfg.to_dict(), "temporal_noise": temporal_noise,
                   "episodes": len(data.actions), "samples": len(data),
-                  "samples_per_plan": data.samples_per_plan}
+                  "samples_per_plan": data.samples_per_plan,
+                  "start_samples": getattr(data, "start_samples", None)}
     if init is not None:
         provenance["init"] = str(init)
-    return fit(model, policy_loss, data.sample, tcfg, run_dir=run_dir, config=provenance)
+    weights = {k: tuple(float(v) for v in train_settings[k]) for k in ("action_weights", "l2_weights")
+               if train_settings.get(k) is not None}
+    loss_fn = functools.partial(policy_loss, **weights) if weights else policy_loss
+    provenance.update(weights)
+    return fit(model, loss_fn, data.sample, tcfg, run_dir=run_dir, config=provenance)
 
 
 def load_policy(path: str | Path, expect: PolicyConfig | dict | None = None):

@@ -33,7 +33,7 @@ def recording_config(camera, control_hz: int, physics_hz: int, ood: bool | None,
                       "target": [float(v) for v in camera.target], "fov_y": float(camera.fov_y)},
            "ood": ood}
     if noise is not None:
-        out.update(kind="perturbed", noise=noise.to_dict())
+        out.update(kind="perturbed_turn" if noise.turn_delay_max else "perturbed", noise=noise.to_dict())
     if second_task:
         out.update(kind="second_task")
     return out

@@ -16,6 +16,15 @@ an episode is kept only if the expert still succeeds, as for clean demonstration
 
     noise = ActionNoise(seed)
     executed = noise.perturb(action, expert.phase)     # the world gets this; the episode records `action`
+
+**The delayed turn** (``turn_delay_max > 0``, session 13; the ``perturbed_turn`` recordings). The
+expert turns the gripper to a cube's yaw in the first ~3 steps of its approach, so only ~3% of the
+clean samples hold a turn, and DiVA learned never to turn: it grasped every cube at yaw 0 and
+failed most on cubes turned by 30-45 degrees. Here the executed turn is held at 0 for the first d
+steps of the approach (d drawn per episode, uniform in 0..turn_delay_max) while the expert's own
+turn is recorded: it arrives over the cube unturned, the state DiVA ends up in, and goes on asking
+for the turn at every step until the delay ends. That puts the turn label on the very states the
+policy visits (DART's idea on the one action it never learned).
 """
 from __future__ import annotations
 
@@ -24,6 +33,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 QUIET_PHASES = ("close", "release", "done")   # fingers moving, or finished: no perturbation
+TURN_DELAY_MAX = 20     # steps, for the perturbed_turn recordings (the approach takes ~10-15)
 
 
 @dataclass
@@ -32,20 +42,29 @@ class NoiseSettings:
     step_std: float = 0.001       # m per step, per axis, fresh every step
     hold: int = 10                # steps a drift lasts: the policy's chunk length
     p_drift: float = 0.7          # chance that a hold period drifts at all
+    turn_delay_max: int = 0       # steps: the approach's executed turn held at 0 for up to this many
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        if not d["turn_delay_max"]:   # as before the delayed turn: existing folders stay valid
+            del d["turn_delay_max"]
+        return d
 
 
 class ActionNoise:
-    """Random, seeded translation noise for the executed action; see the module docstring."""
+    """Random, seeded translation noise (and the delayed turn) for the executed action; see the
+    module docstring."""
 
     def __init__(self, seed: int, settings: NoiseSettings | None = None):
         self.s = settings or NoiseSettings()
-        if self.s.hold < 1 or min(self.s.drift_std, self.s.step_std) < 0:
+        if self.s.hold < 1 or min(self.s.drift_std, self.s.step_std, self.s.turn_delay_max) < 0:
             raise ValueError(f"bad noise settings {self.s}")
         self.rng = np.random.default_rng([int(seed), 9127])
         self.t, self.drift = 0, np.zeros(3)
+        # its own stream, so the translation noise of a seed is the same with and without it
+        self.turn_delay = (int(np.random.default_rng([int(seed), 9128]).integers(0, self.s.turn_delay_max + 1))
+                           if self.s.turn_delay_max else 0)
+        self.approach_steps = 0
 
     def perturb(self, action, phase: str) -> np.ndarray:
         """The action to execute: ``action`` with noise on its translation (not in QUIET_PHASES)."""
@@ -57,4 +76,8 @@ class ActionNoise:
         out = np.array(action, dtype=np.float32)
         if phase not in QUIET_PHASES:
             out[:3] += (self.drift + jitter).astype(np.float32)
+        if phase == "approach":
+            if self.approach_steps < self.turn_delay:
+                out[5] = 0.0                   # the delayed turn: the hand does not turn yet
+            self.approach_steps += 1
         return out

@@ -30,6 +30,9 @@ failed and why). The CLI is ``python -m ttlib data record --episodes N --seeds A
   ``kind="perturbed"`` records demonstrations whose executed actions carry seeded noise while the
   expert's clean actions are recorded (``ttlib.sim.perturb``, DART): extra training data for the
   policies, from states a little off the expert's path. Seeds e.g. ``--seeds 300000:302000``.
+  ``kind="perturbed_turn"`` adds the delayed turn (``ttlib.sim.perturb``): the approach's turn to a
+  cube's yaw is executed up to 20 steps late, so the expert's turn is recorded at the unturned
+  states a policy that never turns ends up in.
   ``kind="second_task"`` records, for each seed, a demonstration of a *second* task on the same
   scene that picks another block (``ttlib.sim.tasks.second_task_spec``): with the training seeds,
   every training first frame then comes with two prompts, so the video model must read the prompt
@@ -47,7 +50,7 @@ from ttlib.data.episodes import (FORMAT, MANIFEST, episode_filename, file_sha256
                                  read_manifest, save_episode, write_manifest)
 
 _WORLD = None   # one simulator per worker process
-KINDS = ("demo", "motion", "perturbed", "second_task")
+KINDS = ("demo", "motion", "perturbed", "perturbed_turn", "second_task")
 
 
 def _worker_world(image_hw, control_hz: int = 10, physics_hz: int = 240):
@@ -80,7 +83,7 @@ def _record_one(job):
         from ttlib.sim.demo import run_expert_episode
 
         noise = None
-        if cfg.get("kind") == "perturbed":
+        if cfg.get("kind") in ("perturbed", "perturbed_turn"):
             from ttlib.sim.perturb import NoiseSettings
 
             noise = NoiseSettings(**cfg["noise"])
@@ -127,10 +130,10 @@ def default_config(image_hw=None, ood: bool | None = None, kind: str = "demo") -
         made = motion_recording_config(cam, sim.control_hz, sim.physics_hz, ood)
     else:
         noise = None
-        if kind == "perturbed":
-            from ttlib.sim.perturb import NoiseSettings
+        if kind in ("perturbed", "perturbed_turn"):
+            from ttlib.sim.perturb import TURN_DELAY_MAX, NoiseSettings
 
-            noise = NoiseSettings()
+            noise = NoiseSettings(turn_delay_max=TURN_DELAY_MAX if kind == "perturbed_turn" else 0)
         made = recording_config(cam, sim.control_hz, sim.physics_hz, ood, noise,
                                 second_task=kind == "second_task")
     return {"format": FORMAT, **made}
@@ -291,7 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--kind", choices=KINDS, default="demo",
                     help="demo: expert pick-and-place demonstrations (default); motion: generic "
                          "motion for the video model's stage 0 (wander, push, drop, place); "
-                         "perturbed: demonstrations executed with noise; second_task: each seed's "
+                         "perturbed: demonstrations executed with noise; perturbed_turn: the same "
+                         "with the approach's turn executed late; second_task: each seed's "
                          "scene with a second task that picks another block")
     return ap
 
