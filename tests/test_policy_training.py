@@ -177,6 +177,10 @@ def test_a_second_phase_starts_from_the_first(tmp_path):
     stored = torch.load(second.checkpoint, weights_only=False)
     assert stored["config"]["init"] == str(first.checkpoint)
     assert stored["train_config"]["schedule"] == "cosine" and stored["train_config"]["batch_size"] == 4
+    # the action frame may change between phases (same weights, other labels); other settings may not
+    third = train_policy("diva", other, run_dir=tmp_path / "p3", profile_name="ci", progress=False,
+                         init=first.checkpoint, phase={"steps": 1, "batch_size": 4}, action_frame="start", **TINY)
+    assert load_policy(third.checkpoint).config.action_frame == "start"
 
 
 def test_dataset_reads_an_episode_folder_and_skips_ood(tmp_path):

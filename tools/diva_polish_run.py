@@ -33,6 +33,8 @@ if __name__ == "__main__":
     ap.add_argument("--start-samples", default="", help="n,w: n of each plan's timesteps from its first w steps")
     ap.add_argument("--action-weights", default="", help="7 comma-separated weights of the L1 loss")
     ap.add_argument("--l2-weights", default="", help="7 comma-separated weights of an added squared error")
+    ap.add_argument("--action-frame", default=None, choices=("hand", "start"),
+                    help="the frame of the predicted translations (ttlib.policy.action_frame)")
     ap.add_argument("--warmup", type=int, default=None, help="warm-up steps (default: the recover phase's)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -50,5 +52,6 @@ if __name__ == "__main__":
         phase["ema_decay"] = args.ema
     data = args.data.split(",") if args.data else rec["data"]
     res = train_policy("diva", [config.RUNS / "data" / d for d in data], run_dir=Path(args.run_dir),
-                       init=args.init, phase=phase, progress=False)
+                       init=args.init, phase=phase, progress=False,
+                       **({"action_frame": args.action_frame} if args.action_frame else {}))
     print("done", res.wall_time_s, sum(res.losses[-100:]) / 100)

@@ -35,6 +35,8 @@ def main() -> None:
     ap.add_argument("--clamp", type=float, default=None, help="clamp the normalised pose inputs to +-K")
     ap.add_argument("--binary-gripper", action="store_true",
                     help="each gripper command snapped to +-1 (the expert's only two values)")
+    ap.add_argument("--oracle-turn", action="store_true",
+                    help="each executed step's turn replaced by the turn to the picked cube's grasp yaw")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     try:
@@ -54,10 +56,39 @@ def main() -> None:
             a[:, 6] = np.where(a[:, 6] >= 0, 1.0, -1.0)
             return a
         runner.act = snapped
+    if args.oracle_turn:
+        from ttlib.sim.expert import TURN, grasp_yaw
+        from ttlib.sim.transforms import wrap_angle, yaw_of
+
+        plain_step, plain_reset, aim = world.step, world.reset, {}
+
+        def reset(scene, *a, **k):       # also the oracle plan's own demonstration: not turned here
+            aim.update(yaw=None, active=False)
+            return plain_reset(scene, *a, **k)
+
+        plain_runner_reset = runner.reset
+
+        def runner_reset(*a, **k):       # the policy's episode begins: turn from now on
+            aim["active"] = True
+            return plain_runner_reset(*a, **k)
+
+        def step(action):
+            if not aim["active"]:
+                return plain_step(action)
+            if aim["yaw"] is None:
+                block = world.block_poses()[aim["pick"]]
+                aim["yaw"] = grasp_yaw(block[3:7], aim["shape"], 0.0)
+            a = np.array(action, np.float32)
+            # the action's turn is about the hand's axis, which points down: the opposite sign of world yaw
+            a[5] = -np.clip(wrap_angle(aim["yaw"] - yaw_of(world.ee_pose()[3:7])), -TURN, TURN)
+            return plain_step(a)
+        world.reset, world.step, runner.reset = reset, step, runner_reset
     counts, by_kind, lines, t0 = collections.Counter(), collections.Counter(), [], time.perf_counter()
     for s in seeds:
         scene, task = sample_episode_spec(s, args.ood, world.camera)
         goal = goal_position(scene, task, world.camera)
+        if args.oracle_turn:
+            aim.update(pick=task.pick, shape=scene.blocks[task.pick].shape)
         r = rollout_episode(runner, s, ood=args.ood, world=world)
         mode = failure_mode(r)
         final = float(np.linalg.norm(r["trajectory"][-1, :2] - np.asarray(goal)[:2]))
@@ -68,7 +99,7 @@ def main() -> None:
             lines.append(f"seed {s} ({task.kind}, {r['prompt']!r}): {mode}, closest "
                          f"{100 * r['closest_approach_m']:.1f} cm, final {100 * final:.1f} cm from the goal, "
                          f"{r['steps']} steps")
-    lines.append(f"{args.checkpoint}{f' clamped to +-{args.clamp:g}' if args.clamp is not None else ''}{' binary gripper' if args.binary_gripper else ''} on "
+    lines.append(f"{args.checkpoint}{f' clamped to +-{args.clamp:g}' if args.clamp is not None else ''}{' binary gripper' if args.binary_gripper else ''}{' oracle turn' if args.oracle_turn else ''} on "
                  f"{'OOD ' if args.ood else ''}validation seeds {args.seeds} ({time.perf_counter() - t0:.0f} s): "
                  + ", ".join(f"{k} {v}" for k, v in counts.most_common()))
     lines.append("success by task kind: " + ", ".join(

@@ -146,6 +146,15 @@ class PolicyRunner:
         frame, pose = self._obs_tensors(obs)
         return self.model.predict_chunk(frame, pose, **self.extra_inputs)[0].float().cpu().numpy()
 
+    def step_action(self, action: np.ndarray, ee_pose) -> np.ndarray:
+        """One action of the chunk as the world takes it, at the pose it is executed from: a policy
+        that predicts translations in the start frame has them turned into the hand's frame."""
+        if getattr(self.config, "action_frame", "hand") == "start":
+            from ttlib.policy.action_frame import start_to_hand
+
+            return start_to_hand(action, np.asarray(ee_pose)[3:7])
+        return action
+
 
 class DiVARunner(PolicyRunner):
     """DiVA with goal frames from the expert's own demonstration (``plan_fn=None``: the oracle
@@ -397,8 +406,9 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
                 reason = f"policy failed at step {steps}: {bad}"
                 log.warning("seed %s: %s", seed, reason)
                 break
+            to_world = getattr(runner, "step_action", None)
             for action in chunk:
-                world.step(action)
+                world.step(action if to_world is None else to_world(action, world.ee_pose()))
                 steps += 1
                 poses = world.block_poses()
                 watch.add(poses[task.pick, :3])

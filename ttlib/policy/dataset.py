@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .action_frame import check_frame, hand_to_start
 from .gesture_input import gesture_image
 from .goals import even_goal_indices, temporal_noise_goal_indices
 from .inputs import chunk_motion, robot_state
@@ -34,7 +35,7 @@ class PolicyDataset:
     def __init__(self, episodes: list, kind: str = "diva", chunk: int = 10, num_goals: int = 8,
                  temporal_noise: bool = True, prompt_field: str = "prompt", text_len: int = 24,
                  gripper_state: bool = False, velocity_state: bool = False,
-                 velocity_noise: float = 0.0):
+                 velocity_noise: float = 0.0, action_frame: str = "hand"):
         if not episodes:
             raise ValueError("PolicyDataset needs at least one episode")
         self.kind, self.chunk, self.num_goals = kind, chunk, num_goals
@@ -42,6 +43,7 @@ class PolicyDataset:
         if velocity_noise < 0 or (velocity_noise and not velocity_state):
             raise ValueError(f"velocity_noise must be >= 0 and needs velocity_state, got {velocity_noise}")
         self.velocity_noise = float(velocity_noise)
+        self.action_frame = check_frame(action_frame)
         self.frames, self.actions, self.poses = [], [], []
         for ep in episodes:
             frames = torch.as_tensor(np.asarray(_get(ep, "frames")))
@@ -51,9 +53,12 @@ class PolicyDataset:
             # (L, 3, H, W) as a view of the loaded array, not a copy: 3,800 episodes would
             # otherwise need twice their ~5 GB while the dataset is built (batches copy anyway)
             self.frames.append(frames.permute(0, 3, 1, 2))
-            self.actions.append(torch.as_tensor(np.asarray(_get(ep, "actions")), dtype=torch.float32))
-            width = np.asarray(_get(ep, "finger_width")) if gripper_state else None
             pose = np.asarray(_get(ep, "ee_pose"))
+            acts = np.asarray(_get(ep, "actions"))
+            if action_frame == "start":      # ttlib.policy.action_frame: translations that do not turn
+                acts = hand_to_start(acts, pose[:len(acts), 3:7])
+            self.actions.append(torch.as_tensor(acts, dtype=torch.float32))
+            width = np.asarray(_get(ep, "finger_width")) if gripper_state else None
             motion = chunk_motion(pose, chunk) if velocity_state else None
             self.poses.append(robot_state(pose, width, gripper_state, motion))
         # Every (episode, t) pair is one sample.

@@ -58,10 +58,16 @@ class PolicyConfig:
     # mean: normalised, they are pure noise that took 2 of the loss's 7 shares. 0 keeps every
     # dimension (the checkpoints of sessions 1-4).
     constant_action_std: float = 0.0
+    # The frame of the predicted translations (ttlib.policy.action_frame): "hand" (the world's own:
+    # it turns with the gripper) or "start" (the hand's start pose, which does not turn).
+    action_frame: str = "hand"
 
     def __post_init__(self):
         if self.kind not in KINDS:
             raise ValueError(f"unknown policy kind {self.kind!r}; expected one of {KINDS}")
+        from .action_frame import check_frame
+
+        check_frame(self.action_frame)
         self.image_hw = tuple(self.image_hw)
         self.resnet_strides = tuple(self.resnet_strides)
 
@@ -76,6 +82,8 @@ class PolicyConfig:
         for name in ("gripper_state", "velocity_state", "velocity_noise"):
             if not d[name]:   # stored only when on, so older checkpoints and run folders still match
                 del d[name]
+        if d["action_frame"] == "hand":
+            del d["action_frame"]
         return d
 
     @classmethod

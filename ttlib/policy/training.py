@@ -49,11 +49,11 @@ def dataset_for(cfg: PolicyConfig, episodes, temporal_noise: bool = True,
                                          num_goals=cfg.num_goals, temporal_noise=temporal_noise,
                                          text_len=cfg.text_len, gripper_state=cfg.gripper_state,
                                          velocity_state=cfg.velocity_state,
-                                         velocity_noise=cfg.velocity_noise)
+                                         velocity_noise=cfg.velocity_noise, action_frame=cfg.action_frame)
     return PolicyDataset(list(episodes)[:limit], kind=cfg.kind, chunk=cfg.chunk, num_goals=cfg.num_goals,
                          temporal_noise=temporal_noise, text_len=cfg.text_len,
                          gripper_state=cfg.gripper_state, velocity_state=cfg.velocity_state,
-                         velocity_noise=cfg.velocity_noise)
+                         velocity_noise=cfg.velocity_noise, action_frame=cfg.action_frame)
 
 
 def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=None,
@@ -92,9 +92,11 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
         start = load_checkpoint(init)
         theirs = start.get("config", {}).get(CHECKPOINT_KEY)
         theirs = None if theirs is None else PolicyConfig.from_dict(theirs)
-        if theirs is not None and theirs != cfg:
+        # the action frame may change from one phase to the next: same weights, other labels
+        same = lambda k: k in ("action_frame",) or getattr(cfg, k) == getattr(theirs, k)  # noqa: E731
+        if theirs is not None and not all(same(k) for k in dataclasses.asdict(theirs)):
             diffs = [f"{k}: init has {v!r}, this run {getattr(cfg, k)!r}"
-                     for k, v in dataclasses.asdict(theirs).items() if getattr(cfg, k) != v]
+                     for k, v in dataclasses.asdict(theirs).items() if not same(k)]
             raise ValueError(f"{init} holds another policy configuration than this run's:\n  "
                              + "\n  ".join(diffs) + "\npass the same model settings to every phase")
         model.load_state_dict(start["ema"] if start.get("ema") is not None else start["model"])
