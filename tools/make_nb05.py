@@ -318,6 +318,104 @@ print(f"off the clean path: median {np.median(d):.1f} mm, 90th percentile {np.pe
       f"max {d.max():.1f} mm")
 """)
 md(r"""
+## 7 · What the failure table did not say: the cubes
+
+Counted by the *picked block's shape* instead of by failure mode, the phase-5 DiVA's 200 validation
+scenes (session 13, `tools/failure_modes.py`) split sharply: it placed **every one of the 114
+cylinders** and 68 of the 86 cubes, and the cubes failed more the more they were turned: 27 of 29
+placed with the cube's yaw (modulo 90 degrees) under 15 degrees, 26 of 31 between 15 and 30, 15 of
+26 between 30 and 45. The expert turns the gripper to a cube's yaw before it grasps (so the fingers
+close on two faces); the policy **never turned**: in all 86 cube scenes its gripper's yaw when the
+fingers closed was within 0.7 degrees of where it started. A finger pair closing on a 40-degree cube
+meets its edges, and the cube slips or squirts away.
+
+Why would a policy trained on thousands of turns never turn? Two reasons, both worth knowing.
+
+**The L1 loss fits a median.** For actions $a$ that the policy cannot tell apart from what it sees,
+the constant that minimises the mean absolute error is their median, not their mean:
+
+$$\arg\min_c\; \mathbb{E}\,|a - c| = \operatorname{median}(a), \qquad \arg\min_c\; \mathbb{E}\,(a - c)^2 = \mathbb{E}\,a.$$
+
+The expert turns in the first two to five steps of an episode and again on its way home, so only
+~4% of the recorded steps hold a turn (the sample episodes below). Unless the image makes the turning
+steps stand out, their median is exactly 0, and an L1 policy sits there.
+
+**The translation is in the hand's frame.** The world's $(dx, dy, dz)$ move the end effector in its own
+frame (`ttlib.sim.robot`), which turns with the hand. After the expert has turned by the cube's yaw
+$\psi$, its recorded $(dx, dy)$ are rotated by $\psi$: the same move over the table has other
+numbers in a cube's demonstration than in a cylinder's. A policy that does not read $\psi$ averages
+labels that disagree. `ttlib.policy.action_frame` offers the other choice: translations in the frame
+of the hand's *start* pose, which does not turn,
+
+$$a^{\text{start}}_{xyz} = R_{\text{start}}^{\top} R(q_t)\, a^{\text{hand}}_{xyz},$$
+
+each executed step turned back into the hand's frame with the pose it is executed from.
+""")
+code(r"""
+from ttlib.policy.action_frame import hand_to_start
+
+turning = sum(int((np.abs(ep.actions[:, 5]) > 0.01).sum()) for ep in sample)
+steps_all = sum(len(ep.actions) for ep in sample)
+print(f"{turning} of {steps_all} recorded steps turn the gripper ({100 * turning / steps_all:.1f}%)")
+ep = max(sample, key=lambda e: int((np.abs(e.actions[:12, 5]) > 0.01).sum()))   # the longest first turn
+start = hand_to_start(ep.actions, ep.ee_pose[:len(ep.actions), 3:7])
+fig, axes = plt.subplots(1, 2, figsize=(10, 3))
+axes[0].plot(ep.actions[:, 5], label="dyaw (rad)")
+axes[0].set_xlabel("step"); axes[0].set_title(f"the turns of one demo: {ep.prompt!r}", fontsize=9)
+for i, name in ((0, "dx"), (1, "dy")):
+    axes[1].plot(1000 * ep.actions[:, i], label=f"{name}, hand frame")
+    axes[1].plot(1000 * start[:, i], "--", label=f"{name}, start frame")
+axes[1].set_xlabel("step"); axes[1].set_ylabel("mm per step"); axes[1].set_title("the same moves in two frames")
+for a in axes:
+    a.legend(fontsize=7)
+fig.tight_layout()
+""")
+md(r"""
+**Exercise 4.** Write `best_constant_l1(values)`: the single number $c$ that minimises the mean of
+$|v - c|$ over an array of values. Then see what it is for the recorded turns of the sample
+episodes, against the mean.
+""")
+code(r"""
+def best_constant_l1(values):
+    '''The constant c that minimises mean(|values - c|).'''
+    ### BEGIN SOLUTION
+    return float(np.median(values))
+    ### END SOLUTION
+""")
+code(r"""
+def best_constant_l1_reference(values):
+    grid = np.unique(np.asarray(values, float))                  # the optimum lies on a data point
+    return float(grid[np.argmin([np.abs(values - c).mean() for c in grid])])
+
+rng = np.random.default_rng(1)
+cases = [(rng.normal(size=9),), (np.array([0.0] * 7 + [5.0, 5.0]),), (np.array([2.0]),)]   # odd sizes: one median
+done = checks.check(best_constant_l1, best_constant_l1_reference, cases, name="best_constant_l1")
+turns = np.concatenate([ep.actions[:, 5] for ep in sample])
+c = (best_constant_l1 if done else best_constant_l1_reference)(turns)
+print(f"recorded dyaw: best constant under L1 {c:+.4f} rad, under L2 (the mean) {turns.mean():+.4f}; "
+      f"the turning steps alone: mean |dyaw| {np.abs(turns[np.abs(turns) > 0.01]).mean():.3f} rad")
+""")
+md(r"""
+What session 13 tried on top of the phase-5 weights, each measured on the same 200 validation
+scenes (in distribution / OOD, 100 each; phase 5: 91 / 91) and with `tools/yaw_probe.py` (the
+predicted turn on the demonstrations' turning chunks; the expert's is 0.33 rad):
+
+| fine-tune from phase 5 | predicted turn | placed |
+|---|---|---|
+| 2,000 steps, a quarter of each batch from the first 4 steps of its episode | 0.000 rad | (not run) |
+| + a squared error on the yaw beside the L1 (weight 0.1) | 0.000 rad | (not run) |
+| a squared error *instead of* the L1 on the yaw (weight 0.1), 800 steps | 0.015 rad | (not run) |
+| the same (weight 0.3), + 2,000 demonstrations with the **delayed turn** (`--kind perturbed_turn`: the turn executed up to 20 steps late, the expert's turn recorded), 2,000 steps | 0.021 rad | 89 / 86 |
+| translations in the start frame, 3,000 steps | 0.000 rad | 92 / 88 |
+| *the policy's own steps with the turn forced to the cube's yaw* | (forced) | 75 / 74 |
+
+None of them taught the turn, and the last row says why forcing it does not help either: a policy
+that learned to move without turning issues its moves for an unturned hand, and in the hand's frame
+a turned hand sends them elsewhere. A turn that was never learned while the image features formed
+is not learned in a few thousand steps afterwards; the next thing to try is the whole recipe from
+scratch with the start frame and the turn in the data from the first step.
+""")
+md(r"""
 The full measurement is a benchmark:
 
 ```
