@@ -408,12 +408,16 @@ predicted turn on the demonstrations' turning chunks; the expert's is 0.33 rad):
 | the same (weight 0.3), + 2,000 demonstrations with the **delayed turn** (`--kind perturbed_turn`: the turn executed up to 20 steps late, the expert's turn recorded), 2,000 steps | 0.021 rad | 89 / 86 |
 | translations in the start frame, 3,000 steps | 0.000 rad | 92 / 88 |
 | *the policy's own steps with the turn forced to the cube's yaw* | (forced) | 75 / 74 |
+| *the start-frame policy with the turn forced to the cube's yaw* | (forced) | **98 / 97** |
 
-None of them taught the turn, and the last row says why forcing it does not help either: a policy
-that learned to move without turning issues its moves for an unturned hand, and in the hand's frame
-a turned hand sends them elsewhere. A turn that was never learned while the image features formed
-is not learned in a few thousand steps afterwards; the next thing to try is the whole recipe from
-scratch with the start frame and the turn in the data from the first step.
+None of them taught the turn. The two forced rows (a diagnostic that reads the block's true yaw, not
+a method) say what the turn is worth and why the frame matters: forced on the hand-frame policy it
+*hurts* (a policy that learned to move without turning issues its moves for an unturned hand, and
+in the hand's frame a turned hand sends them elsewhere); forced on the start-frame policy it places
+98 and 97 of 100, every in-distribution cube included. So the gap to the targets is one thing the
+policy does not learn: the turn. A turn that was never learned while the image features formed is
+not learned in a few thousand steps afterwards; the next thing to try is the whole recipe from
+scratch in the start frame, with the turn in the data from the first step.
 """)
 md(r"""
 The full measurement is a benchmark:
