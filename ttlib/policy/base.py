@@ -38,7 +38,7 @@ def policy_loss(model, batch: dict, action_weights=None, l2_weights=None) -> tup
     `action_weights` (7 numbers, default all 1) weighs each action dimension's L1 error;
     `l2_weights` (7 numbers) adds ``w * (pred - target)**2`` per dimension. L1 drives a prediction
     to the *median* of what the policy cannot tell apart: for an action that is zero in most
-    samples (the gripper's turn to a cube's yaw, ~3% of them) it stays exactly 0 until the images
+    samples (the gripper's turn to a cube's yaw: ~4% of the recorded steps) it stays exactly 0 until the images
     separate the turning samples from the rest, so the features that would separate them get no
     pull. A squared error pulls towards the *mean*, which weak evidence already moves. The logged
     ``l1`` is always the plain mean, so runs with and without weights compare.

@@ -69,8 +69,7 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     settings come from the profile's `policy` section; keyword overrides change model sizes.
     init: a checkpoint whose weights (and action/pose normalisers) start the run; phase: training
     settings that replace the profile's (steps, batch_size, samples_per_plan, start_samples, lr,
-    schedule), e.g.
-    the profile's ``finetune`` phase.
+    schedule, action_weights, l2_weights), e.g. the profile's ``finetune`` phase.
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
@@ -92,8 +91,9 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
         start = load_checkpoint(init)
         theirs = start.get("config", {}).get(CHECKPOINT_KEY)
         theirs = None if theirs is None else PolicyConfig.from_dict(theirs)
-        # the action frame may change from one phase to the next: same weights, other labels
-        same = lambda k: k in ("action_frame",) or getattr(cfg, k) == getattr(theirs, k)  # noqa: E731
+        def same(k):   # the action frame may change from one phase to the next: same weights, other labels
+            return k == "action_frame" or getattr(cfg, k) == getattr(theirs, k)
+
         if theirs is not None and not all(same(k) for k in dataclasses.asdict(theirs)):
             diffs = [f"{k}: init has {v!r}, this run {getattr(cfg, k)!r}"
                      for k, v in dataclasses.asdict(theirs).items() if not same(k)]

@@ -18,8 +18,8 @@ an episode is kept only if the expert still succeeds, as for clean demonstration
     executed = noise.perturb(action, expert.phase)     # the world gets this; the episode records `action`
 
 **The delayed turn** (``turn_delay_max > 0``, session 13; the ``perturbed_turn`` recordings). The
-expert turns the gripper to a cube's yaw in the first ~3 steps of its approach, so only ~3% of the
-clean samples hold a turn, and DiVA learned never to turn: it grasped every cube at yaw 0 and
+expert turns the gripper to a cube's yaw in the first ~3 steps of its approach, so only a few
+percent of the clean samples hold a turn, and DiVA learned never to turn: it grasped every cube at yaw 0 and
 failed most on cubes turned by 30-45 degrees. Here the executed turn is held at 0 for the first d
 steps of the approach (d drawn per episode, uniform in 0..turn_delay_max) while the expert's own
 turn is recorded: it arrives over the cube unturned, the state DiVA ends up in, and goes on asking
@@ -67,7 +67,8 @@ class ActionNoise:
         self.approach_steps = 0
 
     def perturb(self, action, phase: str) -> np.ndarray:
-        """The action to execute: ``action`` with noise on its translation (not in QUIET_PHASES)."""
+        """The action to execute: ``action`` with noise on its translation (not in QUIET_PHASES) and,
+        with ``turn_delay_max``, its turn held at 0 for the approach's first ``turn_delay`` steps."""
         if self.t % self.s.hold == 0:
             on = self.rng.random() < self.s.p_drift
             self.drift = self.rng.normal(0.0, self.s.drift_std, 3) if on else np.zeros(3)
