@@ -10,7 +10,10 @@ blocks), so OOD fixes can be chosen without the test seeds. --clamp K: every nor
 clamped to [-K, K] on top of the pose normaliser's hold (session 10, K = 4: 45 + 39 of 100 placed
 against 45 + 38 with the hold alone, so nothing of it is in ttlib). --binary-gripper: each gripper
 command snapped to +-1 (session 13: 87 + 89 of 100 placed against 91 + 91 continuous, so the
-rollout keeps the policy's own command).
+rollout keeps the policy's own command). --oracle-turn: a diagnostic that reads the picked block's
+true yaw: each executed step's turn is replaced by the turn to its grasp yaw (session 13: 75 / 74
+with the phase-5 DiVA, 98 / 97 with the start-frame fine-tune). Each summary also counts success by
+the picked block's shape (every phase-5 failure picked a cube).
 """
 from __future__ import annotations
 
@@ -99,7 +102,9 @@ def main() -> None:
             lines.append(f"seed {s} ({task.kind}, {r['prompt']!r}): {mode}, closest "
                          f"{100 * r['closest_approach_m']:.1f} cm, final {100 * final:.1f} cm from the goal, "
                          f"{r['steps']} steps")
-    lines.append(f"{args.checkpoint}{f' clamped to +-{args.clamp:g}' if args.clamp is not None else ''}{' binary gripper' if args.binary_gripper else ''}{' oracle turn' if args.oracle_turn else ''} on "
+    tags = "".join([f" clamped to +-{args.clamp:g}" if args.clamp is not None else "",
+                    " binary gripper" if args.binary_gripper else "", " oracle turn" if args.oracle_turn else ""])
+    lines.append(f"{args.checkpoint}{tags} on "
                  f"{'OOD ' if args.ood else ''}validation seeds {args.seeds} ({time.perf_counter() - t0:.0f} s): "
                  + ", ".join(f"{k} {v}" for k, v in counts.most_common()))
     lines.append("success by task kind: " + ", ".join(
