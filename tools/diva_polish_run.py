@@ -23,7 +23,7 @@ from ttlib.policy.training import train_policy
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--init", required=True)
+    ap.add_argument("--init", default=None, help="the finished phase to start from (default: from scratch)")
     ap.add_argument("--run-dir", required=True)
     ap.add_argument("--steps", type=int, default=3500)
     ap.add_argument("--lr", type=float, default=1e-4)
