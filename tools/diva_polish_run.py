@@ -7,7 +7,9 @@ learning rate, and an average of the weights (EMA), to test whether more trainin
 
 --data: episode folders under runs/data (default: the recover phase's); session 11 added
 train_more (500 more clean demonstrations, seeds 500:2000) and perturbed_more (300 more perturbed
-ones), 900 + 900 as the paper's 900 demonstrations.
+ones), 900 + 900 as the paper's 900 demonstrations. Session 13 added --start-samples,
+--action-weights, --l2-weights, --action-frame and --warmup (the phase and model settings of the same
+names), and leaving out --init trains from scratch.
 
 Session 9 measured that the recipe's length matters a great deal (2,000 + 1,000 + 2,500 steps:
 12 / 100 placed on validation; 4,000 + 2,000 + 3,500: 75 / 100). The model settings come from the

@@ -107,10 +107,10 @@ def main() -> None:
     lines.append(f"{args.checkpoint}{tags} on "
                  f"{'OOD ' if args.ood else ''}validation seeds {args.seeds} ({time.perf_counter() - t0:.0f} s): "
                  + ", ".join(f"{k} {v}" for k, v in counts.most_common()))
-    lines.append("success by task kind: " + ", ".join(
-        f"{k}: {by_kind[(k, True)]}/{by_kind[(k, True)] + by_kind[(k, False)]}" for k in ("near", "stack"))
-        + "; by the picked block's shape: " + ", ".join(
-        f"{k}: {by_kind[(k, True)]}/{by_kind[(k, True)] + by_kind[(k, False)]}" for k in ("cube", "cylinder")))
+    def tally(keys):
+        return ", ".join(f"{k}: {by_kind[(k, True)]}/{by_kind[(k, True)] + by_kind[(k, False)]}" for k in keys)
+    lines.append(f"success by task kind: {tally(('near', 'stack'))}; by the picked block's shape: "
+                 f"{tally(('cube', 'cylinder'))}")
     text = "\n".join(lines)
     print(text)
     if args.out:

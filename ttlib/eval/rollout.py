@@ -150,7 +150,7 @@ class PolicyRunner:
         """One action of the chunk as the world takes it, at the pose it is executed from: a policy
         that predicts translations in the start frame has them turned into the hand's frame."""
         if getattr(self.config, "action_frame", "hand") == "start":
-            from ttlib.policy.action_frame import start_to_hand
+            from ttlib.policy.action_frame import start_to_hand   # here: ttlib.policy loads torch
 
             return start_to_hand(action, np.asarray(ee_pose)[3:7])
         return action
@@ -395,6 +395,7 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
         except RolloutFailure as e:
             reason = str(e)
         steps = 0
+        to_world = getattr(runner, "step_action", None)     # a policy's own action frame, per step
         while reason is None and steps < max_steps and not watch.done:
             q0 = time.perf_counter()
             try:
@@ -406,7 +407,6 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
                 reason = f"policy failed at step {steps}: {bad}"
                 log.warning("seed %s: %s", seed, reason)
                 break
-            to_world = getattr(runner, "step_action", None)
             for action in chunk:
                 world.step(action if to_world is None else to_world(action, world.ee_pose()))
                 steps += 1
