@@ -9,7 +9,7 @@ learning rate, and an average of the weights (EMA), to test whether more trainin
 train_more (500 more clean demonstrations, seeds 500:2000) and perturbed_more (300 more perturbed
 ones), 900 + 900 as the paper's 900 demonstrations. Session 13 added --start-samples,
 --action-weights, --l2-weights, --action-frame and --warmup (the phase and model settings of the same
-names), and leaving out --init trains from scratch.
+names), and leaving out --init trains from scratch; session 14 --grasp-yaw-weight (a grasp-yaw head).
 
 Session 9 measured that the recipe's length matters a great deal (2,000 + 1,000 + 2,500 steps:
 12 / 100 placed on validation; 4,000 + 2,000 + 3,500: 75 / 100). The model settings come from the
@@ -37,6 +37,8 @@ if __name__ == "__main__":
     ap.add_argument("--l2-weights", default="", help="7 comma-separated weights of an added squared error")
     ap.add_argument("--action-frame", default=None, choices=("hand", "start"),
                     help="the frame of the predicted translations (ttlib.policy.action_frame)")
+    ap.add_argument("--grasp-yaw-weight", type=float, default=0.0,
+                    help="> 0: a DiVA with a grasp-yaw head (PolicyConfig.grasp_yaw_head), its squared error at this weight")
     ap.add_argument("--warmup", type=int, default=None, help="warm-up steps (default: the recover phase's)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -48,12 +50,15 @@ if __name__ == "__main__":
         phase["action_weights"] = tuple(float(v) for v in args.action_weights.split(","))
     if args.l2_weights:
         phase["l2_weights"] = tuple(float(v) for v in args.l2_weights.split(","))
+    overrides = {"action_frame": args.action_frame} if args.action_frame else {}
+    if args.grasp_yaw_weight:
+        phase["grasp_yaw_weight"] = args.grasp_yaw_weight
+        overrides["grasp_yaw_head"] = True
     if args.warmup is not None:
         phase["warmup_steps"] = args.warmup
     if args.ema:
         phase["ema_decay"] = args.ema
     data = args.data.split(",") if args.data else rec["data"]
     res = train_policy("diva", [config.RUNS / "data" / d for d in data], run_dir=Path(args.run_dir),
-                       init=args.init, phase=phase, progress=False,
-                       **({"action_frame": args.action_frame} if args.action_frame else {}))
+                       init=args.init, phase=phase, progress=False, **overrides)
     print("done", res.wall_time_s, sum(res.losses[-100:]) / 100)

@@ -40,6 +40,8 @@ def main() -> None:
                     help="each gripper command snapped to +-1 (the expert's only two values)")
     ap.add_argument("--oracle-turn", action="store_true",
                     help="each executed step's turn replaced by the turn to the picked cube's grasp yaw")
+    ap.add_argument("--yaw-control", default=None, choices=("chunk", "head"),
+                    help="how the hand turns (PolicyConfig.yaw_control; default: the checkpoint's)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     try:
@@ -48,6 +50,8 @@ def main() -> None:
         raise SystemExit(str(e)) from None
     torch.set_num_threads(1)
     world, runner = make_world(), make_runner("diva-oracle", args.checkpoint)
+    if args.yaw_control:
+        runner.yaw_control = args.yaw_control
     if args.clamp is not None:
         plain, k = runner.model.pose_norm.normalize, args.clamp
         runner.model.pose_norm.normalize = lambda x: plain(x).clamp(-k, k)
@@ -103,7 +107,8 @@ def main() -> None:
                          f"{100 * r['closest_approach_m']:.1f} cm, final {100 * final:.1f} cm from the goal, "
                          f"{r['steps']} steps")
     tags = "".join([f" clamped to +-{args.clamp:g}" if args.clamp is not None else "",
-                    " binary gripper" if args.binary_gripper else "", " oracle turn" if args.oracle_turn else ""])
+                    " binary gripper" if args.binary_gripper else "", " oracle turn" if args.oracle_turn else "",
+                    f" yaw control {runner.yaw_control}"])
     lines.append(f"{args.checkpoint}{tags} on "
                  f"{'OOD ' if args.ood else ''}validation seeds {args.seeds} ({time.perf_counter() - t0:.0f} s): "
                  + ", ".join(f"{k} {v}" for k, v in counts.most_common()))

@@ -141,18 +141,41 @@ class PolicyRunner:
     def reset(self, scene, task, first_frame, info: EpisodeInfo) -> None:
         self._check_camera(info)
         self._motion = None             # a new episode: no previous query
+        self.grasp_yaw = None           # yaw_control "head": the first query's prediction
+
+    @property
+    def yaw_control(self) -> str:
+        """"chunk" or "head" (PolicyConfig.yaw_control); set ``runner.yaw_control`` to compare both."""
+        return getattr(self, "_yaw_control", None) or getattr(self.config, "yaw_control", "chunk")
+
+    @yaw_control.setter
+    def yaw_control(self, value: str) -> None:
+        if value not in ("chunk", "head") or (value == "head" and not getattr(self.config, "grasp_yaw_head", False)):
+            raise ValueError(f"yaw_control must be 'chunk', or 'head' for a DiVA with a grasp-yaw head; got {value!r}")
+        self._yaw_control = value
 
     def act(self, obs: dict) -> np.ndarray:
         frame, pose = self._obs_tensors(obs)
-        return self.model.predict_chunk(frame, pose, **self.extra_inputs)[0].float().cpu().numpy()
+        chunk = self.model.predict_chunk(frame, pose, **self.extra_inputs)[0].float().cpu().numpy()
+        if self.yaw_control == "head" and getattr(self, "grasp_yaw", None) is None:
+            self.grasp_yaw = float(self.model.predicted_grasp_yaw()[0])   # from the untouched scene
+        return chunk
 
     def step_action(self, action: np.ndarray, ee_pose) -> np.ndarray:
         """One action of the chunk as the world takes it, at the pose it is executed from: a policy
-        that predicts translations in the start frame has them turned into the hand's frame."""
+        that predicts translations in the start frame has them turned into the hand's frame; with
+        yaw_control "head" the turn goes towards the predicted grasp yaw at the expert's rate."""
         if getattr(self.config, "action_frame", "hand") == "start":
             from ttlib.policy.action_frame import start_to_hand   # here: ttlib.policy loads torch
 
-            return start_to_hand(action, np.asarray(ee_pose)[3:7])
+            action = start_to_hand(action, np.asarray(ee_pose)[3:7])
+        if self.yaw_control == "head" and getattr(self, "grasp_yaw", None) is not None:
+            from ttlib.sim.expert import TURN
+            from ttlib.sim.transforms import wrap_angle, yaw_of
+
+            action = np.array(action, np.float32, copy=True)
+            # the action's turn is about the hand's axis, which points down: minus the world's yaw
+            action[5] = -np.clip(wrap_angle(self.grasp_yaw - yaw_of(np.asarray(ee_pose)[3:7])), -TURN, TURN)
         return action
 
 

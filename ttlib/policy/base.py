@@ -31,7 +31,8 @@ def _dimension_weights(name: str, weights, dims: int) -> torch.Tensor | None:
     return w
 
 
-def policy_loss(model, batch: dict, action_weights=None, l2_weights=None) -> tuple[torch.Tensor, dict]:
+def policy_loss(model, batch: dict, action_weights=None, l2_weights=None,
+                grasp_yaw_weight: float = 0.0) -> tuple[torch.Tensor, dict]:
     """L1 between predicted and demonstrated (normalised) actions; padded steps are ignored.
 
     `model` may be wrapped (DistributedDataParallel): the forward pass goes through the wrapper.
@@ -42,6 +43,9 @@ def policy_loss(model, batch: dict, action_weights=None, l2_weights=None) -> tup
     separate the turning samples from the rest, so the features that would separate them get no
     pull. A squared error pulls towards the *mean*, which weak evidence already moves. The logged
     ``l1`` is always the plain mean, so runs with and without weights compare.
+
+    `grasp_yaw_weight` > 0 adds that weight times the squared error of a DiVA's grasp-yaw head
+    (``grasp_yaw_head``) against the batch's ``grasp_yaw`` labels, logged as ``grasp_yaw``.
     """
     net = model.module if hasattr(model, "module") else model
     pred = model(*net.batch_inputs(batch))
@@ -58,7 +62,17 @@ def policy_loss(model, batch: dict, action_weights=None, l2_weights=None) -> tup
     loss = plain if w1 is None else masked_l1(pred * w1, target * w1, mask)
     if w2 is not None:
         loss = loss + masked_l1((pred - target).square() * w2, torch.zeros_like(target), mask)
-    return loss, {"l1": float(plain.detach())}
+    logs = {"l1": float(plain.detach())}
+    if grasp_yaw_weight:
+        if getattr(net, "last_grasp_yaw", None) is None or "grasp_yaw" not in batch:
+            raise ValueError("grasp_yaw_weight needs a DiVA with grasp_yaw_head=True and batches with "
+                             "grasp_yaw labels (PolicyDataset.grasp_yaw_labels = True)")
+        valid = batch["grasp_yaw_mask"].float()
+        err = (net.last_grasp_yaw.float() - batch["grasp_yaw"].float()).square().sum(-1)
+        yaw_err = (err * valid).sum() / valid.sum().clamp_min(1.0)
+        loss = loss + grasp_yaw_weight * yaw_err
+        logs["grasp_yaw"] = float(yaw_err.detach())
+    return loss, logs
 
 
 class PolicyBase(nn.Module):

@@ -10,6 +10,8 @@ One sample is one moment t of one demonstration:
     goal_frames  N frames of the whole demonstration, one per group (temporal noise)  (N, 3, H, W)
     text_tokens, text_mask   (ACT + language) the instruction's MiniLM tokens
     gesture_image            (ACT + gesture) the two recorded gesture points, drawn
+    grasp_yaw, grasp_yaw_mask  (with ``grasp_yaw_labels = True``) the demonstration's grasp yaw as
+                 (cos 4 yaw, sin 4 yaw), the same at every t; mask False if the fingers never close
 Past the end the robot should stop changing what it does, so padding repeats the last action; the
 mask keeps those steps out of the loss all the same.
 """
@@ -24,6 +26,18 @@ from .action_frame import check_frame, hand_to_start
 from .gesture_input import gesture_image
 from .goals import even_goal_indices, temporal_noise_goal_indices
 from .inputs import chunk_motion, robot_state
+
+
+def grasp_yaw_label(poses, actions) -> torch.Tensor:
+    """(cos 4 yaw, sin 4 yaw, valid) of a demonstration: the hand's yaw about the world's z when the
+    gripper is first commanded closed (the expert turned to the block before that); valid 0 if never."""
+    from ttlib.sim.transforms import yaw_of
+
+    closing = np.flatnonzero(np.asarray(actions)[:, 6] < 0)
+    if not len(closing):
+        return torch.tensor([1.0, 0.0, 0.0])
+    yaw = yaw_of(np.asarray(poses)[int(closing[0]), 3:7])
+    return torch.tensor([np.cos(4 * yaw), np.sin(4 * yaw), 1.0], dtype=torch.float32)
 
 
 def _get(ep, name):
@@ -44,7 +58,8 @@ class PolicyDataset:
             raise ValueError(f"velocity_noise must be >= 0 and needs velocity_state, got {velocity_noise}")
         self.velocity_noise = float(velocity_noise)
         self.action_frame = check_frame(action_frame)
-        self.frames, self.actions, self.poses = [], [], []
+        self.frames, self.actions, self.poses, self.grasp_yaws = [], [], [], []
+        self.grasp_yaw_labels = False      # train_policy turns it on for a DiVA with a grasp-yaw head
         for ep in episodes:
             frames = torch.as_tensor(np.asarray(_get(ep, "frames")))
             if frames.dim() != 4 or frames.shape[-1] != 3 or frames.dtype != torch.uint8:
@@ -55,6 +70,7 @@ class PolicyDataset:
             self.frames.append(frames.permute(0, 3, 1, 2))
             pose = np.asarray(_get(ep, "ee_pose"))
             acts = np.asarray(_get(ep, "actions"))
+            self.grasp_yaws.append(grasp_yaw_label(pose, acts))
             if action_frame == "start":      # ttlib.policy.action_frame: translations that do not turn
                 acts = hand_to_start(acts, pose[:len(acts), 3:7])
             self.actions.append(torch.as_tensor(acts, dtype=torch.float32))
@@ -122,6 +138,7 @@ class PolicyDataset:
         }
         if self.kind == "diva":
             out["goal_frames"] = self.frames[e][self.goal_indices(e, generator)]
+        self._add_grasp_yaw(out, e)
         if self.text_tokens is not None:
             out["text_tokens"], out["text_mask"] = self.text_tokens[e], self.text_mask[e]
         if self.gestures is not None:
@@ -173,6 +190,12 @@ class PolicyDataset:
     def _item_at(self, e: int, t: int, goals: torch.Tensor, generator=None) -> dict:
         acts = self.actions[e]
         steps = torch.arange(t, t + self.chunk)
-        return {"obs_image": self.frames[e][t], "ee_pose": self._state(e, t, generator),
-                "actions": acts[steps.clamp(max=len(acts) - 1)], "action_mask": steps < len(acts),
-                "goal_frames": self.frames[e][goals]}
+        out = {"obs_image": self.frames[e][t], "ee_pose": self._state(e, t, generator),
+               "actions": acts[steps.clamp(max=len(acts) - 1)], "action_mask": steps < len(acts),
+               "goal_frames": self.frames[e][goals]}
+        self._add_grasp_yaw(out, e)
+        return out
+
+    def _add_grasp_yaw(self, out: dict, e: int) -> None:
+        if self.grasp_yaw_labels:
+            out["grasp_yaw"], out["grasp_yaw_mask"] = self.grasp_yaws[e][:2], self.grasp_yaws[e][2] > 0

@@ -27,5 +27,9 @@ class ImageEncoder(nn.Module):
         self.register_buffer("pos", pos, persistent=False)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        fmap = self.proj(self.backbone(to_float_image(images)))   # [B, dim, h, w]
+        # Frames stacked from (H, W, 3) arrays arrive channels-last; on an AVX2 CPU without AMX
+        # (an AMD EPYC, session 14) torch 2.13's convolution backward on such a tensor corrupted
+        # the heap and aborted the process, so the encoder always works on a contiguous copy.
+        x = to_float_image(images).contiguous()
+        fmap = self.proj(self.backbone(x))                          # [B, dim, h, w]
         return fmap.flatten(2).transpose(1, 2) + self.pos           # [B, h*w, dim]

@@ -9,6 +9,7 @@ import dataclasses
 from dataclasses import dataclass
 
 KINDS = ("diva", "act_v", "act_vl", "act_vlg")
+YAW_CONTROLS = ("chunk", "head")
 
 
 @dataclass
@@ -61,6 +62,16 @@ class PolicyConfig:
     # The frame of the predicted translations (ttlib.policy.action_frame): "hand" (the world's own:
     # it turns with the gripper) or "start" (the hand's start pose, which does not turn).
     action_frame: str = "hand"
+    # A second output of DiVA: the grasp yaw of the block to pick (the hand's yaw, about the world's
+    # z, when the expert's fingers first close; cos and sin of 4 x yaw, as a cube looks the same
+    # every 90 degrees), read from the encoder's output and trained with a squared error on every
+    # sample (phase key ``grasp_yaw_weight``). The turn is ~3% of the recorded actions and DiVA never
+    # learned it from them (session 13); the yaw is the same label at every step of a demonstration.
+    grasp_yaw_head: bool = False
+    # How the executed chunk turns the hand: "chunk" (the chunk's own turn) or "head" (each step
+    # turns towards the grasp yaw the head predicted at the episode's first query, at the expert's
+    # rate, as the scripted expert does; needs grasp_yaw_head).
+    yaw_control: str = "chunk"
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -68,6 +79,10 @@ class PolicyConfig:
         from .action_frame import check_frame
 
         check_frame(self.action_frame)
+        if self.yaw_control not in YAW_CONTROLS:
+            raise ValueError(f"yaw_control must be one of {YAW_CONTROLS}, got {self.yaw_control!r}")
+        if self.yaw_control == "head" and not (self.grasp_yaw_head and self.kind == "diva"):
+            raise ValueError("yaw_control='head' needs a DiVA with grasp_yaw_head=True")
         self.image_hw = tuple(self.image_hw)
         self.resnet_strides = tuple(self.resnet_strides)
 
@@ -82,8 +97,9 @@ class PolicyConfig:
         for name in ("gripper_state", "velocity_state", "velocity_noise"):
             if not d[name]:   # stored only when on, so older checkpoints and run folders still match
                 del d[name]
-        if d["action_frame"] == "hand":
-            del d["action_frame"]
+        for name, default in (("action_frame", "hand"), ("grasp_yaw_head", False), ("yaw_control", "chunk")):
+            if d[name] == default:   # stored only when changed, so older checkpoints still match
+                del d[name]
         return d
 
     @classmethod

@@ -69,7 +69,7 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     settings come from the profile's `policy` section; keyword overrides change model sizes.
     init: a checkpoint whose weights (and action/pose normalisers) start the run; phase: training
     settings that replace the profile's (steps, batch_size, samples_per_plan, start_samples, lr,
-    schedule, action_weights, l2_weights), e.g. the profile's ``finetune`` phase.
+    schedule, action_weights, l2_weights, grasp_yaw_weight), e.g. the profile's ``finetune`` phase.
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
@@ -80,6 +80,7 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     cfg = PolicyConfig.from_profile(kind, profile_name, **model_overrides)
     data = dataset_for(cfg, episodes_dir, temporal_noise, limit)
     data.samples_per_plan = int(train_settings.get("samples_per_plan", 1))
+    data.grasp_yaw_labels = bool(cfg.grasp_yaw_head)
     if train_settings.get("start_samples"):
         data.start_samples = tuple(int(v) for v in train_settings["start_samples"])
     model = make_policy(cfg)
@@ -92,7 +93,7 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
         theirs = start.get("config", {}).get(CHECKPOINT_KEY)
         theirs = None if theirs is None else PolicyConfig.from_dict(theirs)
         def same(k):   # the action frame may change from one phase to the next: same weights, other labels
-            return k == "action_frame" or getattr(cfg, k) == getattr(theirs, k)
+            return k in ("action_frame", "yaw_control") or getattr(cfg, k) == getattr(theirs, k)
 
         if theirs is not None and not all(same(k) for k in dataclasses.asdict(theirs)):
             diffs = [f"{k}: init has {v!r}, this run {getattr(cfg, k)!r}"
@@ -119,6 +120,10 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
         provenance["init"] = str(init)
     weights = {k: tuple(float(v) for v in train_settings[k]) for k in ("action_weights", "l2_weights")
                if train_settings.get(k) is not None}
+    if train_settings.get("grasp_yaw_weight"):
+        if not cfg.grasp_yaw_head:
+            raise ValueError("the phase sets grasp_yaw_weight but the policy has no grasp_yaw_head")
+        weights["grasp_yaw_weight"] = float(train_settings["grasp_yaw_weight"])
     loss_fn = functools.partial(policy_loss, **weights) if weights else policy_loss
     provenance.update(weights)
     return fit(model, loss_fn, data.sample, tcfg, run_dir=run_dir, config=provenance)
