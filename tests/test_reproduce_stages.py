@@ -10,7 +10,7 @@ from ttlib import config, reproduce
 def test_every_diva_phase_folder_is_recorded_first(profile):
     policy = config.profile_dict(profile)["policy"]
     order = reproduce.DEFAULT_STAGES
-    for phase in ("recover", "more", "extra"):
+    for phase in ("recover", "more", "extra", "scratch"):
         for folder in policy.get(phase, {}).get("data", ()):
             stage = f"record_{folder}"
             assert stage in reproduce.STAGES, stage
@@ -29,3 +29,34 @@ def test_a_record_stage_refuses_seeds_the_folder_before_it_holds(tmp_path, monke
         json.dumps({"episodes": [{"seed": s} for s in seeds]}))
     with pytest.raises(RuntimeError, match=match):
         getattr(reproduce, stage)(None)
+
+
+def test_a_scratch_phase_replaces_the_five_and_passes_its_model_settings(tmp_path, monkeypatch):
+    """With policy.scratch in the profile, train_diva trains that one phase from scratch on its folders,
+    with its model settings (the action frame, the grasp-yaw head) and its training settings."""
+    import types
+
+    from ttlib.policy import training
+
+    spec = {"steps": 7, "lr": 1e-3, "grasp_yaw_weight": 1.0, "data": ("train", "perturbed_turn"),
+            "model": {"action_frame": "start", "grasp_yaw_head": True}}
+    monkeypatch.setattr(config, "RUNS", tmp_path)
+    monkeypatch.setattr(config, "profile_dict", lambda name=None: {"policy": {"scratch": spec, "finetune": {"x": 1}}})
+    calls = []
+
+    def fake_train(kind, folders, run_dir=None, init=None, phase=None, **model):
+        calls.append(dict(kind=kind, folders=[p.name for p in folders], init=init, phase=phase, model=model))
+        return types.SimpleNamespace(checkpoint=tmp_path / "ck.pt", wall_time_s=3.0, losses=[0.5, 0.25])
+
+    monkeypatch.setattr(training, "train_policy", fake_train)
+    monkeypatch.setattr(reproduce, "_ship", lambda ckpt, name, metrics, half=True: (name, metrics))
+    with pytest.raises(FileNotFoundError, match="record_train"):
+        reproduce.STAGES["train_diva"](None)          # its folders must be recorded first
+    for d in spec["data"]:
+        (tmp_path / "data" / d).mkdir(parents=True)
+    out = reproduce.STAGES["train_diva"](None)
+    assert len(calls) == 1 and calls[0]["init"] is None
+    assert calls[0]["folders"] == ["train", "perturbed_turn"]
+    assert calls[0]["model"] == spec["model"]
+    assert calls[0]["phase"] == {"steps": 7, "lr": 1e-3, "grasp_yaw_weight": 1.0}
+    assert out["checkpoint"] == ("diva", {"final_loss_mean_100": 0.375, "train_wall_time_s": 3.0})

@@ -420,6 +420,110 @@ not learned in a few thousand steps afterwards; the next thing to try is the who
 scratch in the start frame, with the turn in the data from the first step.
 """)
 md(r"""
+## 8 · Teaching the turn: a grasp-yaw head
+
+The turn is rare among the *actions*, but the yaw it turns to is not rare among the *facts* of a
+demonstration: every step of a cube's demonstration shares one grasp yaw $\psi$, the hand's yaw about
+the table's vertical when the expert's fingers first close. So give DiVA a second output: a small MLP
+on the mean of the encoder's output (which has already cross-attended to the plan, so it knows which
+block is meant) predicts $\psi$ at every sample, with its own squared error beside the action loss.
+
+A cube looks the same turned by 90 degrees, so $\psi$ and $\psi + 90°$ must get one label; the head
+predicts the point on a circle that goes round four times as fast,
+
+$$h_\theta \approx \big(\cos 4\psi,\; \sin 4\psi\big), \qquad
+\mathcal{L} = \mathcal{L}_{L1}(\text{actions}) + \lambda\, \big\lVert h_\theta - (\cos 4\psi, \sin 4\psi) \big\rVert^2,$$
+
+and $\psi$ comes back as $\tfrac14 \operatorname{atan2}(h_2, h_1)$, in $(-45°, 45°]$: the turn nearest
+to the start, as the expert chooses it. With `PolicyConfig(grasp_yaw_head=True, yaw_control="head")`
+the rollout reads the head once, at the episode's first query (the scene untouched), and each
+executed step turns the hand towards that yaw at the expert's rate (0.15 rad a step); everything
+else comes from the chunk. The labels of the sample episodes (`ttlib.policy.dataset.grasp_yaw_label`):
+""")
+code(r"""
+from ttlib.policy.dataset import grasp_yaw_label
+
+labels = np.stack([grasp_yaw_label(ep.ee_pose, ep.actions).numpy() for ep in sample])
+psi = np.degrees(np.arctan2(labels[:, 1], labels[:, 0]) / 4)
+turned = np.abs(psi) > 1
+fig, ax = plt.subplots(figsize=(5, 2.5))
+ax.hist(psi, bins=18, range=(-45, 45))
+ax.set_xlabel("grasp yaw psi (degrees)")
+ax.set_title(f"one label per demonstration: {turned.sum()} of {len(psi)} turn (the cubes)", fontsize=9)
+fig.tight_layout()
+""")
+md(r"""
+**Exercise 5.** Write `decode_grasp_yaw(h)`: from the head's two numbers $(h_1, h_2)$ (an array of
+shape (..., 2), not necessarily of length 1), the grasp yaw in radians, in $(-\pi/4, \pi/4]$.
+""")
+code(r"""
+def decode_grasp_yaw(h):
+    "(..., 2) head outputs (about cos 4 psi, sin 4 psi) -> psi in (-pi/4, pi/4], radians."
+    ### BEGIN SOLUTION
+    h = np.asarray(h, float)
+    return np.arctan2(h[..., 1], h[..., 0]) / 4
+    ### END SOLUTION
+""")
+code(r"""
+def decode_grasp_yaw_reference(h):
+    h = np.asarray(h, float)
+    return np.arctan2(h[..., 1], h[..., 0]) / 4
+
+angles = np.radians([0.0, 10.0, -30.0, 44.0, 60.0])     # 60 degrees is -30 for a cube
+cases = [(np.stack([np.cos(4 * angles), np.sin(4 * angles)], -1),), (np.array([[2.0, 0.0], [0.0, 0.5]]),)]
+done = checks.check(decode_grasp_yaw, decode_grasp_yaw_reference, cases, name="decode_grasp_yaw")
+print(np.degrees((decode_grasp_yaw if done else decode_grasp_yaw_reference)(cases[0][0])).round(1))
+""")
+md(r"""
+What the head says on the OOD sample scenes (never trained on), from the shipped laptop DiVA when it
+has the head: its grasp yaw at each demonstration's first step against the label.
+""")
+code(r"""
+from ttlib.policy.training import load_policy
+
+shipped_policy = load_policy(shipped) if shipped.exists() else None
+if shipped_policy is not None and shipped_policy.config.grasp_yaw_head:
+    ood_eps = episodes.load_folder(episodes.sample_episodes_dir(), ood=True)
+    cfg = shipped_policy.config
+    ds = PolicyDataset(ood_eps, num_goals=cfg.num_goals, temporal_noise=False, gripper_state=cfg.gripper_state,
+                       velocity_state=cfg.velocity_state, action_frame=cfg.action_frame)
+    ds.grasp_yaw_labels = True
+    items = [ds.item(ds.index.index((e, 0))) for e in range(len(ood_eps))]
+    batch = {k: torch.stack([it[k] for it in items]) for k in items[0]}
+    with torch.no_grad():
+        shipped_policy.forward_batch(batch)
+    guess = np.degrees(shipped_policy.predicted_grasp_yaw().numpy())
+    truth = np.degrees(decode_grasp_yaw_reference(batch["grasp_yaw"].numpy()))
+    display(pd.DataFrame({"prompt": [ep.prompt for ep in ood_eps], "label (deg)": truth.round(1),
+                          "head (deg)": guess.round(1)}))
+else:
+    print("the shipped DiVA has no grasp-yaw head")
+""")
+md(r"""
+What session 14 measured (one run from scratch, `tools/diva_polish_run.py --grasp-yaw-weight 1.0`
+on top of session 13's one-phase start-frame recipe: 5,000 steps of 32, 2,751 s on two fp32
+threads; the head's squared error fell from 0.82 to 0.004). On 100 held-out validation
+demonstrations (`tools/yaw_probe.py --data val_probe`), at each one's first step:
+
+| | grasp yaw, cubes (42) | grasp yaw, the rest (58) | the chunk's own turn to the cube |
+|---|---|---|---|
+| phase 5 (no head, shipped) | - (never turns) | - | 0.000 rad of the expert's 0.33, correlation 0.00 |
+| the head run, step 500 | 23.9 deg mean error (predicting 0: 24.3) | 1.6 deg | 0.032 rad, correlation 0.16 |
+| the head run, step 1,750 | 4.1 deg, 86% within 10 deg | 1.3 deg | 0.476 rad, correlation 0.93 |
+| the head run, step 5,000 | **1.2 deg, all 42 within 5 deg** | 0.4 deg | 0.558 rad, correlation 0.91 |
+
+So the yaw *is* in a 64 x 96 frame, and a label that every step carries taught the network to read
+it between steps 1,000 and 1,500; and once the features held it, the action chunk itself began to
+turn, which no loss on the actions alone had achieved. But the run's actions were not yet good
+enough to act on: in closed loop it placed 3 of the 100 in-distribution validation scenes with the head's turn (phase 5:
+91), and a trace shows why: it grasps, then lifts at a few millimetres a step and stalls. Its
+open-loop error on the demonstrations was about four times phase 5's in every translation and five to seven
+times in the gripper. 1,500 more steps (lr 2e-4, head weight 0.3) took the loss from 0.285 to 0.227
+and the first 15 validation scenes from 0 to 7 placed (phase 5: 13), with the head's turn or the
+chunk's alike: still climbing, not yet usable. The shipped DiVA stays phase 5. Your turn: the
+recipe with the head needs more steps than the one without it; how many is the open question.
+""")
+md(r"""
 The full measurement is a benchmark:
 
 ```

@@ -9,6 +9,13 @@ rollout), this prints the demonstrated turn (the chunk's summed dyaw) against th
 their mean size and correlation, for the chunks that start in the first 12 steps (the turn to the
 cube: what a grasp needs) and for the later ones (the turn back home: the pose alone tells it).
 A policy that never turns predicts ~0 for both.
+
+For a DiVA with a grasp-yaw head (session 14) it also prints the head's grasp yaw at each
+demonstration's first step (what yaw_control "head" turns to) against the hand's yaw when the
+expert's fingers first closed: the mean error in degrees (modulo 90) and the share within 5 and 10
+degrees, over the demonstrations that turn more than 5 degrees (the cubes) and over the rest.
+Record held-out demonstrations for it with, e.g.,
+``python -m ttlib data record --episodes 100 --seeds 1000030:1000130 --out runs/data/val_probe``.
 """
 from __future__ import annotations
 
@@ -50,11 +57,39 @@ def main() -> None:
                       ("back home (later)", starts >= 12)):
         lines.append(f"  {name}: {sel.sum()} chunks, demonstrated |turn| {np.abs(y[sel]).mean():.3f} rad, "
                      f"predicted {np.abs(p[sel]).mean():.3f}, correlation {np.corrcoef(y[sel], p[sel])[0, 1]:.2f}")
+    if getattr(model.config, "grasp_yaw_head", False):
+        lines += head_lines(model, ds)
     text = "\n".join(lines)
     print(text)
     if args.out:
         with open(args.out, "a") as f:
             f.write(text + "\n")
+
+
+def head_lines(model, ds) -> list[str]:
+    """The grasp-yaw head at each demonstration's first step against its label (ttlib.policy.dataset)."""
+    ds.grasp_yaw_labels = True
+    starts = [i for i, (e, t) in enumerate(ds.index) if t == 0]
+    truth, guess = [], []
+    with torch.no_grad():
+        for j in range(0, len(starts), 64):
+            items = [ds.item(i) for i in starts[j:j + 64]]
+            batch = {key: torch.stack([it[key] for it in items]) for key in items[0]}
+            model.forward_batch(batch)
+            keep = batch["grasp_yaw_mask"]
+            c, s = batch["grasp_yaw"][keep].unbind(-1)
+            truth.append(torch.atan2(s, c) / 4)
+            guess.append(model.predicted_grasp_yaw()[keep])
+    y, p = torch.cat(truth).numpy(), torch.cat(guess).numpy()
+    err = np.degrees(np.abs((p - y + np.pi / 4) % (np.pi / 2) - np.pi / 4))   # modulo 90 degrees
+    out = [f"  grasp-yaw head at each demonstration's first step ({len(y)} demonstrations):"]
+    for name, sel in (("turning > 5 degrees (cubes)", np.degrees(np.abs(y)) > 5),
+                      ("the rest (cylinders, square cubes)", np.degrees(np.abs(y)) <= 5)):
+        if sel.any():
+            out.append(f"    {name}: {sel.sum()}, mean |error| {err[sel].mean():.1f} deg, within 5 deg "
+                       f"{(err[sel] < 5).mean():.2f}, within 10 deg {(err[sel] < 10).mean():.2f} "
+                       f"(predicting 0: mean {np.degrees(np.abs(y[sel])).mean():.1f} deg)")
+    return out
 
 
 if __name__ == "__main__":

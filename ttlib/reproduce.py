@@ -138,6 +138,17 @@ stage_record_perturbed_extra.__doc__ = ("Record runs/data/perturbed_extra: 1,000
                                         "for DiVA's phase 5.")
 
 
+# For a one-phase DiVA recipe (profile key policy.scratch; sessions 13-14, not the shipped one yet):
+# 2,000 demonstrations whose turn to the cube is executed 0-20 steps late (ttlib.sim.perturb,
+# NoiseSettings.turn_delay_max); seeds after the session-12 folders. Not in DEFAULT_STAGES.
+PERTURBED_TURN_EPISODES = {"ci": 4, "laptop": 2000, "gpu": 2000}
+PERTURBED_TURN_SEEDS = "306000:309000"
+stage_record_perturbed_turn = _record_stage("perturbed_turn", PERTURBED_TURN_EPISODES, PERTURBED_TURN_SEEDS,
+                                            "delayed-turn demonstrations", kind="perturbed_turn")
+stage_record_perturbed_turn.__doc__ = ("Record runs/data/perturbed_turn: 2,000 demonstrations executed with "
+                                       "noise whose turn to the cube comes 0-20 steps late (DiVA's data).")
+
+
 HALF_MIN_NUMEL = 1024   # weight tensors at least this big ship in float16
 
 
@@ -170,11 +181,32 @@ def export_checkpoint(run_ckpt: Path, target: Path, half: bool = True) -> Path:
     return target
 
 
+def _train_phase(kind: str, name: str, spec: dict, run_dir: Path, init):
+    """One DiVA phase of the profile: its episode folders (``data``), its model settings (``model``,
+    e.g. the action frame), the rest its training settings (ttlib.policy.training.train_policy)."""
+    from .policy.training import train_policy
+
+    for d in spec["data"]:
+        if not (config.RUNS / "data" / d).is_dir():
+            raise FileNotFoundError(f"DiVA's {name} phase trains on runs/data/{d}, which is not "
+                                    f"there: run `python -m ttlib reproduce --stages record_{d}` first")
+    phase = {k: v for k, v in spec.items() if k not in ("data", "model")}
+    return train_policy(kind, [config.RUNS / "data" / d for d in spec["data"]], run_dir=run_dir,
+                        init=init, phase=phase, **spec.get("model", {}))
+
+
 def _train_policy_stage(kind: str):
     def run(args) -> dict:
         from .policy.training import train_policy
 
         run_dir = config.RUNS / "policy" / kind
+        scratch = config.profile_dict()["policy"].get("scratch")
+        if kind == "diva" and scratch:   # one phase from scratch (session 14) instead of the five below
+            res = _train_phase(kind, "scratch", scratch, config.RUNS / "policy" / "diva_scratch", None)
+            last = res.losses[-100:]
+            return {"checkpoint": _ship(res.checkpoint, kind, {"final_loss_mean_100": sum(last) / max(1, len(last)),
+                                                               "train_wall_time_s": res.wall_time_s}),
+                    "wall_time_s": res.wall_time_s}
         res = train_policy(kind, config.RUNS / "data" / "train", run_dir=run_dir)
         wall = res.wall_time_s
         finetune = config.profile_dict()["policy"].get("finetune")
@@ -189,20 +221,15 @@ def _train_policy_stage(kind: str):
             spec = config.profile_dict()["policy"].get(name)
             if kind != "diva" or not spec:
                 continue
-            phase = {k: v for k, v in spec.items() if k != "data"}
-            for d in spec["data"]:
-                if not (config.RUNS / "data" / d).is_dir():
-                    raise FileNotFoundError(f"DiVA's {name} phase trains on runs/data/{d}, which is not "
-                                            f"there: run `python -m ttlib reproduce --stages record_{d}` first")
-            res = train_policy(kind, [config.RUNS / "data" / d for d in spec["data"]],
-                               run_dir=config.RUNS / "policy" / folder, init=res.checkpoint, phase=phase)
+            res = _train_phase(kind, name, spec, config.RUNS / "policy" / folder, res.checkpoint)
             wall += res.wall_time_s
         last = res.losses[-100:]
         return {"checkpoint": _ship(res.checkpoint, kind, {"final_loss_mean_100": sum(last) / max(1, len(last)),
                                                            "train_wall_time_s": wall}),
                 "wall_time_s": wall}
     run.__doc__ = (f"Train the {kind} policy on runs/data/train"
-                   + (" (last phases: + runs/data/perturbed, train_more, perturbed_more, train_extra, perturbed_extra)" if kind == "diva" else "")
+                   + (" and more (the profile's policy.scratch phase where it has one, else phases 1-5)"
+                      if kind == "diva" else "")
                    + f"; ship it to data_samples/checkpoints/{kind}.")
     return run
 
@@ -321,6 +348,7 @@ STAGES = {
     "record_perturbed_more": stage_record_perturbed_more,
     "record_train_extra": stage_record_train_extra,
     "record_perturbed_extra": stage_record_perturbed_extra,
+    "record_perturbed_turn": stage_record_perturbed_turn,
     "train_vdm_autoencoder": stage_train_vdm_autoencoder,
     "train_vdm_decoder": stage_train_vdm_decoder,
     "train_vdm_stage0": _train_vdm_stage("stage0", "V", "motion", None),
