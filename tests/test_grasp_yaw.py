@@ -74,7 +74,7 @@ def test_head_loss_and_labels_in_batches():
     valid = batch["grasp_yaw_mask"].float()
     err = ((model.last_grasp_yaw.detach() - batch["grasp_yaw"]).square().sum(-1) * valid).sum() / valid.sum()
     assert logs["grasp_yaw"] == pytest.approx(float(err), rel=1e-5)
-    assert float(total) == pytest.approx(float(plain) + 2.0 * float(err), rel=1e-5)
+    assert float(total.detach()) == pytest.approx(float(plain.detach()) + 2.0 * float(err), rel=1e-5)
     yaw = model.predicted_grasp_yaw()
     assert yaw.shape == (6,) and bool((yaw.abs() <= np.pi / 4 + 1e-6).all())
     with pytest.raises(ValueError, match="grasp_yaw_head"):
