@@ -56,6 +56,8 @@ def test_config_checks_and_storage():
         PolicyConfig(yaw_control="head")
     with pytest.raises(ValueError, match="yaw_control"):
         PolicyConfig(grasp_yaw_head=True, yaw_control="expert")
+    with pytest.raises(ValueError, match="DiVA output"):
+        PolicyConfig(kind="act_v", grasp_yaw_head=True)
 
 
 def test_head_loss_and_labels_in_batches():

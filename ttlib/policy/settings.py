@@ -81,7 +81,9 @@ class PolicyConfig:
         check_frame(self.action_frame)
         if self.yaw_control not in YAW_CONTROLS:
             raise ValueError(f"yaw_control must be one of {YAW_CONTROLS}, got {self.yaw_control!r}")
-        if self.yaw_control == "head" and not (self.grasp_yaw_head and self.kind == "diva"):
+        if self.grasp_yaw_head and self.kind != "diva":
+            raise ValueError(f"grasp_yaw_head is a DiVA output; the {self.kind} policy has none")
+        if self.yaw_control == "head" and not self.grasp_yaw_head:
             raise ValueError("yaw_control='head' needs a DiVA with grasp_yaw_head=True")
         self.image_hw = tuple(self.image_hw)
         self.resnet_strides = tuple(self.resnet_strides)
