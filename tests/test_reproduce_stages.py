@@ -10,8 +10,11 @@ from ttlib import config, reproduce
 def test_every_diva_phase_folder_is_recorded_first(profile):
     policy = config.profile_dict(profile)["policy"]
     order = reproduce.DEFAULT_STAGES
-    for phase in ("recover", "more", "extra", "scratch"):
-        for folder in policy.get(phase, {}).get("data", ()):
+    scratch = policy.get("scratch", ())
+    specs = [policy.get(p, {}) for p in ("recover", "more", "extra")] + (
+        [scratch] if isinstance(scratch, dict) else list(scratch))
+    for spec in specs:
+        for folder in spec.get("data", ()):
             stage = f"record_{folder}"
             assert stage in reproduce.STAGES, stage
             assert order.index(stage) < order.index("train_diva"), stage
@@ -55,8 +58,14 @@ def test_a_scratch_phase_replaces_the_five_and_passes_its_model_settings(tmp_pat
     for d in spec["data"]:
         (tmp_path / "data" / d).mkdir(parents=True)
     out = reproduce.STAGES["train_diva"](None)
-    assert len(calls) == 1 and calls[0]["init"] is None
+    assert len(calls) == 1 and calls[0]["init"] is None       # one leg given as a dict
     assert calls[0]["folders"] == ["train", "perturbed_turn"]
     assert calls[0]["model"] == spec["model"]
     assert calls[0]["phase"] == {"steps": 7, "lr": 1e-3, "grasp_yaw_weight": 1.0}
     assert out["checkpoint"] == ("diva", {"final_loss_mean_100": 0.375, "train_wall_time_s": 3.0})
+
+    # legs: each from the last one's weights
+    calls.clear()
+    monkeypatch.setattr(config, "profile_dict", lambda name=None: {"policy": {"scratch": (spec, {**spec, "steps": 3})}})
+    reproduce.STAGES["train_diva"](None)
+    assert [c["init"] for c in calls] == [None, tmp_path / "ck.pt"] and calls[1]["phase"]["steps"] == 3

@@ -475,8 +475,8 @@ done = checks.check(decode_grasp_yaw, decode_grasp_yaw_reference, cases, name="d
 print(np.degrees((decode_grasp_yaw if done else decode_grasp_yaw_reference)(cases[0][0])).round(1))
 """)
 md(r"""
-What the head says on the OOD sample scenes (never trained on), from the shipped laptop DiVA when it
-has the head: its grasp yaw at each demonstration's first step against the label.
+What the head says on the OOD sample scenes (never trained on), from the shipped laptop DiVA: its
+grasp yaw at each demonstration's first step against the label.
 """)
 code(r"""
 from ttlib.policy.training import load_policy
@@ -520,8 +520,12 @@ enough to act on: in closed loop it placed 3 of the 100 in-distribution validati
 open-loop error on the demonstrations was about four times phase 5's in every translation and five to seven
 times in the gripper. 1,500 more steps (lr 2e-4, head weight 0.3) took the loss from 0.285 to 0.227
 and the first 15 validation scenes from 0 to 7 placed (phase 5: 13), with the head's turn or the
-chunk's alike: still climbing, not yet usable. The shipped DiVA stays phase 5. Your turn: the
-recipe with the head needs more steps than the one without it; how many is the open question.
+chunk's alike: still climbing. 2,000 more steps (the same settings) took the loss to 0.153, and
+then it placed **94 of 100 validation scenes in distribution and 99 of 100 OOD** (phase 5: 91 / 91),
+84 of the 86 cubes among them. It is the shipped DiVA (`policy.scratch` in the laptop profile, three
+legs, 4,642 s of fp32 training), and on the test scenes it picks 97 / 97 and places **95 / 95**
+(phase 5: 93 / 85): the issue's targets, on both test sets. The lesson is the session's: when a
+behaviour is rare in the actions, find the fact behind it that every sample shares, and teach that.
 """)
 md(r"""
 The full measurement is a benchmark:

@@ -206,6 +206,22 @@ _PROFILES: dict[str, dict] = {
                       "schedule": "cosine", "warmup_steps": 100,
                       "data": ("train", "train_more", "train_extra", "perturbed", "perturbed_more",
                                "perturbed_extra")},
+            # Session 14, the shipped recipe: phases 1-5 above are replaced by one run from scratch in
+            # three legs (each from the last's weights), kept above for the record. Translations in
+            # the hand's start frame (ttlib.policy.action_frame); a grasp-yaw head
+            # (PolicyConfig.grasp_yaw_head) whose prediction at the first query sets the turn
+            # (yaw_control "head"); a squared error instead of L1 on the yaw; 2 of each plan's 8
+            # timesteps from its first 4 steps; 900 clean + 600 perturbed + 2,000 delayed-turn demos.
+            # Phase 5 never turned the gripper and lost the turned cubes; this places 94 / 99 of the
+            # validation scenes (phase 5: 91 / 91; notebook 05, sections 7-8).
+            "scratch": tuple({"steps": steps, "batch_size": 32, "samples_per_plan": 8, "start_samples": (2, 4),
+                              "lr": lr, "schedule": "cosine", "warmup_steps": warmup,
+                              "action_weights": (1, 1, 1, 1, 1, 0, 1), "l2_weights": (0, 0, 0, 0, 0, 0.3, 0),
+                              "grasp_yaw_weight": head,
+                              "data": ("train", "train_more", "perturbed", "perturbed_turn"),
+                              "model": {"action_frame": "start", "grasp_yaw_head": True, "yaw_control": "head"}}
+                             for steps, lr, warmup, head in ((5000, 3e-4, 200, 1.0), (1500, 2e-4, 50, 0.3),
+                                                             (2000, 2e-4, 50, 0.3))),
             # The ACT baselines get phase 1's recipe for fewer steps: what the 2-core budget left.
             "act_steps": 600,
         },

@@ -138,9 +138,9 @@ stage_record_perturbed_extra.__doc__ = ("Record runs/data/perturbed_extra: 1,000
                                         "for DiVA's phase 5.")
 
 
-# For a one-phase DiVA recipe (profile key policy.scratch; sessions 13-14, not the shipped one yet):
-# 2,000 demonstrations whose turn to the cube is executed 0-20 steps late (ttlib.sim.perturb,
-# NoiseSettings.turn_delay_max); seeds after the session-12 folders. Not in DEFAULT_STAGES.
+# For DiVA's recipe from scratch (profile key policy.scratch, session 14): 2,000 demonstrations whose
+# turn to the cube is executed 0-20 steps late (ttlib.sim.perturb, NoiseSettings.turn_delay_max);
+# seeds after the session-12 folders.
 PERTURBED_TURN_EPISODES = {"ci": 4, "laptop": 2000, "gpu": 2000}
 PERTURBED_TURN_SEEDS = "306000:309000"
 stage_record_perturbed_turn = _record_stage("perturbed_turn", PERTURBED_TURN_EPISODES, PERTURBED_TURN_SEEDS,
@@ -201,12 +201,17 @@ def _train_policy_stage(kind: str):
 
         run_dir = config.RUNS / "policy" / kind
         scratch = config.profile_dict()["policy"].get("scratch")
-        if kind == "diva" and scratch:   # one phase from scratch (session 14) instead of the five below
-            res = _train_phase(kind, "scratch", scratch, config.RUNS / "policy" / "diva_scratch", None)
+        if kind == "diva" and scratch:   # session 14: one run from scratch, in legs, instead of phases 1-5
+            legs = [scratch] if isinstance(scratch, dict) else list(scratch)
+            res, wall = None, 0.0
+            for i, leg in enumerate(legs):   # each leg starts from the last one's weights
+                res = _train_phase(kind, "scratch", leg, config.RUNS / "policy" / f"diva_scratch_{i}",
+                                   None if res is None else res.checkpoint)
+                wall += res.wall_time_s
             last = res.losses[-100:]
             return {"checkpoint": _ship(res.checkpoint, kind, {"final_loss_mean_100": sum(last) / max(1, len(last)),
-                                                               "train_wall_time_s": res.wall_time_s}),
-                    "wall_time_s": res.wall_time_s}
+                                                               "train_wall_time_s": wall}),
+                    "wall_time_s": wall}
         res = train_policy(kind, config.RUNS / "data" / "train", run_dir=run_dir)
         wall = res.wall_time_s
         finetune = config.profile_dict()["policy"].get("finetune")
@@ -363,7 +368,7 @@ STAGES = {
 # that need them. On 2 fp32 cores the whole job takes about 11 hours; each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_train_more", "record_perturbed_more", "record_train_extra",
-                  "record_perturbed_extra", "record_motion",
+                  "record_perturbed_extra", "record_perturbed_turn", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]
