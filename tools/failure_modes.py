@@ -64,8 +64,8 @@ def main() -> None:
             return a
         runner.act = snapped
     if args.oracle_turn:
-        from ttlib.sim.expert import TURN, grasp_yaw
-        from ttlib.sim.transforms import wrap_angle, yaw_of
+        from ttlib.eval.rollout import turn_towards
+        from ttlib.sim.expert import grasp_yaw
 
         plain_step, plain_reset, aim = world.step, world.reset, {}
 
@@ -86,8 +86,7 @@ def main() -> None:
                 block = world.block_poses()[aim["pick"]]
                 aim["yaw"] = grasp_yaw(block[3:7], aim["shape"], 0.0)
             a = np.array(action, np.float32)
-            # the action's turn is about the hand's axis, which points down: the opposite sign of world yaw
-            a[5] = -np.clip(wrap_angle(aim["yaw"] - yaw_of(world.ee_pose()[3:7])), -TURN, TURN)
+            a[5] = turn_towards(aim["yaw"], world.ee_pose())
             return plain_step(a)
         world.reset, world.step, runner.reset = reset, step, runner_reset
     counts, by_kind, lines, t0 = collections.Counter(), collections.Counter(), [], time.perf_counter()

@@ -195,6 +195,14 @@ def _train_phase(kind: str, name: str, spec: dict, run_dir: Path, init):
                         init=init, phase=phase, **spec.get("model", {}))
 
 
+def _ship_policy(res, kind: str, wall: float) -> dict:
+    """Ship the last phase's checkpoint with its loss and the whole recipe's wall time."""
+    last = res.losses[-100:]
+    return {"checkpoint": _ship(res.checkpoint, kind, {"final_loss_mean_100": sum(last) / max(1, len(last)),
+                                                       "train_wall_time_s": wall}),
+            "wall_time_s": wall}
+
+
 def _train_policy_stage(kind: str):
     def run(args) -> dict:
         from .policy.training import train_policy
@@ -208,10 +216,7 @@ def _train_policy_stage(kind: str):
                 res = _train_phase(kind, "scratch", leg, config.RUNS / "policy" / f"diva_scratch_{i}",
                                    None if res is None else res.checkpoint)
                 wall += res.wall_time_s
-            last = res.losses[-100:]
-            return {"checkpoint": _ship(res.checkpoint, kind, {"final_loss_mean_100": sum(last) / max(1, len(last)),
-                                                               "train_wall_time_s": wall}),
-                    "wall_time_s": wall}
+            return _ship_policy(res, kind, wall)
         res = train_policy(kind, config.RUNS / "data" / "train", run_dir=run_dir)
         wall = res.wall_time_s
         finetune = config.profile_dict()["policy"].get("finetune")
@@ -228,10 +233,7 @@ def _train_policy_stage(kind: str):
                 continue
             res = _train_phase(kind, name, spec, config.RUNS / "policy" / folder, res.checkpoint)
             wall += res.wall_time_s
-        last = res.losses[-100:]
-        return {"checkpoint": _ship(res.checkpoint, kind, {"final_loss_mean_100": sum(last) / max(1, len(last)),
-                                                           "train_wall_time_s": wall}),
-                "wall_time_s": wall}
+        return _ship_policy(res, kind, wall)
     run.__doc__ = (f"Train the {kind} policy on runs/data/train"
                    + (" and more (the profile's policy.scratch phase where it has one, else phases 1-5)"
                       if kind == "diva" else "")

@@ -150,8 +150,9 @@ class PolicyRunner:
 
     @yaw_control.setter
     def yaw_control(self, value: str) -> None:
-        if value not in ("chunk", "head") or (value == "head" and not getattr(self.config, "grasp_yaw_head", False)):
-            raise ValueError(f"yaw_control must be 'chunk', or 'head' for a DiVA with a grasp-yaw head; got {value!r}")
+        import dataclasses
+
+        dataclasses.replace(self.config, yaw_control=value)   # PolicyConfig's own checks
         self._yaw_control = value
 
     def act(self, obs: dict) -> np.ndarray:
@@ -170,13 +171,18 @@ class PolicyRunner:
 
             action = start_to_hand(action, np.asarray(ee_pose)[3:7])
         if self.yaw_control == "head" and getattr(self, "grasp_yaw", None) is not None:
-            from ttlib.sim.expert import TURN
-            from ttlib.sim.transforms import wrap_angle, yaw_of
-
             action = np.array(action, np.float32, copy=True)
-            # the action's turn is about the hand's axis, which points down: minus the world's yaw
-            action[5] = -np.clip(wrap_angle(self.grasp_yaw - yaw_of(np.asarray(ee_pose)[3:7])), -TURN, TURN)
+            action[5] = turn_towards(self.grasp_yaw, ee_pose)
         return action
+
+
+def turn_towards(yaw: float, ee_pose) -> float:
+    """The action's dyaw that turns the hand towards world yaw `yaw` at the expert's rate. The
+    action's turn is about the hand's axis, which points down: minus the world's yaw."""
+    from ttlib.sim.expert import TURN
+    from ttlib.sim.transforms import wrap_angle, yaw_of
+
+    return float(-np.clip(wrap_angle(yaw - yaw_of(np.asarray(ee_pose)[3:7])), -TURN, TURN))
 
 
 class DiVARunner(PolicyRunner):

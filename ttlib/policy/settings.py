@@ -84,7 +84,7 @@ class PolicyConfig:
         if self.grasp_yaw_head and self.kind != "diva":
             raise ValueError(f"grasp_yaw_head is a DiVA output; the {self.kind} policy has none")
         if self.yaw_control == "head" and not self.grasp_yaw_head:
-            raise ValueError("yaw_control='head' needs a DiVA with grasp_yaw_head=True")
+            raise ValueError("yaw_control='head' needs a DiVA with a grasp-yaw head (grasp_yaw_head=True)")
         self.image_hw = tuple(self.image_hw)
         self.resnet_strides = tuple(self.resnet_strides)
 
