@@ -27,6 +27,7 @@ the same machine small and trains it:
 7. **measuring** the plans: PSNR, SSIM, a Frechet distance over the course's own video features, and
    an **alignment judge** that decides whether a plan does what was asked;
 8. asking the prompt directly: does the block that moves change when only the prompt does?
+9. a second task that only the prompt can answer: pointing at the named block and at its goal.
 
 In the `ci` profile everything trains for a few steps (the pictures show the mechanics, not a good
 model); in the `laptop` profile the notebook loads the checkpoints `python -m ttlib reproduce` ships.
@@ -373,6 +374,99 @@ binding of colour words to places in the first frame from 400 demonstrations on 
 guessing which block moves from the scene alone. `python -m ttlib data record --kind second_task` records
 a second task on the same scenes; how would you change training so that the prompt is the only way to
 tell the two clips apart, and how would you check with the kept matrix that it worked?
+""")
+md(r"""
+## 9 · A second task: point at the named block
+
+Why does the prompt not choose the block? In a clip the moved block is one or two latent cells of
+16 x 24, so the diffusion loss pays little for moving the wrong one, and the model learns the scene's
+favourite block instead. Notebook 05's DiVA had the same kind of gap (the turn to a cube's yaw) and
+closed it with a head that predicts, from the shared features, the one fact every sample of a
+demonstration carries. Here that fact is the task's two points, known from the simulator: where the
+named block starts, and where it must end (the alignment judge's `intent_of`).
+
+The **locator** is a 1 x 1 convolution on the UNet's last full-resolution features: two maps of
+logits over the latent cells, read on the clip's first frame (the pick) and on its last (the goal).
+Its loss is the cross-entropy against a small Gaussian $q$ around the true cell $c^*$,
+
+$$q(c) \propto \exp\!\Big(-\frac{\lVert c - c^*\rVert^2}{2 \cdot 0.75^2}\Big), \qquad
+\mathcal{L}_\text{locate} = -\sum_c q(c)\,\log \operatorname{softmax}(\ell)_c,$$
+
+added to the diffusion loss with a weight $\lambda$ (`video_loss(locator_weight=)`). At high noise
+the noisy frames say nothing, so only the prompt and the first frame can answer: the features the
+denoiser shares with the head must then hold which block the words name. Clips whose conditioning
+was dropped are left out (without words there is no answer). The pixel of a point maps to the cell
+$\big((y + \tfrac12)/4 - \tfrac12,\ (x + \tfrac12)/4 - \tfrac12\big)$ of the 4x-smaller latent.
+""")
+code(r"""
+from ttlib.vdm.clips import task_points
+from ttlib.vdm.locator import pixel_to_cell, predicted_cells, target_maps
+
+pts = task_points(ep)                                   # (2, 2): pick and goal, (x, y) pixels
+q = target_maps(pts[None], ep.frames[0].shape[:2], tuple(V.latent_hw))[0].reshape(2, *V.latent_hw)
+fig, axes = plt.subplots(1, 3, figsize=(10, 2.4))
+axes[0].imshow(ep.frames[0]); axes[0].plot(*pts[0], "w+", ms=12, mew=2); axes[0].plot(*pts[1], "wx", ms=10, mew=2)
+axes[0].set_title(ep.prompt, fontsize=7)
+for ax, m, name in zip(axes[1:], q, ["pick target q", "goal target q"]):
+    ax.imshow(m, cmap="magma"); ax.set_title(name, fontsize=8)
+for ax in axes: ax.set_axis_off()
+""")
+md(r"""
+**Exercise 6.** Write the soft target of one point: the Gaussian over the latent cells around the
+point's cell, normalised to sum 1 (flattened row by row, as `target_maps` returns it).
+""")
+code(r"""
+def my_target(px, image_hw, latent_hw, sigma=0.75):
+    ### BEGIN SOLUTION
+    r0, c0 = pixel_to_cell(px, image_hw, latent_hw)
+    r = torch.arange(latent_hw[0], dtype=torch.float32)[:, None]
+    c = torch.arange(latent_hw[1], dtype=torch.float32)[None, :]
+    g = torch.exp(-((r - r0) ** 2 + (c - c0) ** 2) / (2 * sigma ** 2)).flatten()
+    return g / g.sum()
+    ### END SOLUTION
+""")
+code(r"""
+def ref_target(px, image_hw, latent_hw):
+    both = torch.tensor([[list(px), list(px)]], dtype=torch.float32)
+    return target_maps(both, image_hw, latent_hw)[0, 0]
+
+checks.check(my_target, ref_target, [((10.0, 20.0), (64, 96), (16, 24)), (tuple(pts[1].tolist()), (64, 96), (16, 24)),
+                                     ((0.0, 0.0), (32, 48), (8, 12))], name="my_target")
+""")
+md(r"""
+The head on a V+L model. In the `laptop` profile the shipped V+L carries a trained locator; in `ci` a
+tiny one is trained here for a few steps (its maps show the mechanics, not a trained head). From the
+same first frame at $\sigma = 80$, where the noisy frames hold nothing, the pick map for the
+recorded prompt and for a prompt that names another block:
+""")
+code(r"""
+loc_model = vl_model
+if loc_model.denoiser.net.unet.locator is None:
+    res_loc = train_video_stage("stage1", demos, ae, mode="VL", init=vl_model, steps=V.stage1.steps, progress=False,
+                                unet={"locator": True}, settings={"locator_weight": 0.1})
+    loc_model = res_loc.model.eval()
+    print("trained a locator for", V.stage1.steps, "steps; its loss:", [round(x, 2) for x in res_loc.metrics["locator_loss"][::5]])
+
+def pick_map(prompt, sigma=80.0, seed=0):
+    clip = ClipDataset([ep], ae, num_frames=V.frames, flip_p=0.0, progress=False).clip(0, jitter=False)
+    g = torch.Generator().manual_seed(seed)
+    x = clip["latents"][None] + sigma * torch.randn(clip["latents"][None].shape, generator=g)
+    first = clip["frames"][:1]
+    with torch.no_grad():
+        context, mask = loc_model.context(first, [prompt])
+        loc_model.denoise(x, torch.tensor([sigma]), ae.encode(first), context, mask)
+    logits = loc_model.denoiser.net.unet.last_locator
+    return logits[0, 0].softmax(-1).reshape(*V.latent_hw)
+
+other = [p for _, p in grounding_prompts(scene, camera) if p != ep.prompt][0]
+fig, axes = plt.subplots(1, 2, figsize=(7, 2.4))
+for ax, prompt in zip(axes, [ep.prompt, other]):
+    ax.imshow(ep.frames[0]); ax.imshow(pick_map(prompt).numpy(), cmap="magma", alpha=0.6,
+                                       extent=(-0.5, ep.frames[0].shape[1] - 0.5, ep.frames[0].shape[0] - 0.5, -0.5))
+    ax.set_title(prompt.replace(" in front of", "\nin front of"), fontsize=7); ax.set_axis_off()
+""")
+md(r"""
+LOCATOR_RESULTS
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and

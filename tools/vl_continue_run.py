@@ -2,12 +2,17 @@
 falling) for more steps from its EMA weights, into runs/vdm/vdm_VL_more (session 5).
 
     python tools/vl_continue_run.py [--steps N] [--threads T] [--motion-weight W] [--run-name NAME]
-                                    [--data train,train_second]   # rerun the same command to resume
+                                    [--data train,train_second] [--locator-weight W]
+                                    # rerun the same command to resume
 
 --motion-weight W weights each latent cell of the loss by how much it changes from the first frame
 (`ttlib.vdm.model.motion_weights`, session 7); `tools/prompt_grounding.py --vl RUN/checkpoint.pt`
 then says whether the model moves the block its prompt names. Compare with a run of the same
 steps without it (W = 0), not with the shipped model, which has had fewer steps.
+
+--locator-weight W adds the locator head (`ttlib.vdm.locator`, session 15: point at the named block
+in the first frame and at its goal in the last) and W times its loss; `tools/locator_probe.py
+RUN/checkpoint.pt` measures how well it points.
 
 `bench vdm` reads data_samples/checkpoints, so to measure it against the shipped one (session 5):
 clone the repo, `ttlib.reproduce.export_checkpoint` this run's checkpoint.pt over the clone's
@@ -31,6 +36,10 @@ if __name__ == "__main__":
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--motion-weight", type=float, default=0.0)
+    ap.add_argument("--locator-weight", type=float, default=0.0)
+    ap.add_argument("--locator-clips", type=int, default=0,
+                    help="extra high-noise clips a step for the locator alone (ttlib.vdm.model.video_loss)")
+    ap.add_argument("--lr", type=float, default=MORE["lr"])
     ap.add_argument("--run-name", default="vdm_VL_more", help="the run folder under runs/vdm/")
     ap.add_argument("--data", default="train",
                     help="episode folders under runs/data, comma-separated (session 8: "
@@ -42,6 +51,11 @@ if __name__ == "__main__":
                 for ep in load_folder(config.RUNS / "data" / name, ood=False)]
     res = train_video_stage("stage1", episodes, ae, mode="VL",
                             init=checkpoint_path("vdm_VL"), run_dir=config.RUNS / "vdm" / args.run_name,
-                            settings={**MORE, "steps": args.steps, "motion_weight": args.motion_weight},
-                            progress=False)
-    print("done", res.wall_time_s, sum(res.losses[-100:]) / 100)
+                            settings={**MORE, "lr": args.lr, "steps": args.steps,
+                                      "motion_weight": args.motion_weight,
+                                      "locator_weight": args.locator_weight,
+                                      "locator_clips": args.locator_clips},
+                            unet={"locator": True} if args.locator_weight else None, progress=True)
+    located = res.metrics.get("locator_loss", [])
+    print("done", res.wall_time_s, sum(res.losses[-100:]) / 100,
+          "locator (last 100)", sum(located[-100:]) / max(1, len(located[-100:])))

@@ -434,7 +434,9 @@ def fit(model: nn.Module, loss_fn: Callable, data, cfg: TrainConfig, run_dir: st
             metrics.setdefault(k, []).append(float(v))
         if (step + 1) % max(1, cfg.log_every) == 0 or step + 1 == cfg.steps:
             recent = losses[-max(1, cfg.log_every):]
-            bar.set_postfix(loss=f"{sum(recent) / len(recent):.4g}")
+            shown = {k: f"{sum(v[-len(recent):]) / len(v[-len(recent):]):.4g}" for k, v in metrics.items()
+                     if k.endswith("_loss")}     # a second task's loss beside the total
+            bar.set_postfix(loss=f"{sum(recent) / len(recent):.4g}", **shown)
             if on_log is not None and rank == 0:
                 on_log(step + 1, sum(recent) / len(recent))
         bar.update(1)

@@ -100,11 +100,14 @@ class ClipDataset:
     first_latent  (B, 4, h, w) float     the first frame noise-augmented (0.1) and encoded
     prompts       list of B strings      the instruction ("" for stage-0 motion clips)
     flipped       (B,) bool
+    points        (B, 2, 2) float        with ``points=True``: the picked block's start pixel and its
+                                         goal, (x, y) in the clip's frames (flipped with them), for
+                                         the locator's loss (``ttlib.vdm.locator``)
     """
 
     def __init__(self, episodes: list, autoencoder, num_frames: int = 8, prompt_field: str = "prompt",
                  flip_p: float = FLIP_P, jitter: bool = True, noise_aug_strength: float = 0.1,
-                 progress: bool = True, cache_dir=None):
+                 progress: bool = True, cache_dir=None, points: bool = False):
         from tqdm.auto import tqdm
 
         if not episodes:
@@ -115,6 +118,7 @@ class ClipDataset:
         self.num_frames, self.flip_p, self.jitter = int(num_frames), float(flip_p), bool(jitter)
         self.noise_aug_strength = float(noise_aug_strength)
         self.frames, self.latents, self.flipped_latents, self.prompts = [], [], [], []
+        self.points = [] if points else None    # one (2, 2) tensor per episode: pick and goal pixels
         ae_key = encoder_fingerprint(self.autoencoder) if cache_dir is not None else None
         for ep in tqdm(episodes, desc="encoding clips", disable=not progress, leave=False):
             frames = frames_to_tensor(np.asarray(_get(ep, "frames")))        # (L, 3, H, W) uint8
@@ -125,6 +129,8 @@ class ClipDataset:
             lat, flipped = cached_latents(self.autoencoder, frames, flippable, cache_dir, ae_key)
             self.latents.append(lat)
             self.flipped_latents.append(flipped)
+            if points:
+                self.points.append(task_points(ep))
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -148,9 +154,24 @@ class ClipDataset:
         first = torch.stack([c["frames"][0] for c in clips])
         first_latent = self.autoencoder.encode(first, noise_aug_strength=self.noise_aug_strength,
                                                generator=generator)
-        return {"latents": torch.stack([c["latents"] for c in clips]), "first_frames": first,
-                "first_latent": first_latent, "prompts": [c["prompt"] for c in clips],
-                "flipped": torch.tensor([c["flipped"] for c in clips])}
+        out = {"latents": torch.stack([c["latents"] for c in clips]), "first_frames": first,
+               "first_latent": first_latent, "prompts": [c["prompt"] for c in clips],
+               "flipped": torch.tensor([c["flipped"] for c in clips])}
+        if self.points is not None:
+            from .locator import flip_points
+
+            pts = torch.stack([self.points[int(e)] for e in eps])
+            out["points"] = flip_points(pts, out["flipped"], first.shape[-1])
+        return out
+
+
+def task_points(episode) -> torch.Tensor:
+    """(2, 2) float: the picked block's start pixel and its goal pixel, (x, y), of a recorded
+    demonstration (its intent, as the alignment judge reads it)."""
+    from ttlib.eval.alignment import intent_of
+
+    intent = intent_of(episode)
+    return torch.tensor([intent.pick_px, intent.goal_px], dtype=torch.float32)
 
 
 def _get(ep, name):

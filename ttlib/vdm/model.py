@@ -21,6 +21,8 @@ model's data (see ``clips``). ``VideoModel.settings`` records everything a check
 """
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -129,13 +131,23 @@ def motion_weights(latents: torch.Tensor, strength: float) -> torch.Tensor:
     return w / w.mean(dim=(1, 2, 3, 4), keepdim=True)
 
 
-def video_loss(model, batch: dict, cond_dropout: float = 0.1,
-               motion_weight: float = 0.0) -> tuple[torch.Tensor, dict]:
+LOCATOR_SIGMAS = (20.0, 80.0)   # the locator's clips: noise at which the frames say nothing
+
+
+def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: float = 0.0,
+               locator_weight: float = 0.0, locator_clips: int = 0) -> tuple[torch.Tensor, dict]:
     """The EDM loss of one batch of clips (``ClipDataset.sample``), with conditioning dropout.
 
     weight 1 / c_out^2 per clip, sigmas ln-normal(P_MEAN, P_STD); the dropped clips lose the context
     and/or the first-frame latent exactly as the unconditional branch of guidance does at sampling.
     motion_weight > 0 weights each latent cell by :func:`motion_weights` (0: every cell alike, as SVD).
+    locator_weight > 0 adds that times the locator's loss (``ttlib.vdm.locator``; the UNet needs
+    ``locator=True`` and the batch its ``points``). With ``locator_clips`` = k > 0 the batch's last
+    k clips are the locator's alone: noised at sigma log-uniform in LOCATOR_SIGMAS, where only the
+    prompt and the first frame can say where the named block is (at SVD's training sigmas the noisy
+    frames give it away: session 15 measured a head trained on them at chance at sigma 80), never
+    dropped, left out of the diffusion loss so that its noise distribution stays SVD's. With k = 0
+    the locator's loss covers every clip that kept its conditioning.
     Random draws come from torch's global generator, which ``ttlib.train.fit`` seeds every step.
     """
     from ttlib.diffusion.noise import sample_log_normal_sigmas
@@ -144,13 +156,39 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1,
     net = getattr(model, "module", model)
     x0 = net.to_target(batch["latents"].float())
     b = x0.shape[0]
+    k = int(locator_clips) if locator_weight else 0
+    if not 0 <= k < b:
+        raise ValueError(f"locator_clips must be in [0, {b}) for a batch of {b} clips, got {locator_clips}")
     sigmas = sample_log_normal_sigmas(b, P_MEAN, P_STD, device=x0.device)
+    if k:
+        lo, hi = (math.log(v) for v in LOCATOR_SIGMAS)
+        sigmas[b - k:] = torch.exp(lo + (hi - lo) * torch.rand(k, device=x0.device))
     context, mask = net.context(batch["first_frames"], batch["prompts"])
     first_latent = batch["first_latent"].float()
+    keep = torch.ones(b, dtype=torch.bool)
     if cond_dropout:
         drop_ctx, drop_lat = conditioning_dropout(b, cond_dropout)
+        drop_ctx[b - k:], drop_lat[b - k:] = False, False
         context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
+        keep = ~(drop_ctx | drop_lat)
     cells = motion_weights(batch["latents"].float(), motion_weight) if motion_weight else None
+    weight = net.denoiser.loss_weight
+    if k:   # the locator's clips count nothing in the diffusion loss; the others as in a batch of b - k
+        in_diffusion = (torch.arange(b, device=x0.device) < b - k).float() * b / (b - k)
+        weight = net.denoiser.loss_weight(sigmas) * in_diffusion
+        keep = torch.arange(b) >= b - k
     loss = edm_loss(lambda x, sigma: net.denoise(x, sigma, first_latent, context, mask), x0, sigmas,
-                    weight=net.denoiser.loss_weight, element_weight=cells)
-    return loss, {"sigma_median": float(sigmas.median())}
+                    weight=weight, element_weight=cells)
+    info = {"sigma_median": float(sigmas.median())}
+    if locator_weight:
+        from .locator import locator_loss, target_maps
+
+        unet = net.denoiser.net.unet
+        if unet.locator is None or "points" not in batch:
+            raise ValueError("locator_weight > 0 needs a UNet with locator=True and clips with points "
+                             "(ClipDataset(points=True))")
+        targets = target_maps(batch["points"], batch["first_frames"].shape[-2:], x0.shape[-2:])
+        located = locator_loss(unet.last_locator, targets.to(x0.device), keep)
+        loss = loss + float(locator_weight) * located
+        info["locator_loss"] = float(located.detach())
+    return loss, info

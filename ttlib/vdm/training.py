@@ -90,8 +90,9 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     weights start the run (stage 1 starts from stage 0), or a VideoModel. cache_dir: where the
     clips' latents are kept between stages ("auto": ``latent_cache`` beside run_dir; None: none).
     settings: training settings that replace the profile's for this stage (steps, batch_size, lr,
-    schedule, warmup_steps, ema_decay, ckpt_every), e.g. a longer run. unet: UNetConfig fields
-    that replace the profile's (e.g. ``{"pooled_context": True}``).
+    schedule, warmup_steps, ema_decay, ckpt_every, motion_weight, locator_weight, locator_clips), e.g. a longer
+    run. unet: UNetConfig fields that replace the profile's (e.g. ``{"pooled_context": True}``;
+    ``{"locator": True}`` with a ``locator_weight`` setting trains the head of ``ttlib.vdm.locator``).
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
@@ -106,9 +107,12 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
         init_weights(model, init)
     if cache_dir == "auto":
         cache_dir = Path(run_dir).parent / "latent_cache" if run_dir is not None else None
+    locate = float(s.get("locator_weight", 0.0))
+    if locate and not model.settings["unet"].get("locator"):
+        raise ValueError("locator_weight > 0 needs the UNet's locator head: pass unet={'locator': True}")
     data = ClipDataset(_episodes(episodes, limit), autoencoder, num_frames=v["frames"],
                        flip_p=0.45, noise_aug_strength=v["noise_aug_strength"], progress=progress,
-                       cache_dir=cache_dir)
+                       cache_dir=cache_dir, points=bool(locate))
     tcfg = TrainConfig(steps=steps or s["steps"], batch_size=s["batch_size"], lr=s["lr"],
                        warmup_steps=s.get("warmup_steps", 100), schedule=s.get("schedule", "cosine"),
                        grad_clip=1.0, ckpt_every=s.get("ckpt_every", 200), seed=seed,
@@ -123,8 +127,14 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     motion = float(s.get("motion_weight", 0.0))
     if motion:                      # recorded only when used, so older run folders still resume
         provenance["motion_weight"] = motion
-    return fit(model, lambda m, b: video_loss(m, b, drop, motion), data.sample, tcfg, run_dir=run_dir,
-               config=provenance)
+    if locate:
+        provenance["locator_weight"] = locate
+    extra = int(s.get("locator_clips", 0)) if locate else 0
+    if extra:   # the locator's high-noise clips come on top of the batch (see video_loss)
+        provenance["locator_clips"] = extra
+    sample = data.sample if not extra else (lambda n, g: data.sample(n + extra, g))
+    return fit(model, lambda m, b: video_loss(m, b, drop, motion, locate, extra), sample, tcfg,
+               run_dir=run_dir, config=provenance)
 
 
 def init_weights(model: VideoModel, source) -> None:
@@ -140,7 +150,8 @@ def init_weights(model: VideoModel, source) -> None:
     missing, unexpected = model.load_state_dict(state, strict=False)
     # a pooled-context path or cross-attention-only layers the source lacks start at their init
     # (their last layer is zero: a no-op)
-    missing = [k for k in missing if ".context_embed." not in k and ".text_attn." not in k]
+    missing = [k for k in missing if not any(part in k for part in (".context_embed.", ".text_attn.",
+                                                                      ".locator."))]
     if missing or unexpected:
         raise ValueError(f"{path} does not fit this video model: missing {missing[:5]}, "
                          f"unexpected {unexpected[:5]}")

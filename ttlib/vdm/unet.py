@@ -25,6 +25,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from .attention import CrossAttentionOnly, SpatioTemporalTransformer
+from .locator import BlockLocator
 from .blocks import Downsample, SpatioTemporalResBlock, Upsample, group_norm, sinusoidal_embedding
 
 LATENT_CHANNELS = 4
@@ -50,6 +51,10 @@ class UNetConfig:
     # cross-attention reaches only the two attention levels. Its last layer starts at zero, so a
     # model loaded from one without it starts out the same. False: the checkpoints of sessions 1-8.
     pooled_context: bool = False
+    # A head on the last full-resolution features that points at the named block in the first
+    # frame and at its goal in the last (``ttlib.vdm.locator``, session 15): a second task that
+    # only the prompt can answer at high noise. Off: the checkpoints of sessions 1-14.
+    locator: bool = False
 
     def __post_init__(self):
         self.channels, self.attention = tuple(self.channels), tuple(self.attention)
@@ -76,8 +81,9 @@ class UNetConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["channels"], d["attention"] = list(self.channels), list(self.attention)
-        if not self.pooled_context:   # stored only when on, so older checkpoints' settings still match
-            del d["pooled_context"]
+        for flag in ("pooled_context", "locator"):   # stored only when on, so older checkpoints'
+            if not d[flag]:                           # settings still match
+                del d[flag]
         return d
 
     @classmethod
@@ -88,7 +94,8 @@ class UNetConfig:
         u = profile_dict(name)["vdm"]["unet"]
         return cls(channels=u["channels"], layers_per_block=u["layers_per_block"],
                    attention=u["attention"], head_dim=u["head_dim"],
-                   pooled_context=bool(u.get("pooled_context", False)))
+                   pooled_context=bool(u.get("pooled_context", False)),
+                   locator=bool(u.get("locator", False)))
 
 
 class TimeEmbedding(nn.Module):
@@ -230,6 +237,9 @@ class VideoUNet(nn.Module):
             c_prev = ch[i]
         self.norm_out = group_norm(ch[0])
         self.conv_out = nn.Conv2d(ch[0], cfg.out_channels, 3, padding=1)
+        # the locator's logits of the last forward pass (B, 2, h*w), read by the training loss
+        self.locator = BlockLocator(ch[0]) if cfg.locator else None
+        self.last_locator = None
 
     # -- the three parts ------------------------------------------------------------------------
     def embed(self, c_noise, time_ids, batch: int, num_frames: int, context=None,
@@ -262,6 +272,8 @@ class VideoUNet(nn.Module):
         skips = list(skips)
         for block in self.up_blocks:
             h = block(h, skips, emb, context, mask, num_frames)
+        if self.locator is not None:
+            self.last_locator = self.locator(h, num_frames)
         return self.conv_out(F.silu(self.norm_out(h)))
 
     # -- the whole network ----------------------------------------------------------------------

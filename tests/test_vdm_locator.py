@@ -1,0 +1,125 @@
+"""The locator head of the video UNet (ttlib.vdm.locator): its targets, its loss, and its training."""
+import pytest
+import torch
+
+from ttlib.data.episodes import load_folder, sample_episodes_dir
+from ttlib.eval.alignment import intent_of
+from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder
+from ttlib.vdm.clips import ClipDataset
+from ttlib.vdm.locator import (flip_points, locator_loss, pixel_to_cell, predicted_cells,
+                               target_maps)
+from ttlib.vdm.model import VideoModel, video_loss
+from ttlib.vdm.training import init_weights, load_video_model, train_video_stage
+from ttlib.vdm.unet import UNetConfig
+
+TINY = {"channels": (8, 16), "attention": (False, True), "head_dim": 8}
+
+
+@pytest.fixture(scope="module")
+def episodes():
+    return load_folder(sample_episodes_dir(), ood=False, limit=3)
+
+
+@pytest.fixture(scope="module")
+def ae():
+    torch.manual_seed(0)
+    return KLAutoencoder(AutoencoderConfig(channels=(8, 16), decoder_blocks=1)).eval().requires_grad_(False)
+
+
+def tiny(locator=True):
+    torch.manual_seed(0)
+    return VideoModel(unet={**TINY, "locator": locator}, mode="VL", image_width=(8, 16, 16), num_frames=4)
+
+
+def test_targets_peak_at_the_points_cell_and_sum_to_one():
+    pts = torch.tensor([[[10.0, 20.0], [50.0, 40.0]]])        # (x, y) pixels of a 64 x 96 frame
+    q = target_maps(pts, (64, 96), (16, 24))
+    assert q.shape == (1, 2, 16 * 24)
+    assert torch.allclose(q.sum(-1), torch.ones(1, 2))
+    cells = predicted_cells(q.log(), (16, 24))[0].tolist()
+    expect = [[round(v) for v in pixel_to_cell(p, (64, 96), (16, 24))] for p in pts[0].tolist()]
+    assert cells == expect == [[5, 2], [10, 12]]
+    with pytest.raises(ValueError, match="pick and goal"):
+        target_maps(torch.zeros(1, 2), (64, 96), (16, 24))
+
+
+def test_loss_is_lowest_at_the_target_and_skips_dropped_clips():
+    q = target_maps(torch.tensor([[[10.0, 20.0], [50.0, 40.0]]] * 2), (64, 96), (16, 24))
+    right, wrong = 10 * q, 10 * q.roll(5, -1)
+    assert locator_loss(right, q) < locator_loss(wrong, q)
+    mixed = torch.stack([right[0], wrong[1]])
+    kept = locator_loss(mixed, q, keep=torch.tensor([True, False]))
+    assert torch.isclose(kept, locator_loss(right[:1], q[:1]))
+
+
+def test_flipped_points_follow_the_flipped_frames():
+    pts = torch.tensor([[[10.0, 20.0], [50.0, 40.0]], [[10.0, 20.0], [50.0, 40.0]]])
+    out = flip_points(pts, torch.tensor([False, True]), 96)
+    assert out[0].tolist() == pts[0].tolist()
+    assert out[1, :, 0].tolist() == [85.0, 45.0] and out[1, :, 1].tolist() == [20.0, 40.0]
+
+
+def test_clip_points_are_the_intent(episodes, ae):
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True, flip_p=0.0)
+    b = ds.sample(2, torch.Generator().manual_seed(0))
+    assert b["points"].shape == (2, 2, 2)
+    intents = {tuple(intent_of(ep).pick_px) for ep in episodes}
+    assert all(tuple(p) in {tuple(torch.tensor(i).float().tolist()) for i in intents}
+               for p in b["points"][:, 0].tolist())
+    flipped = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True, flip_p=1.0)
+    bf = flipped.sample(2, torch.Generator().manual_seed(0))
+    for p, f, fl in zip(b["points"], bf["points"], bf["flipped"]):
+        if fl:   # the same episodes are drawn: a flipped clip's x is mirrored
+            assert torch.allclose(f[:, 0], 95 - p[:, 0]) and torch.allclose(f[:, 1], p[:, 1])
+
+
+def test_the_locator_loss_trains_the_shared_features(episodes, ae):
+    model = tiny()
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True)
+    batch = ds.sample(2, torch.Generator().manual_seed(0))
+    torch.manual_seed(0)
+    loss, info = video_loss(model, batch, cond_dropout=0.0, locator_weight=1.0)
+    assert "locator_loss" in info and info["locator_loss"] > 0
+    loss.backward()
+    unet = model.denoiser.net.unet
+    assert unet.last_locator.shape == (2, 2, 16 * 24)
+    assert unet.locator.net[-1].weight.grad.abs().sum() > 0
+    # its gradient reaches the layers that read the prompt
+    attn_grads = [p.grad for n, p in unet.named_parameters() if "attn" in n and p.grad is not None]
+    assert attn_grads and any(g.abs().sum() > 0 for g in attn_grads)
+    with pytest.raises(ValueError, match="locator=True"):
+        video_loss(tiny(locator=False), batch, locator_weight=1.0)
+
+
+def test_settings_and_loading(tmp_path, episodes, ae):
+    assert "locator" not in UNetConfig().to_dict()          # older checkpoints' settings still match
+    assert UNetConfig(locator=True).to_dict()["locator"] is True
+    model = tiny()
+    init_weights(model, tiny(locator=False))                  # a model without the head starts one
+    with pytest.raises(ValueError, match="locator"):
+        train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
+                          settings={"steps": 1, "locator_weight": 1.0})
+    res = train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
+                            run_dir=tmp_path / "run", cache_dir=None, unet={"locator": True},
+                            settings={"steps": 2, "locator_weight": 1.0})
+    assert len(res.metrics["locator_loss"]) == 2
+    loaded = load_video_model(res.checkpoint)
+    assert loaded.denoiser.net.unet.locator is not None
+
+
+def test_locator_clips_stay_out_of_the_diffusion_loss(episodes, ae):
+    model = tiny()
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True)
+    batch = ds.sample(3, torch.Generator().manual_seed(0))
+    changed = {**batch, "latents": batch["latents"].clone()}
+    changed["latents"][-1] += 5.0                               # only the locator's clip differs
+
+    def diffusion_part(b):
+        torch.manual_seed(1)
+        loss, info = video_loss(model, b, cond_dropout=0.1, locator_weight=0.5, locator_clips=1)
+        return float(loss.detach()) - 0.5 * info["locator_loss"], info["locator_loss"]
+
+    (d1, l1), (d2, l2) = diffusion_part(batch), diffusion_part(changed)
+    assert abs(d1 - d2) < 1e-5 and l1 != l2
+    with pytest.raises(ValueError, match="locator_clips"):
+        video_loss(model, batch, locator_weight=0.5, locator_clips=3)

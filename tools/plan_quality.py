@@ -1,0 +1,67 @@
+"""PSNR, SSIM and alignment of V+L plans under a few sampler settings, on the first test scenes
+(session 15): where do the plans lose against copying the first frame?
+
+    python tools/plan_quality.py [--vl CHECKPOINT] [--episodes 8] [--guidance 1:3,1:1.5,1:1] [--steps 25]
+
+Printed per setting: PSNR and SSIM of the plans against the expert's clip (all frames, and the
+generated frames 1..T-1 alone), the copy-the-first-frame baseline's, the autoencoder's own
+reconstruction of the expert's clip (the ceiling a plan cannot pass), and the judge's aligned rate.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+
+def main() -> None:
+    from ttlib import config
+    from ttlib.bench.vdm import _chw, aligned_rate, record_scenes
+    from ttlib.eval.alignment import subsample
+    from ttlib.eval.video import compare_videos
+    from ttlib.vdm.frames import to_uint8
+    from ttlib.vdm.sampling import default_autoencoder, default_model, generate
+    from ttlib.vdm.training import load_video_model
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vl", help="a V+L checkpoint (default: the shipped one)")
+    ap.add_argument("--episodes", type=int, default=8)
+    ap.add_argument("--guidance", default="1:3,1:1.5,1:1")
+    ap.add_argument("--steps", type=int, default=25)
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    model = load_video_model(args.vl) if args.vl else default_model("vdm_VL")
+    ae = default_autoencoder()
+    T = model.settings["num_frames"]
+    eps, _ = record_scenes(list(range(*config.seed_range("test")))[:args.episodes], False, progress=False)
+    real = np.stack([subsample(e.frames, T) for e in eps])
+    rows = []
+
+    def row(name, videos):
+        a = compare_videos(_chw(videos), _chw(real))
+        later = compare_videos(_chw(videos[:, 1:]), _chw(real[:, 1:]))
+        rows.append((name, a["psnr_db"], a["ssim"], later["psnr_db"], later["ssim"], aligned_rate(videos, eps)))
+
+    row("copy the first frame", np.repeat(real[:, :1], T, 1))
+    with torch.no_grad():
+        recon = np.stack([to_uint8(ae.decode(ae.encode(torch.from_numpy(v).permute(0, 3, 1, 2).contiguous())))
+                          .permute(0, 2, 3, 1).numpy() for v in real])
+    row("autoencoder of the expert's clip", recon)
+    for g in args.guidance.split(","):
+        lo, hi = (float(x) for x in g.split(":"))
+        t0 = time.perf_counter()
+        plans = np.stack([generate(e.frames[0], e.prompt, steps=args.steps, seed=int(e.seed), model=model,
+                                   autoencoder=ae, guidance=(lo, hi)) for e in eps])
+        row(f"V+L plans, guidance {lo:g} -> {hi:g} ({(time.perf_counter() - t0) / len(eps):.1f} s a plan)", plans)
+    print(f"{args.vl or 'shipped V+L'}: {len(eps)} in-distribution test scenes, {args.steps} Heun steps")
+    print("| video | PSNR (dB) | SSIM | PSNR frames 1.. | SSIM frames 1.. | aligned |")
+    print("|---|---|---|---|---|---|")
+    for name, p, s, pl, sl, al in rows:
+        print(f"| {name} | {p:.2f} | {s:.3f} | {pl:.2f} | {sl:.3f} | {al:.2f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,92 @@
+"""A second task for the video UNet: point at the named block, and at where it must go.
+
+Why (notes/STATUS.md, sessions 7-12): the V+L model reads its prompt (the loss with the right prompt
+is 5-10 % lower than with another scene's) but does not use it to choose *which* block moves: the
+block that leaves is the one the first frame and the noise favour, whatever the prompt names. In
+a clip the moved block is 1-2 latent cells of 16 x 24, so the diffusion loss pays little for the
+wrong block. DiVA had the same kind of gap with the cube's yaw (session 14), closed by a head that
+predicts, from the shared features, the one fact every sample of a demonstration carries.
+
+Here that fact is the task's two points: the picked block's start and its goal, both known from
+the simulator (``ttlib.eval.alignment.intent_of``). A 1 x 1 convolution on the UNet's last
+full-resolution features gives two maps of logits over the latent cells, read on the clip's first
+frame (where is the named block?) and on its last (where does it end?). The loss is the cross-entropy
+between each map's softmax and a small Gaussian around the true cell:
+
+    L_locate = - sum_cells q(cell) log softmax(logits)(cell),   q ~ N(true cell, 0.75^2) normalised
+
+At high noise the frames say nothing, so only the prompt and the first frame can answer: the
+features the denoiser shares with the head must then hold which block the words name. Clips whose
+context was dropped (the unconditional branch) are left out of it: without words there is no answer.
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+POINTS = ("pick", "goal")
+TARGET_SIGMA_CELLS = 0.75     # the soft target's spread: a block is ~2 x 2 latent cells
+
+
+class BlockLocator(nn.Module):
+    """Features (B*T, C, h, w) of T frames -> logits (B, 2, h*w): the pick map of frame 0 and the
+    goal map of frame T - 1."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.net = nn.Sequential(nn.GroupNorm(min(8, channels), channels), nn.SiLU(),
+                                 nn.Conv2d(channels, channels, 1), nn.SiLU(),
+                                 nn.Conv2d(channels, len(POINTS), 1))
+
+    def forward(self, features: torch.Tensor, num_frames: int) -> torch.Tensor:
+        bt, c, h, w = features.shape
+        f = features.reshape(bt // num_frames, num_frames, c, h, w)
+        pick = self.net(f[:, 0].float())[:, 0]          # (B, h, w)
+        goal = self.net(f[:, -1].float())[:, 1]
+        return torch.stack([pick, goal], 1).flatten(2)  # (B, 2, h*w)
+
+
+def pixel_to_cell(px, image_hw, latent_hw) -> tuple[float, float]:
+    """A pixel (x right, y down) of the frame -> its (row, column) in latent cells (continuous)."""
+    sy, sx = image_hw[0] / latent_hw[0], image_hw[1] / latent_hw[1]
+    return (float(px[1]) + 0.5) / sy - 0.5, (float(px[0]) + 0.5) / sx - 0.5
+
+
+def target_maps(points: torch.Tensor, image_hw, latent_hw, sigma: float = TARGET_SIGMA_CELLS) -> torch.Tensor:
+    """points (B, 2, 2): pick and goal pixels (x, y) -> soft targets (B, 2, h*w), each summing to 1."""
+    if points.ndim != 3 or points.shape[1:] != (2, 2):
+        raise ValueError(f"points must be (B, 2, 2): pick and goal as (x, y) pixels, got {tuple(points.shape)}")
+    h, w = latent_hw
+    sy, sx = image_hw[0] / h, image_hw[1] / w
+    rows = (points[..., 1] + 0.5) / sy - 0.5                      # (B, 2)
+    cols = (points[..., 0] + 0.5) / sx - 0.5
+    r = torch.arange(h, dtype=torch.float32)[:, None]
+    c = torch.arange(w, dtype=torch.float32)[None, :]
+    d2 = (r - rows[..., None, None]) ** 2 + (c - cols[..., None, None]) ** 2   # (B, 2, h, w)
+    q = torch.exp(-0.5 * d2 / sigma ** 2).flatten(2)
+    return q / q.sum(-1, keepdim=True).clamp(min=1e-12)
+
+
+def locator_loss(logits: torch.Tensor, targets: torch.Tensor, keep: torch.Tensor | None = None) -> torch.Tensor:
+    """Cross-entropy of the two maps against their soft targets, averaged over the kept clips."""
+    if logits.shape != targets.shape:
+        raise ValueError(f"logits {tuple(logits.shape)} and targets {tuple(targets.shape)} differ")
+    ce = -(targets * F.log_softmax(logits.float(), -1)).sum(-1).mean(-1)      # (B,)
+    if keep is None:
+        return ce.mean()
+    keep = keep.to(ce.device).float()
+    return (ce * keep).sum() / keep.sum().clamp(min=1.0)
+
+
+def predicted_cells(logits: torch.Tensor, latent_hw) -> torch.Tensor:
+    """logits (B, 2, h*w) -> the most likely (row, column) of each map, (B, 2, 2) long."""
+    idx = logits.argmax(-1)
+    return torch.stack([idx // latent_hw[1], idx % latent_hw[1]], -1)
+
+
+def flip_points(points: torch.Tensor, flipped: torch.Tensor, width: int) -> torch.Tensor:
+    """Mirror the x of the points (B, 2, 2) of the clips whose frames were flipped left-right."""
+    out = points.clone()
+    out[flipped, :, 0] = width - 1 - out[flipped, :, 0]
+    return out
