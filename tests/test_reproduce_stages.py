@@ -69,3 +69,54 @@ def test_a_scratch_phase_replaces_the_five_and_passes_its_model_settings(tmp_pat
     monkeypatch.setattr(config, "profile_dict", lambda name=None: {"policy": {"scratch": (spec, {**spec, "steps": 3})}})
     reproduce.STAGES["train_diva"](None)
     assert [c["init"] for c in calls] == [None, tmp_path / "ck.pt"] and calls[1]["phase"]["steps"] == 3
+
+
+@pytest.mark.parametrize("profile", ["ci", "laptop", "gpu"])
+def test_every_video_locator_folder_is_recorded_first(profile):
+    order = reproduce.DEFAULT_STAGES
+    for leg in config.profile_dict(profile)["vdm"].get("stage1_locate") or ():
+        for folder in leg["data"]:
+            stage = f"record_{folder}"
+            assert stage in reproduce.STAGES, stage
+            assert order.index(stage) < order.index("train_vdm_VL"), stage
+
+
+def test_the_video_locator_legs_follow_stage1_long(tmp_path, monkeypatch):
+    """train_vdm_VL: stage 1, then stage1_long, then each locator leg from the last one's weights,
+    on its folders, with the locator head and the leg's settings."""
+    import types
+
+    from ttlib.data import episodes as episodes_mod
+    from ttlib.vdm import sampling, training
+
+    leg = {"steps": 5, "locator_weight": 0.2, "locator_clips": 2, "data": ("train", "train_second"),
+           "modes": ("VL",)}
+    prof = {"vdm": {"stage1_long": {"steps": 4, "modes": ("VL",)},
+                    "stage1_locate": (leg, {**leg, "steps": 3, "locator_diffuse": True})}}
+    monkeypatch.setattr(config, "RUNS", tmp_path)
+    monkeypatch.setattr(config, "profile_dict", lambda name=None: prof)
+    monkeypatch.setattr(training, "load_autoencoder", lambda path: "ae")
+    monkeypatch.setattr(sampling, "checkpoint_path", lambda name: tmp_path / f"{name}.pt")
+    monkeypatch.setattr(episodes_mod, "load_folder", lambda folder, ood=None: [folder.name])
+    monkeypatch.setattr(reproduce, "_ship", lambda ckpt, name, metrics, half=True: (name, metrics))
+    calls = []
+
+    def fake_stage(stage, episodes, ae, mode=None, init=None, run_dir=None, settings=None, unet=None, **kw):
+        calls.append(dict(episodes=episodes, init=init, run=run_dir.name, settings=settings, unet=unet))
+        return types.SimpleNamespace(checkpoint=run_dir / "checkpoint.pt", wall_time_s=2.0, losses=[0.5])
+
+    monkeypatch.setattr(training, "train_video_stage", fake_stage)
+    with pytest.raises(FileNotFoundError, match="record_train_second"):
+        reproduce.STAGES["train_vdm_VL"](None)
+    for d in leg["data"]:
+        (tmp_path / "data" / d).mkdir(parents=True)
+        (tmp_path / "data" / d / "manifest.json").write_text("{}")
+    calls.clear()
+    out = reproduce.STAGES["train_vdm_VL"](None)
+    assert [c["run"] for c in calls] == ["vdm_VL", "vdm_VL_long", "vdm_VL_locate_0", "vdm_VL_locate_1"]
+    assert calls[2]["init"] == tmp_path / "vdm" / "vdm_VL_long" / "checkpoint.pt"
+    assert calls[3]["init"] == tmp_path / "vdm" / "vdm_VL_locate_0" / "checkpoint.pt"
+    assert calls[2]["episodes"] == ["train", "train_second"] and calls[2]["unet"] == {"locator": True}
+    assert calls[2]["settings"] == {"steps": 5, "locator_weight": 0.2, "locator_clips": 2}
+    assert calls[3]["settings"]["locator_diffuse"] is True and calls[0]["unet"] is None
+    assert out["wall_time_s"] == 8.0 and out["checkpoint"][0] == "vdm_VL"

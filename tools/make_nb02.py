@@ -361,13 +361,14 @@ checks.check(my_contrast, lambda k: grounding_summary(k)["contrast"],
              [kept, rng.uniform(size=(4, 4)), np.eye(3), np.ones((2, 2))], name="my_contrast")
 """)
 md(r"""
-What the course measured on the shipped laptop V+L (`tools/prompt_grounding.py`, 8 test scenes,
-32 plans): the block that moves most is the named one in 0.22 of the plans, against chance 0.25. The
+What the course measured on the laptop V+L shipped before session 15 (`tools/prompt_grounding.py`,
+8 test scenes, 32 plans): the block that moves most is the named one in 0.22 of the plans, against
+chance 0.25 (section 9 shows what changed it). The
 denoiser does read the prompt (`tools/prompt_loss_gap.py`: the loss with another block's prompt is 4 to
 10 % higher than with the right one, at every noise level), but not enough to choose the block:
 `tools/x0_grounding.py` judges the denoiser's own guess of the clean video at each Heun step, and the
 block that moves is already fixed, without the prompt, in its first guess at $\sigma = 80$. This is the
-main reason the V+L plans in the table below are rarely aligned. This&That starts from SVD, pretrained
+main reason those V+L plans were rarely aligned. This&That starts from SVD, pretrained
 on millions of videos, and fine-tunes it for thousands of GPU steps; the course's model learns the
 binding of colour words to places in the first frame from 400 demonstrations on two CPU cores.
 **Exercise 4 (open).** Each training first frame comes with one prompt, so a model can lower its loss by
@@ -466,7 +467,28 @@ for ax, prompt in zip(axes, [ep.prompt, other]):
     ax.set_title(prompt.replace(" in front of", "\nin front of"), fontsize=7); ax.set_axis_off()
 """)
 md(r"""
-LOCATOR_RESULTS
+What the course measured (session 15, laptop profile). The shipped V+L of the earlier sessions went on
+from its 6,600 steps with the locator, on the demonstrations and a **second task on each of their
+scenes** (`python -m ttlib data record --kind second_task`: the same first frame with another prompt,
+so that only the words tell the two clips apart), batch 4 + 2 locator clips, lr $10^{-4}$, EMA 0.999.
+`python tools/locator_probe.py CKPT` asks the head, on 32 held-out demonstrations at $\sigma = 80$,
+whether the block nearest its pick cell is the named one (chance 0.25); `python
+tools/prompt_grounding.py --vl CKPT` asks the *plans* (8 test scenes x 4 prompts, as in section 8):
+
+| model | head: named block at $\sigma$ 80 | head: goal within 1.5 cells | plans: named block moved most | contrast |
+|---|---|---|---|---|
+| shipped before (no head) | - | - | 0.22 | +0.014 |
+| head trained on SVD's training sigmas (1,250 steps) | 0.16 | 0.28 | not measured | |
+| + 2,500 steps, locator clips at $\sigma$ 20-80 | 0.78 | 0.66 | 0.38 | -0.172 |
+| + 2,000 steps, those clips in the diffusion loss too (shipped) | **0.97** | 0.69 | **0.53** | -0.372 |
+| the same, guidance dropping the context only | | | 0.66 | -0.491 |
+
+Three lessons. A head trained where the noisy frames still show the answer learns to read the frames
+(the first row): it must be asked where only the prompt can answer. Once the features hold the named
+block, the plans start to follow the prompt, and more so when the denoiser trains more at the noise
+levels where the block is chosen (the second leg). And knowing *which* block is not yet *carrying it
+to the goal*: the alignment table below counts a plan only if the block arrives whole and the others
+stay, and that is where the plans still fail most.
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and

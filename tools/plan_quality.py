@@ -2,6 +2,7 @@
 (session 15): where do the plans lose against copying the first frame?
 
     python tools/plan_quality.py [--vl CHECKPOINT] [--episodes 8] [--guidance 1:3,1:1.5,1:1] [--steps 25]
+                                  [--guidance-drop all,context]
 
 Printed per setting: PSNR and SSIM of the plans against the expert's clip (all frames, and the
 generated frames 1..T-1 alone), the copy-the-first-frame baseline's, the autoencoder's own
@@ -19,7 +20,10 @@ import torch
 def main() -> None:
     from ttlib import config
     from ttlib.bench.vdm import _chw, aligned_rate, record_scenes
-    from ttlib.eval.alignment import subsample
+    from collections import Counter
+
+    from ttlib.eval.alignment import intent_of, judge, subsample
+    from plan_verdicts import rule_of
     from ttlib.eval.video import compare_videos
     from ttlib.vdm.frames import to_uint8
     from ttlib.vdm.sampling import default_autoencoder, default_model, generate
@@ -30,6 +34,8 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=8)
     ap.add_argument("--guidance", default="1:3,1:1.5,1:1")
     ap.add_argument("--steps", type=int, default=25)
+    ap.add_argument("--guidance-drop", default="all,context",
+                    help="what guidance's unconditional branch lacks, one or more (ttlib.vdm.generate)")
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -39,6 +45,7 @@ def main() -> None:
     eps, _ = record_scenes(list(range(*config.seed_range("test")))[:args.episodes], False, progress=False)
     real = np.stack([subsample(e.frames, T) for e in eps])
     rows = []
+    reasons = {}
 
     def row(name, videos):
         a = compare_videos(_chw(videos), _chw(real))
@@ -50,17 +57,25 @@ def main() -> None:
         recon = np.stack([to_uint8(ae.decode(ae.encode(torch.from_numpy(v).permute(0, 3, 1, 2).contiguous())))
                           .permute(0, 2, 3, 1).numpy() for v in real])
     row("autoencoder of the expert's clip", recon)
-    for g in args.guidance.split(","):
-        lo, hi = (float(x) for x in g.split(":"))
-        t0 = time.perf_counter()
-        plans = np.stack([generate(e.frames[0], e.prompt, steps=args.steps, seed=int(e.seed), model=model,
-                                   autoencoder=ae, guidance=(lo, hi)) for e in eps])
-        row(f"V+L plans, guidance {lo:g} -> {hi:g} ({(time.perf_counter() - t0) / len(eps):.1f} s a plan)", plans)
+    for drop in args.guidance_drop.split(","):
+        for g in args.guidance.split(","):
+            lo, hi = (float(x) for x in g.split(":"))
+            t0 = time.perf_counter()
+            plans = np.stack([generate(e.frames[0], e.prompt, steps=args.steps, seed=int(e.seed), model=model,
+                                       autoencoder=ae, guidance=(lo, hi), guidance_drop=drop) for e in eps])
+            name = f"V+L plans, guidance {lo:g} -> {hi:g} without {drop}"
+            row(f"{name} ({(time.perf_counter() - t0) / len(eps):.1f} s a plan)", plans)
+            reasons[name] = Counter(rule_of(f) for v, e in zip(plans, eps)
+                                    for f in judge(v, intent_of(e)).failures)
     print(f"{args.vl or 'shipped V+L'}: {len(eps)} in-distribution test scenes, {args.steps} Heun steps")
     print("| video | PSNR (dB) | SSIM | PSNR frames 1.. | SSIM frames 1.. | aligned |")
     print("|---|---|---|---|---|---|")
     for name, p, s, pl, sl, al in rows:
         print(f"| {name} | {p:.2f} | {s:.3f} | {pl:.2f} | {sl:.3f} | {al:.2f} |")
+    for name, tally in reasons.items():   # the judge's broken rules (a plan can break several)
+        print(f"\n{name}: the judge's broken rules over {len(eps)} plans")
+        for rule, n in tally.most_common():
+            print(f"  {n:3d}  {rule}")
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ def main() -> None:
     ap.add_argument("--seeds", default="", help="A:B (default: the first N in-distribution test seeds)")
     ap.add_argument("--vl", default="", help="a V+L checkpoint (default: the shipped one)")
     ap.add_argument("--guidance", default="1,3", help="guidance scale at the first and last frame")
-    ap.add_argument("--guidance-drop", default="all", choices=("all", "context"),
+    ap.add_argument("--guidance-drop", default=None, choices=("all", "context"),
                     help="what the unconditional branch lacks (ttlib.vdm.generate)")
     args = ap.parse_args()
     guidance = tuple(float(v) for v in args.guidance.split(","))
@@ -61,7 +61,7 @@ def main() -> None:
         hits.append(s["hit_rate"])
         contrast.append(s["contrast"])
         print(f"  seed {ep.seed}: the block that lost most, per prompt: {s['moved_most']}", flush=True)
-    print(f"\nmodel {args.vl or 'shipped V+L'}; guidance {guidance}, unconditional branch without: {args.guidance_drop}")
+    print(f"\nmodel {args.vl or 'shipped V+L'}; guidance {guidance}, unconditional branch without: {args.guidance_drop or 'the profile default'}")
     print(f"{len(kept_named)} plans on {len(eps)} scenes: the block that lost most is the named one in "
           f"{np.mean(hits):.2f} of them (chance 0.25); mean share still at its start: "
           f"named block {np.mean(kept_named):.2f}, other blocks {np.mean(kept_other):.2f}; a block's "

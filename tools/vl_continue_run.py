@@ -39,6 +39,9 @@ if __name__ == "__main__":
     ap.add_argument("--locator-weight", type=float, default=0.0)
     ap.add_argument("--locator-clips", type=int, default=0,
                     help="extra high-noise clips a step for the locator alone (ttlib.vdm.model.video_loss)")
+    ap.add_argument("--locator-diffuse", action="store_true",
+                    help="the locator's clips count in the diffusion loss too")
+    ap.add_argument("--init", help="the checkpoint to start from (default: the shipped V+L)")
     ap.add_argument("--lr", type=float, default=MORE["lr"])
     ap.add_argument("--run-name", default="vdm_VL_more", help="the run folder under runs/vdm/")
     ap.add_argument("--data", default="train",
@@ -50,11 +53,12 @@ if __name__ == "__main__":
     episodes = [ep for name in args.data.split(",")
                 for ep in load_folder(config.RUNS / "data" / name, ood=False)]
     res = train_video_stage("stage1", episodes, ae, mode="VL",
-                            init=checkpoint_path("vdm_VL"), run_dir=config.RUNS / "vdm" / args.run_name,
+                            init=args.init or checkpoint_path("vdm_VL"), run_dir=config.RUNS / "vdm" / args.run_name,
                             settings={**MORE, "lr": args.lr, "steps": args.steps,
                                       "motion_weight": args.motion_weight,
                                       "locator_weight": args.locator_weight,
-                                      "locator_clips": args.locator_clips},
+                                      "locator_clips": args.locator_clips,
+                                      "locator_diffuse": args.locator_diffuse},
                             unet={"locator": True} if args.locator_weight else None, progress=True)
     located = res.metrics.get("locator_loss", [])
     print("done", res.wall_time_s, sum(res.losses[-100:]) / 100,

@@ -156,7 +156,20 @@ _PROFILES: dict[str, dict] = {
             # every figure than these 600 + 6,000 (results/vdm_residual.json, session 4).
             "stage1_long": {"steps": 6000, "lr": 2e-4, "warmup_steps": 100, "ema_decay": 0.999,
                             "modes": ("VL",)},
-            "sampler": {"steps": 25, "guidance": (1.0, 3.0)},
+            # Then two legs with the locator head (ttlib.vdm.locator, session 15): point at the named
+            # block and its goal from 2 extra clips a step at sigma 20-80, on the demonstrations and a
+            # second task on each of their scenes; the second leg lets those clips count in the
+            # diffusion loss too. Prompt grounding 0.22 -> 0.53 (tools/prompt_grounding.py).
+            "stage1_locate": (
+                {"steps": 2500, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
+                 "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2,
+                 "data": ("train", "train_second"), "modes": ("VL",)},
+                {"steps": 2000, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
+                 "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2, "locator_diffuse": True,
+                 "data": ("train", "train_second"), "modes": ("VL",)}),
+            # guidance's unconditional branch drops the context and the first-frame latent (SVD's
+            # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
+            "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all"},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 1000, "batch_size": 16},
             "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models (STATUS, session 5)

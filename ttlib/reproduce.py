@@ -72,6 +72,13 @@ def _record_stage(folder: str, counts: dict, seeds: str, what: str, kind: str = 
 stage_record_train = _record_stage("train", TRAIN_EPISODES, TRAIN_SEEDS, "training episodes")
 stage_record_train.__doc__ = "Record the training demonstrations into runs/data/train (not shipped; resumes)."
 
+# The video model's locator leg (session 15): each training scene's second task, a demonstration
+# that picks another block from the same first frame, so that only the prompt tells two clips apart.
+stage_record_train_second = _record_stage("train_second", TRAIN_EPISODES, TRAIN_SEEDS,
+                                          "second-task demonstrations", kind="second_task")
+stage_record_train_second.__doc__ = ("Record runs/data/train_second: a second task on each training scene "
+                                     "(the video model's locator leg reads it beside runs/data/train).")
+
 
 PERTURBED_EPISODES = {"ci": 8, "laptop": 600, "gpu": 900}
 PERTURBED_SEEDS = "300000:302000"   # training range, apart from the clean demonstrations' seeds
@@ -321,13 +328,29 @@ def _train_vdm_stage(stage: str, mode: str, data: str, init: str | None):
             res = train_video_stage(stage, config.RUNS / "data" / data, ae, mode=mode, init=res.checkpoint,
                                     run_dir=config.RUNS / "vdm" / f"{name}_long", settings=settings)
             wall += res.wall_time_s
+        legs = config.profile_dict()["vdm"].get("stage1_locate") or ()
+        for i, leg in enumerate(legs):   # session 15: the locator legs, each from the last one's weights
+            if stage != "stage1" or mode not in leg["modes"]:
+                continue
+            from .data.episodes import load_folder
+
+            folders = [config.RUNS / "data" / f for f in leg["data"]]
+            missing = [str(f) for f in folders if not (f / "manifest.json").is_file()]
+            if missing:
+                raise FileNotFoundError(f"the locator leg reads {missing}: run the record_train_second stage first")
+            episodes = [ep for f in folders for ep in load_folder(f, ood=False)]
+            settings = {k: v for k, v in leg.items() if k not in ("modes", "data")}
+            res = train_video_stage(stage, episodes, ae, mode=mode, init=res.checkpoint,
+                                    run_dir=config.RUNS / "vdm" / f"{name}_locate_{i}", settings=settings,
+                                    unet={"locator": True}, cache_dir=config.RUNS / "vdm" / "latent_cache")
+            wall += res.wall_time_s
         last = res.losses[-100:]
         return {"checkpoint": _ship(res.checkpoint, name, {"train_wall_time_s": wall,
                                                            "final_loss_mean_100": sum(last) / max(1, len(last))}),
                 "wall_time_s": wall}
     run.__doc__ = (f"Train the video model's {stage} ({mode}) on runs/data/{data}"
                    + (f", from {init}" if init else "")
-                   + (" (then the profile's stage1_long)" if mode == "VL" else "") + ".")
+                   + (" (then the profile's stage1_long and stage1_locate)" if mode == "VL" else "") + ".")
     return run
 
 
@@ -344,6 +367,7 @@ STAGES = {
     "sample_episodes": stage_sample_episodes,
     "bench_sim": _bench("sim", ["--episodes", "200", "--workers", "2"]),
     "record_train": stage_record_train,
+    "record_train_second": stage_record_train_second,
     "train_diva": _train_policy_stage("diva"),
     "train_act_v": _train_policy_stage("act_v"),
     "train_act_vl": _train_policy_stage("act_vl"),
@@ -370,7 +394,7 @@ STAGES = {
 # that need them. On 2 fp32 cores the whole job takes about 11 hours; each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_train_more", "record_perturbed_more", "record_train_extra",
-                  "record_perturbed_extra", "record_perturbed_turn", "record_motion",
+                  "record_perturbed_extra", "record_perturbed_turn", "record_train_second", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]

@@ -135,7 +135,8 @@ LOCATOR_SIGMAS = (20.0, 80.0)   # the locator's clips: noise at which the frames
 
 
 def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: float = 0.0,
-               locator_weight: float = 0.0, locator_clips: int = 0) -> tuple[torch.Tensor, dict]:
+               locator_weight: float = 0.0, locator_clips: int = 0,
+               locator_diffuse: bool = False) -> tuple[torch.Tensor, dict]:
     """The EDM loss of one batch of clips (``ClipDataset.sample``), with conditioning dropout.
 
     weight 1 / c_out^2 per clip, sigmas ln-normal(P_MEAN, P_STD); the dropped clips lose the context
@@ -146,8 +147,9 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
     k clips are the locator's alone: noised at sigma log-uniform in LOCATOR_SIGMAS, where only the
     prompt and the first frame can say where the named block is (at SVD's training sigmas the noisy
     frames give it away: session 15 measured a head trained on them at chance at sigma 80), never
-    dropped, left out of the diffusion loss so that its noise distribution stays SVD's. With k = 0
-    the locator's loss covers every clip that kept its conditioning.
+    dropped, left out of the diffusion loss so that its noise distribution stays SVD's, unless
+    ``locator_diffuse``: then they count in it too, more training at the noise where the block is
+    chosen. With k = 0 the locator's loss covers every clip that kept its conditioning.
     Random draws come from torch's global generator, which ``ttlib.train.fit`` seeds every step.
     """
     from ttlib.diffusion.noise import sample_log_normal_sigmas
@@ -173,9 +175,10 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
         keep = ~(drop_ctx | drop_lat)
     cells = motion_weights(batch["latents"].float(), motion_weight) if motion_weight else None
     weight = net.denoiser.loss_weight
-    if k:   # the locator's clips count nothing in the diffusion loss; the others as in a batch of b - k
+    if k and not locator_diffuse:   # the locator's clips count nothing in the diffusion loss
         in_diffusion = (torch.arange(b, device=x0.device) < b - k).float() * b / (b - k)
         weight = net.denoiser.loss_weight(sigmas) * in_diffusion
+    if k:
         keep = torch.arange(b) >= b - k
     loss = edm_loss(lambda x, sigma: net.denoise(x, sigma, first_latent, context, mask), x0, sigmas,
                     weight=weight, element_weight=cells)

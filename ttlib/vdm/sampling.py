@@ -43,7 +43,7 @@ def check_first_frame(first_frame, image_hw) -> torch.Tensor:
 def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int = 0,
              guidance: tuple[float, float] = (1.0, 3.0), model=None, autoencoder=None,
              gesture=None, return_latents: bool = False, progress: bool = False,
-             guidance_drop: str = "all"):
+             guidance_drop: str | None = None):
     """A video plan: uint8 frames (T, H, W, 3), frame 0 the given one.
 
     first_frame: (H, W, 3) uint8. prompt: the instruction (required by a V+L model, ignored by V).
@@ -55,6 +55,7 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
         the first-frame latent) or "context" (the context only, the first frame's latent kept), so
         that guidance amplifies what the prompt and the image token add, not the first frame.
         Training drops the context alone for 10 % of clips, so both branches are ones it has seen.
+        None: the profile's ``vdm.sampler.guidance_drop`` ("all" where it names none).
     """
     model = model or default_model()
     autoencoder = autoencoder or default_autoencoder()
@@ -67,6 +68,10 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
         raise ValueError("this video model takes no gesture; the gesture ControlNet arrives in notebook 03")
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
+    if guidance_drop is None:
+        from ttlib import config
+
+        guidance_drop = config.profile_dict()["vdm"]["sampler"].get("guidance_drop", "all")
     if guidance_drop not in ("all", "context"):
         raise ValueError(f"guidance_drop must be 'all' or 'context', got {guidance_drop!r}")
     dev = next(model.parameters()).device

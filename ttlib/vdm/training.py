@@ -90,7 +90,8 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     weights start the run (stage 1 starts from stage 0), or a VideoModel. cache_dir: where the
     clips' latents are kept between stages ("auto": ``latent_cache`` beside run_dir; None: none).
     settings: training settings that replace the profile's for this stage (steps, batch_size, lr,
-    schedule, warmup_steps, ema_decay, ckpt_every, motion_weight, locator_weight, locator_clips), e.g. a longer
+    schedule, warmup_steps, ema_decay, ckpt_every, motion_weight, locator_weight, locator_clips,
+    locator_diffuse), e.g. a longer
     run. unet: UNetConfig fields that replace the profile's (e.g. ``{"pooled_context": True}``;
     ``{"locator": True}`` with a ``locator_weight`` setting trains the head of ``ttlib.vdm.locator``).
     """
@@ -130,10 +131,13 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     if locate:
         provenance["locator_weight"] = locate
     extra = int(s.get("locator_clips", 0)) if locate else 0
+    diffuse = bool(s.get("locator_diffuse", False)) and extra > 0
     if extra:   # the locator's high-noise clips come on top of the batch (see video_loss)
         provenance["locator_clips"] = extra
+    if diffuse:
+        provenance["locator_diffuse"] = True
     sample = data.sample if not extra else (lambda n, g: data.sample(n + extra, g))
-    return fit(model, lambda m, b: video_loss(m, b, drop, motion, locate, extra), sample, tcfg,
+    return fit(model, lambda m, b: video_loss(m, b, drop, motion, locate, extra, diffuse), sample, tcfg,
                run_dir=run_dir, config=provenance)
 
 
