@@ -96,6 +96,7 @@ def test_settings_and_loading(tmp_path, episodes, ae):
     assert UNetConfig(locator=True).to_dict()["locator"] is True
     model = tiny()
     init_weights(model, tiny(locator=False))                  # a model without the head starts one
+    init_weights(tiny(locator=False), model)                  # and one with it can start a model without
     with pytest.raises(ValueError, match="locator"):
         train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
                           settings={"steps": 1, "locator_weight": 1.0})

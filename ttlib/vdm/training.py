@@ -91,9 +91,9 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     clips' latents are kept between stages ("auto": ``latent_cache`` beside run_dir; None: none).
     settings: training settings that replace the profile's for this stage (steps, batch_size, lr,
     schedule, warmup_steps, ema_decay, ckpt_every, motion_weight, locator_weight, locator_clips,
-    locator_diffuse), e.g. a longer
-    run. unet: UNetConfig fields that replace the profile's (e.g. ``{"pooled_context": True}``;
-    ``{"locator": True}`` with a ``locator_weight`` setting trains the head of ``ttlib.vdm.locator``).
+    locator_diffuse), e.g. a longer run. unet: UNetConfig fields that replace the profile's (e.g.
+    ``{"pooled_context": True}``; ``{"locator": True}`` with a ``locator_weight`` setting trains the
+    head of ``ttlib.vdm.locator``).
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
@@ -156,6 +156,8 @@ def init_weights(model: VideoModel, source) -> None:
     # (their last layer is zero: a no-op)
     missing = [k for k in missing if not any(part in k for part in (".context_embed.", ".text_attn.",
                                                                       ".locator."))]
+    # and a model without the locator head may start from one with it (the head is left behind)
+    unexpected = [k for k in unexpected if ".locator." not in k]
     if missing or unexpected:
         raise ValueError(f"{path} does not fit this video model: missing {missing[:5]}, "
                          f"unexpected {unexpected[:5]}")

@@ -25,8 +25,8 @@ from torch import nn
 from torch.nn import functional as F
 
 from .attention import CrossAttentionOnly, SpatioTemporalTransformer
-from .locator import BlockLocator
 from .blocks import Downsample, SpatioTemporalResBlock, Upsample, group_norm, sinusoidal_embedding
+from .locator import BlockLocator
 
 LATENT_CHANNELS = 4
 
