@@ -480,8 +480,9 @@ tools/prompt_grounding.py --vl CKPT` asks the *plans* (8 test scenes x 4 prompts
 | shipped before (no head) | - | - | 0.22 | +0.014 |
 | head trained on SVD's training sigmas (1,250 steps) | 0.16 | 0.28 | not measured | |
 | + 2,500 steps, locator clips at $\sigma$ 20-80 | 0.78 | 0.66 | 0.38 | -0.172 |
-| + 2,000 steps, those clips in the diffusion loss too (shipped) | **0.97** | 0.69 | **0.53** | -0.372 |
+| + 2,000 steps, those clips in the diffusion loss too | 0.97 | 0.69 | 0.53 | -0.372 |
 | the same, guidance dropping the context only | | | 0.66 | -0.491 |
+| + 2,000 more steps as the last (shipped) | **0.97** | **0.75** | **0.62** | -0.441 |
 
 Three lessons. A head trained where the noisy frames still show the answer learns to read the frames
 (the first row): it must be asked where only the prompt can answer. Once the features hold the named

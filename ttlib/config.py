@@ -156,13 +156,16 @@ _PROFILES: dict[str, dict] = {
             # every figure than these 600 + 6,000 (results/vdm_residual.json, session 4).
             "stage1_long": {"steps": 6000, "lr": 2e-4, "warmup_steps": 100, "ema_decay": 0.999,
                             "modes": ("VL",)},
-            # Then two legs with the locator head (ttlib.vdm.locator, session 15): point at the named
+            # Then three legs with the locator head (ttlib.vdm.locator, session 15): point at the named
             # block and its goal from 2 extra clips a step at sigma 20-80, on the demonstrations and a
-            # second task on each of their scenes; the second leg lets those clips count in the
-            # diffusion loss too. Prompt grounding 0.22 -> 0.53 (tools/prompt_grounding.py).
+            # second task on each of their scenes; the later legs let those clips count in the
+            # diffusion loss too. Prompt grounding 0.22 -> 0.38 -> 0.53 -> 0.62 (tools/prompt_grounding.py).
             "stage1_locate": (
                 {"steps": 2500, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
                  "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2,
+                 "data": ("train", "train_second"), "modes": ("VL",)},
+                {"steps": 2000, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
+                 "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2, "locator_diffuse": True,
                  "data": ("train", "train_second"), "modes": ("VL",)},
                 {"steps": 2000, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
                  "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2, "locator_diffuse": True,
