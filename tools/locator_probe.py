@@ -30,10 +30,11 @@ def probe(model, ae, episodes, sigmas, seed=0):
                        noise_aug_strength=v["noise_aug_strength"], progress=False, points=True)
     unet = model.denoiser.net.unet
     gen = torch.Generator().manual_seed(seed)
+    intents = [intent_of(ep) for ep in episodes]
     rows = {}
     for sigma in sigmas:
         hits = {"pick": [], "goal": [], "named": [], "pick_err": [], "goal_err": []}
-        for e, ep in enumerate(episodes):
+        for e, intent in enumerate(intents):
             clip = data.clip(e, jitter=False)
             x0 = clip["latents"][None]
             first = clip["frames"][:1]
@@ -43,7 +44,6 @@ def probe(model, ae, episodes, sigmas, seed=0):
             model.denoise(x, torch.tensor([float(sigma)]), first_latent, context, mask)
             cells = predicted_cells(unet.last_locator, x0.shape[-2:])[0].float()       # (2, 2)
             hw, lhw = first.shape[-2:], x0.shape[-2:]
-            intent = intent_of(ep)
             true = torch.tensor([pixel_to_cell(intent.pick_px, hw, lhw), pixel_to_cell(intent.goal_px, hw, lhw)])
             err = (cells - true).norm(dim=-1)
             hits["pick_err"].append(float(err[0]))
@@ -54,7 +54,7 @@ def probe(model, ae, episodes, sigmas, seed=0):
             d = [float((cells[0] - torch.tensor(s)).norm()) for s in starts]
             hits["named"].append(float(int(np.argmin(d)) == intent.pick))
         rows[sigma] = {k: float(np.mean(x)) for k, x in hits.items()}
-    chance = float(np.mean([1.0 / len(intent_of(ep).colours) for ep in episodes]))
+    chance = float(np.mean([1.0 / len(intent.colours) for intent in intents]))
     return rows, chance
 
 

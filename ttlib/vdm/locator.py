@@ -47,10 +47,17 @@ class BlockLocator(nn.Module):
         return torch.stack([pick, goal], 1).flatten(2)  # (B, 2, h*w)
 
 
-def pixel_to_cell(px, image_hw, latent_hw) -> tuple[float, float]:
-    """A pixel (x right, y down) of the frame -> its (row, column) in latent cells (continuous)."""
+def pixels_to_cells(points: torch.Tensor, image_hw, latent_hw) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pixels (..., 2) as (x right, y down) -> (rows, columns) in latent cells (continuous): the
+    centre of pixel p lies at (p + 1/2) / scale - 1/2 cells."""
     sy, sx = image_hw[0] / latent_hw[0], image_hw[1] / latent_hw[1]
-    return (float(px[1]) + 0.5) / sy - 0.5, (float(px[0]) + 0.5) / sx - 0.5
+    return (points[..., 1] + 0.5) / sy - 0.5, (points[..., 0] + 0.5) / sx - 0.5
+
+
+def pixel_to_cell(px, image_hw, latent_hw) -> tuple[float, float]:
+    """One pixel (x, y) of the frame -> its (row, column) in latent cells (continuous)."""
+    r, c = pixels_to_cells(torch.tensor([float(px[0]), float(px[1])]), image_hw, latent_hw)
+    return float(r), float(c)
 
 
 def target_maps(points: torch.Tensor, image_hw, latent_hw, sigma: float = TARGET_SIGMA_CELLS) -> torch.Tensor:
@@ -58,9 +65,7 @@ def target_maps(points: torch.Tensor, image_hw, latent_hw, sigma: float = TARGET
     if points.ndim != 3 or points.shape[1:] != (2, 2):
         raise ValueError(f"points must be (B, 2, 2): pick and goal as (x, y) pixels, got {tuple(points.shape)}")
     h, w = latent_hw
-    sy, sx = image_hw[0] / h, image_hw[1] / w
-    rows = (points[..., 1] + 0.5) / sy - 0.5                      # (B, 2)
-    cols = (points[..., 0] + 0.5) / sx - 0.5
+    rows, cols = pixels_to_cells(points.float(), image_hw, latent_hw)   # (B, 2) each
     r = torch.arange(h, dtype=torch.float32)[:, None]
     c = torch.arange(w, dtype=torch.float32)[None, :]
     d2 = (r - rows[..., None, None]) ** 2 + (c - cols[..., None, None]) ** 2   # (B, 2, h, w)

@@ -167,19 +167,19 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
         sigmas[b - k:] = torch.exp(lo + (hi - lo) * torch.rand(k, device=x0.device))
     context, mask = net.context(batch["first_frames"], batch["prompts"])
     first_latent = batch["first_latent"].float()
-    keep = torch.ones(b, dtype=torch.bool)
+    # the clips the locator's loss reads: its own k, or (k = 0) every clip that keeps its conditioning
+    keep = torch.arange(b) >= b - k if k else torch.ones(b, dtype=torch.bool)
     if cond_dropout:
         drop_ctx, drop_lat = conditioning_dropout(b, cond_dropout)
         drop_ctx[b - k:], drop_lat[b - k:] = False, False
         context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
-        keep = ~(drop_ctx | drop_lat)
+        if not k:
+            keep = ~(drop_ctx | drop_lat)
     cells = motion_weights(batch["latents"].float(), motion_weight) if motion_weight else None
     weight = net.denoiser.loss_weight
     if k and not locator_diffuse:   # the locator's clips count nothing in the diffusion loss
         in_diffusion = (torch.arange(b, device=x0.device) < b - k).float() * b / (b - k)
         weight = net.denoiser.loss_weight(sigmas) * in_diffusion
-    if k:
-        keep = torch.arange(b) >= b - k
     loss = edm_loss(lambda x, sigma: net.denoise(x, sigma, first_latent, context, mask), x0, sigmas,
                     weight=weight, element_weight=cells)
     info = {"sigma_median": float(sigmas.median())}
