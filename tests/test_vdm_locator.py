@@ -5,8 +5,8 @@ import torch
 from ttlib.data.episodes import load_folder, sample_episodes_dir
 from ttlib.eval.alignment import intent_of
 from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder
-from ttlib.vdm.clips import ClipDataset
-from ttlib.vdm.locator import (flip_points, locator_loss, pixel_to_cell, predicted_cells,
+from ttlib.vdm.clips import ClipDataset, block_track
+from ttlib.vdm.locator import (flip_points, locator_loss, pixel_to_cell, point_maps, predicted_cells,
                                target_maps)
 from ttlib.vdm.model import VideoModel, video_loss
 from ttlib.vdm.training import init_weights, load_video_model, train_video_stage
@@ -124,3 +124,54 @@ def test_locator_clips_stay_out_of_the_diffusion_loss(episodes, ae):
     assert abs(d1 - d2) < 1e-5 and l1 != l2
     with pytest.raises(ValueError, match="locator_clips"):
         video_loss(model, batch, locator_weight=0.5, locator_clips=3)
+
+
+# -- the track (session 16): the pick map on every frame ---------------------------------------
+def test_the_track_starts_at_the_intent_and_follows_the_clip(episodes, ae):
+    for ep in episodes:
+        track = block_track(ep)
+        assert track.shape == (len(ep.frames), 2)
+        assert torch.allclose(track[0], torch.tensor(intent_of(ep).pick_px, dtype=torch.float32))
+        assert (track[-1] - track[0]).norm() > 3.0             # the picked block was carried
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True, flip_p=0.0)
+    b = ds.sample(2, torch.Generator().manual_seed(0))
+    assert b["track"].shape == (2, 4, 2)
+    assert torch.allclose(b["track"][:, 0], b["points"][:, 0])  # frame 0 of a clip is the episode's
+    flipped = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True, flip_p=1.0)
+    bf = flipped.sample(2, torch.Generator().manual_seed(0))
+    for t, f, fl in zip(b["track"], bf["track"], bf["flipped"]):
+        if fl:
+            assert torch.allclose(f[:, 0], 95 - t[:, 0]) and torch.allclose(f[:, 1], t[:, 1])
+
+
+def test_point_maps_take_any_number_of_points():
+    pts = torch.tensor([[[10.0, 20.0], [50.0, 40.0], [90.0, 60.0]]])
+    q = point_maps(pts, (64, 96), (16, 24))
+    assert q.shape == (1, 3, 16 * 24) and torch.allclose(q.sum(-1), torch.ones(1, 3))
+    assert torch.allclose(q[:, :2], target_maps(pts[:, :2], (64, 96), (16, 24)))
+    with pytest.raises(ValueError, match=r"\(B, K, 2\)"):
+        point_maps(torch.zeros(3, 2), (64, 96), (16, 24))
+
+
+def test_the_track_loss_trains_the_head_on_every_frame(episodes, ae):
+    model = tiny()
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True)
+    batch = ds.sample(3, torch.Generator().manual_seed(0))
+    torch.manual_seed(0)
+    loss, info = video_loss(model, batch, cond_dropout=0.0, locator_weight=0.5, locator_clips=1,
+                            track_weight=1.0)
+    unet = model.denoiser.net.unet
+    assert unet.last_track.shape == (3, 4, 16 * 24)
+    # the track's frame 0 is the pick map
+    assert torch.allclose(unet.last_track[:, 0], unet.last_locator[:, 0], atol=1e-5)
+    assert info["track_loss"] > 0
+    loss.backward()
+    assert unet.locator.net[-1].weight.grad.abs().sum() > 0
+    # the track alone, without the points' loss, still reads the locator's clips only
+    _, alone = video_loss(model, batch, cond_dropout=0.0, locator_clips=1, track_weight=1.0)
+    assert "track_loss" in alone and "locator_loss" not in alone
+    with pytest.raises(ValueError, match="locator=True"):
+        video_loss(tiny(locator=False), batch, track_weight=1.0)
+    with pytest.raises(ValueError, match="track_weight"):
+        train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
+                          settings={"steps": 1, "track_weight": 1.0})

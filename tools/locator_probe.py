@@ -5,7 +5,8 @@
 For each held-out demonstration (runs/data/<data>, in-distribution scenes only) one clip, noised at
 each sigma, one denoiser pass with its prompt: the pick map's most likely cell against the named
 block's start, the goal map's against the goal, and whether the block nearest the pick cell is the
-named one (chance: one over the blocks on the table). At sigma 80 the frames carry nothing, so
+named one (chance: one over the blocks on the table); the track (session 16): the pick map on
+frames 1..T-1 against where the named block is in each, the fraction within 1.5 cells. At sigma 80 the frames carry nothing, so
 only the prompt and the first frame can answer. Record the folder once with
 `python -m ttlib data record --episodes 32 --seeds 1000030:1000062 --out runs/data/val_vdm`.
 """
@@ -18,7 +19,7 @@ from ttlib import config
 from ttlib.data.episodes import load_folder
 from ttlib.eval.alignment import intent_of
 from ttlib.vdm.clips import ClipDataset
-from ttlib.vdm.locator import pixel_to_cell, predicted_cells
+from ttlib.vdm.locator import pixel_to_cell, pixels_to_cells, predicted_cells
 from ttlib.vdm.sampling import checkpoint_path
 from ttlib.vdm.training import load_autoencoder, load_video_model
 
@@ -33,7 +34,7 @@ def probe(model, ae, episodes, sigmas, seed=0):
     intents = [intent_of(ep) for ep in episodes]
     rows = {}
     for sigma in sigmas:
-        hits = {"pick": [], "goal": [], "named": [], "pick_err": [], "goal_err": []}
+        hits = {"pick": [], "goal": [], "named": [], "pick_err": [], "goal_err": [], "track": []}
         for e, intent in enumerate(intents):
             clip = data.clip(e, jitter=False)
             x0 = clip["latents"][None]
@@ -53,6 +54,10 @@ def probe(model, ae, episodes, sigmas, seed=0):
             starts = [pixel_to_cell(intent.start_px(i), hw, lhw) for i in range(len(intent.colours))]
             d = [float((cells[0] - torch.tensor(s)).norm()) for s in starts]
             hits["named"].append(float(int(np.argmin(d)) == intent.pick))
+            idx = unet.last_track[0].argmax(-1)[1:]                                     # frames 1..
+            at = torch.stack([idx // lhw[1], idx % lhw[1]], -1).float()
+            rows_, cols_ = pixels_to_cells(data.tracks[e][clip["index"]][1:], hw, lhw)
+            hits["track"].append(float(((at - torch.stack([rows_, cols_], -1)).norm(dim=-1) <= 1.5).float().mean()))
         rows[sigma] = {k: float(np.mean(x)) for k, x in hits.items()}
     chance = float(np.mean([1.0 / len(intent.colours) for intent in intents]))
     return rows, chance
@@ -75,8 +80,8 @@ if __name__ == "__main__":
     rows, chance = probe(model, ae, episodes, [float(s) for s in args.sigmas.split(",")], args.seed)
     print(f"{args.checkpoint}: {len(episodes)} held-out demonstrations (runs/data/{args.data})")
     print("| sigma | pick within 1.5 cells | nearest block is the named one | goal within 1.5 cells "
-          "| mean error pick / goal (cells) |")
-    print("|---|---|---|---|---|")
+          "| mean error pick / goal (cells) | track within 1.5 cells (frames 1..) |")
+    print("|---|---|---|---|---|---|")
     for sigma, r in rows.items():
         print(f"| {sigma:g} | {r['pick']:.2f} | {r['named']:.2f} (chance {chance:.2f}) | {r['goal']:.2f} "
-              f"| {r['pick_err']:.2f} / {r['goal_err']:.2f} |")
+              f"| {r['pick_err']:.2f} / {r['goal_err']:.2f} | {r['track']:.2f} |")

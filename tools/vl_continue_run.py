@@ -41,6 +41,8 @@ if __name__ == "__main__":
                     help="extra high-noise clips a step for the locator alone (ttlib.vdm.model.video_loss)")
     ap.add_argument("--locator-diffuse", action="store_true",
                     help="the locator's clips count in the diffusion loss too")
+    ap.add_argument("--track-weight", type=float, default=0.0,
+                    help="the track's loss: the pick map on every frame (ttlib.vdm.locator, session 16)")
     ap.add_argument("--init", help="the checkpoint to start from (default: the shipped V+L)")
     ap.add_argument("--lr", type=float, default=MORE["lr"])
     ap.add_argument("--run-name", default="vdm_VL_more", help="the run folder under runs/vdm/")
@@ -58,8 +60,12 @@ if __name__ == "__main__":
                                       "motion_weight": args.motion_weight,
                                       "locator_weight": args.locator_weight,
                                       "locator_clips": args.locator_clips,
-                                      "locator_diffuse": args.locator_diffuse},
-                            unet={"locator": True} if args.locator_weight else None, progress=True)
+                                      "locator_diffuse": args.locator_diffuse,
+                                      "track_weight": args.track_weight},
+                            unet={"locator": True} if args.locator_weight or args.track_weight else None,
+                            progress=True)
     located = res.metrics.get("locator_loss", [])
+    tracked = res.metrics.get("track_loss", [])
     print("done", res.wall_time_s, sum(res.losses[-100:]) / 100,
-          "locator (last 100)", sum(located[-100:]) / max(1, len(located[-100:])))
+          "locator (last 100)", sum(located[-100:]) / max(1, len(located[-100:])),
+          "track (last 100)", sum(tracked[-100:]) / max(1, len(tracked[-100:])))

@@ -103,6 +103,8 @@ class ClipDataset:
     points        (B, 2, 2) float        with ``points=True``: the picked block's start pixel and its
                                          goal, (x, y) in the clip's frames (flipped with them), for
                                          the locator's loss (``ttlib.vdm.locator``)
+    track         (B, T, 2) float        with ``points=True``: the picked block's pixel in each of
+                                         the clip's frames (flipped with them), for the track
     """
 
     def __init__(self, episodes: list, autoencoder, num_frames: int = 8, prompt_field: str = "prompt",
@@ -119,6 +121,7 @@ class ClipDataset:
         self.noise_aug_strength = float(noise_aug_strength)
         self.frames, self.latents, self.flipped_latents, self.prompts = [], [], [], []
         self.points = [] if points else None    # one (2, 2) tensor per episode: pick and goal pixels
+        self.tracks = [] if points else None    # one (L, 2) tensor per episode: the picked block's pixels
         ae_key = encoder_fingerprint(self.autoencoder) if cache_dir is not None else None
         for ep in tqdm(episodes, desc="encoding clips", disable=not progress, leave=False):
             frames = frames_to_tensor(np.asarray(_get(ep, "frames")))        # (L, 3, H, W) uint8
@@ -131,6 +134,7 @@ class ClipDataset:
             self.flipped_latents.append(flipped)
             if points:
                 self.points.append(task_points(ep))
+                self.tracks.append(block_track(ep))
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -162,6 +166,8 @@ class ClipDataset:
 
             pts = torch.stack([self.points[int(e)] for e in eps])
             out["points"] = flip_points(pts, out["flipped"], first.shape[-1])
+            track = torch.stack([self.tracks[int(e)][c["index"]] for e, c in zip(eps, clips)])
+            out["track"] = flip_points(track, out["flipped"], first.shape[-1])
         return out
 
 
@@ -172,6 +178,18 @@ def task_points(episode) -> torch.Tensor:
 
     intent = intent_of(episode)
     return torch.tensor([intent.pick_px, intent.goal_px], dtype=torch.float32)
+
+
+def block_track(episode) -> torch.Tensor:
+    """(L, 2) float: the picked block's centre in every frame of a recorded demonstration, (x, y)
+    pixels, projected from the simulator's block poses with the episode's camera."""
+    from ttlib.sim.camera import Camera
+    from ttlib.sim.tasks import Task
+
+    camera = Camera.from_dict(_get(episode, "camera"))
+    pick = Task.from_dict(_get(episode, "task")).pick
+    centres = np.asarray(_get(episode, "block_poses"))[:, pick, :3]
+    return torch.tensor(np.asarray(camera.project(centres)), dtype=torch.float32)
 
 
 def _get(ep, name):

@@ -18,6 +18,12 @@ between each map's softmax and a small Gaussian around the true cell:
 At high noise the frames say nothing, so only the prompt and the first frame can answer: the
 features the denoiser shares with the head must then hold which block the words name. Clips whose
 context was dropped (the unconditional branch) are left out of it: without words there is no answer.
+
+The track (session 16): the pick map read on *every* frame, against where the named block is in
+that frame (from the simulator's block poses, ``ttlib.vdm.clips.block_track``). The two points say
+which block and where it ends; the track says how it gets there, frame by frame, which is what the
+plans lacked (the block left its start and faded instead of being carried). It adds no weights: the
+same head's first map, asked of frames 1..T-1 too.
 """
 from __future__ import annotations
 
@@ -31,7 +37,7 @@ TARGET_SIGMA_CELLS = 0.75     # the soft target's spread: a block is ~2 x 2 late
 
 class BlockLocator(nn.Module):
     """Features (B*T, C, h, w) of T frames -> logits (B, 2, h*w): the pick map of frame 0 and the
-    goal map of frame T - 1."""
+    goal map of frame T - 1; ``track`` gives the pick map of every frame, (B, T, h*w)."""
 
     def __init__(self, channels: int):
         super().__init__()
@@ -45,6 +51,11 @@ class BlockLocator(nn.Module):
         pick = self.net(f[:, 0].float())[:, 0]          # (B, h, w)
         goal = self.net(f[:, -1].float())[:, 1]
         return torch.stack([pick, goal], 1).flatten(2)  # (B, 2, h*w)
+
+    def track(self, features: torch.Tensor, num_frames: int) -> torch.Tensor:
+        """The named block's map in each of the T frames: logits (B, T, h*w)."""
+        bt = features.shape[0]
+        return self.net(features.float())[:, 0].reshape(bt // num_frames, num_frames, -1)
 
 
 def pixels_to_cells(points: torch.Tensor, image_hw, latent_hw) -> tuple[torch.Tensor, torch.Tensor]:
@@ -64,17 +75,26 @@ def target_maps(points: torch.Tensor, image_hw, latent_hw, sigma: float = TARGET
     """points (B, 2, 2): pick and goal pixels (x, y) -> soft targets (B, 2, h*w), each summing to 1."""
     if points.ndim != 3 or points.shape[1:] != (2, 2):
         raise ValueError(f"points must be (B, 2, 2): pick and goal as (x, y) pixels, got {tuple(points.shape)}")
+    return point_maps(points, image_hw, latent_hw, sigma)
+
+
+def point_maps(points: torch.Tensor, image_hw, latent_hw, sigma: float = TARGET_SIGMA_CELLS) -> torch.Tensor:
+    """points (B, K, 2), any K pixels (x, y) each (the track: K = T frames) -> soft targets
+    (B, K, h*w), each a Gaussian of ``sigma`` cells around its point, summing to 1."""
+    if points.ndim != 3 or points.shape[-1] != 2:
+        raise ValueError(f"points must be (B, K, 2) pixels (x, y), got {tuple(points.shape)}")
     h, w = latent_hw
-    rows, cols = pixels_to_cells(points.float(), image_hw, latent_hw)   # (B, 2) each
+    rows, cols = pixels_to_cells(points.float(), image_hw, latent_hw)   # (B, K) each
     r = torch.arange(h, dtype=torch.float32)[:, None]
     c = torch.arange(w, dtype=torch.float32)[None, :]
-    d2 = (r - rows[..., None, None]) ** 2 + (c - cols[..., None, None]) ** 2   # (B, 2, h, w)
+    d2 = (r - rows[..., None, None]) ** 2 + (c - cols[..., None, None]) ** 2   # (B, K, h, w)
     q = torch.exp(-0.5 * d2 / sigma ** 2).flatten(2)
     return q / q.sum(-1, keepdim=True).clamp(min=1e-12)
 
 
 def locator_loss(logits: torch.Tensor, targets: torch.Tensor, keep: torch.Tensor | None = None) -> torch.Tensor:
-    """Cross-entropy of the two maps against their soft targets, averaged over the kept clips."""
+    """Cross-entropy of each map (B, K, h*w) against its soft target, averaged over the K maps and
+    the kept clips."""
     if logits.shape != targets.shape:
         raise ValueError(f"logits {tuple(logits.shape)} and targets {tuple(targets.shape)} differ")
     ce = -(targets * F.log_softmax(logits.float(), -1)).sum(-1).mean(-1)      # (B,)
@@ -91,7 +111,7 @@ def predicted_cells(logits: torch.Tensor, latent_hw) -> torch.Tensor:
 
 
 def flip_points(points: torch.Tensor, flipped: torch.Tensor, width: int) -> torch.Tensor:
-    """Mirror the x of the points (B, 2, 2) of the clips whose frames were flipped left-right."""
+    """Mirror the x of the points (B, K, 2) of the clips whose frames were flipped left-right."""
     out = points.clone()
     out[flipped, :, 0] = width - 1 - out[flipped, :, 0]
     return out

@@ -136,7 +136,7 @@ LOCATOR_SIGMAS = (20.0, 80.0)   # the locator's clips: noise at which the frames
 
 def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: float = 0.0,
                locator_weight: float = 0.0, locator_clips: int = 0,
-               locator_diffuse: bool = False) -> tuple[torch.Tensor, dict]:
+               locator_diffuse: bool = False, track_weight: float = 0.0) -> tuple[torch.Tensor, dict]:
     """The EDM loss of one batch of clips (``ClipDataset.sample``), with conditioning dropout.
 
     weight 1 / c_out^2 per clip, sigmas ln-normal(P_MEAN, P_STD); the dropped clips lose the context
@@ -150,6 +150,8 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
     dropped, left out of the diffusion loss so that its noise distribution stays SVD's, unless
     ``locator_diffuse``: then they count in it too, more training at the noise where the block is
     chosen. With k = 0 the locator's loss covers every clip that kept its conditioning.
+    track_weight > 0 adds that times the track's loss, on the same clips: the locator's pick map on
+    every frame against where the named block is in that frame (the batch's ``track``).
     Random draws come from torch's global generator, which ``ttlib.train.fit`` seeds every step.
     """
     from ttlib.diffusion.noise import sample_log_normal_sigmas
@@ -158,7 +160,7 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
     net = getattr(model, "module", model)
     x0 = net.to_target(batch["latents"].float())
     b = x0.shape[0]
-    k = int(locator_clips) if locator_weight else 0
+    k = int(locator_clips) if (locator_weight or track_weight) else 0
     if not 0 <= k < b:
         raise ValueError(f"locator_clips must be in [0, {b}) for a batch of {b} clips, got {locator_clips}")
     sigmas = sample_log_normal_sigmas(b, P_MEAN, P_STD, device=x0.device)
@@ -194,4 +196,15 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
         located = locator_loss(unet.last_locator, targets.to(x0.device), keep)
         loss = loss + float(locator_weight) * located
         info["locator_loss"] = float(located.detach())
+    if track_weight:
+        from .locator import locator_loss, point_maps
+
+        unet = net.denoiser.net.unet
+        if unet.locator is None or "track" not in batch:
+            raise ValueError("track_weight > 0 needs a UNet with locator=True and clips with their "
+                             "track (ClipDataset(points=True))")
+        targets = point_maps(batch["track"], batch["first_frames"].shape[-2:], x0.shape[-2:])
+        tracked = locator_loss(unet.last_track, targets.to(x0.device), keep)
+        loss = loss + float(track_weight) * tracked
+        info["track_loss"] = float(tracked.detach())
     return loss, info

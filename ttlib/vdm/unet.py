@@ -237,9 +237,10 @@ class VideoUNet(nn.Module):
             c_prev = ch[i]
         self.norm_out = group_norm(ch[0])
         self.conv_out = nn.Conv2d(ch[0], cfg.out_channels, 3, padding=1)
-        # the locator's logits of the last forward pass (B, 2, h*w), read by the training loss
+        # the locator's logits of the last forward pass, read by the training loss: the two points
+        # (B, 2, h*w) and the track (B, T, h*w)
         self.locator = BlockLocator(ch[0]) if cfg.locator else None
-        self.last_locator = None
+        self.last_locator = self.last_track = None
 
     # -- the three parts ------------------------------------------------------------------------
     def embed(self, c_noise, time_ids, batch: int, num_frames: int, context=None,
@@ -274,6 +275,7 @@ class VideoUNet(nn.Module):
             h = block(h, skips, emb, context, mask, num_frames)
         if self.locator is not None:
             self.last_locator = self.locator(h, num_frames)
+            self.last_track = self.locator.track(h, num_frames)
         return self.conv_out(F.silu(self.norm_out(h)))
 
     # -- the whole network ----------------------------------------------------------------------
