@@ -492,6 +492,77 @@ to the goal*: the alignment table below counts a plan only if the block arrives 
 stay, and that is where the plans still fail most.
 """)
 md(r"""
+### The track: where the named block is in every frame
+
+The two points say *which* block and *where it ends*; nothing yet says *how it gets there*. The plans
+above show it: the block leaves its start and fades on the way instead of riding in the gripper. The
+simulator knows the answer for every frame of a demonstration: the picked block's centre, projected
+with the camera (`ttlib.vdm.clips.block_track`). The **track** asks the locator's pick map of every
+frame $t$ of the clip for the block's cell $c^*_t$ in that frame, with the same soft target,
+
+$$\mathcal{L}_\text{track} = -\frac{1}{T}\sum_{t=0}^{T-1}\sum_c q_t(c)\,\log \operatorname{softmax}(\ell_t)_c,$$
+
+on the same high-noise clips (`video_loss(track_weight=)`). It adds no weights: frame 0's map is the
+pick map, and frames 1..T-1 use the same head. At $\sigma = 80$ the features must then hold the
+whole path of the named block, frame by frame: the plan the denoiser has to draw.
+""")
+code(r"""
+from ttlib.vdm.clips import block_track
+from ttlib.vdm.locator import point_maps
+
+idx = clip_indices(len(ep), V.frames)
+track = block_track(ep)[idx]                                   # (T, 2): the named block's pixel per frame
+qt = point_maps(track[None], ep.frames[0].shape[:2], tuple(V.latent_hw))[0].reshape(-1, *V.latent_hw)
+shown = [0, V.frames // 3, 2 * V.frames // 3, V.frames - 1]
+fig, axes = plt.subplots(1, len(shown), figsize=(10, 2.0))
+for ax, t in zip(axes, shown):
+    frame = np.asarray(ep.frames)[int(idx[t])]
+    ax.imshow(frame); ax.imshow(qt[t].numpy(), cmap="magma", alpha=0.5,
+                                extent=(-0.5, frame.shape[1] - 0.5, frame.shape[0] - 0.5, -0.5))
+    ax.set_title(f"frame {t}: target $q_{{{t}}}$", fontsize=8); ax.set_axis_off()
+print("the named block's path in pixels (x, y):", [tuple(round(v) for v in p) for p in track.tolist()])
+""")
+md(r"""
+**Exercise 7.** The track's targets must follow the frames when a clip is flipped left-right (section
+4). Using `flip_points`, write the flipped track of the clip above and check that frame 0's point is
+the flipped pick point.
+""")
+code(r"""
+from ttlib.vdm.locator import flip_points
+
+def my_flipped_track(track, width):
+    ### BEGIN SOLUTION
+    out = track.clone()
+    out[:, 0] = width - 1 - out[:, 0]
+    return out
+    ### END SOLUTION
+
+W = ep.frames[0].shape[1]
+mine = my_flipped_track(track, W)
+assert torch.allclose(mine, flip_points(track[None], torch.tensor([True]), W)[0]), "the x of each point mirrors, y stays"
+assert torch.allclose(mine[0], flip_points(task_points(ep)[None], torch.tensor([True]), W)[0, 0])
+print("flipped track OK")
+""")
+md(r"""
+What the course measured (session 16, laptop profile). Both runs start from the shipped V+L of
+session 15 and train 2,000 more steps with the locator's recipe above; the second adds the track with
+weight 0.5. `tools/locator_probe.py` now also says how often the pick map on frames 1..T-1 lands
+within 1.5 cells of the named block; `tools/plan_quality.py --episodes 16` judges plans on 16 test
+scenes:
+
+| run (+ 2,000 steps) | head: track at $\sigma$ 80 | head: goal | plans: named block moved most | contrast | plans aligned (16) | PSNR | SSIM |
+|---|---|---|---|---|---|---|---|
+| start (session 15's shipped V+L) | 0.36 | 0.75 | 0.62 | -0.441 | 0.12 | 18.41 | 0.735 |
+| the same recipe | 0.32 | 0.59 | **0.72** | -0.536 | **0.19** | 18.60 | 0.740 |
+| the same with the track | **0.75** | 0.75 | 0.69 | -0.455 | 0.06 | 18.55 | 0.739 |
+
+The head learned the path: at $\sigma = 80$ it finds the named block in three of four later frames,
+against one in three before. The plans did not follow it. A feature that *knows* where the block
+will be is not yet a denoiser that *draws* it there: what the diffusion loss pays for is still a
+block of 1-2 latent cells, and at high noise its best guess stays a blur of the places the block
+might be. The course keeps the track as a measured negative result and ships the run without it.
+""")
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)
