@@ -467,7 +467,7 @@ for ax, prompt in zip(axes, [ep.prompt, other]):
     ax.set_title(prompt.replace(" in front of", "\nin front of"), fontsize=7); ax.set_axis_off()
 """)
 md(r"""
-What the course measured (session 15, laptop profile). The shipped V+L of the earlier sessions went on
+What the course measured (sessions 15-16, laptop profile). The shipped V+L of the earlier sessions went on
 from its 6,600 steps with the locator, on the demonstrations and a **second task on each of their
 scenes** (`python -m ttlib data record --kind second_task`: the same first frame with another prompt,
 so that only the words tell the two clips apart), batch 4 + 2 locator clips, lr $10^{-4}$, EMA 0.999.
@@ -482,7 +482,10 @@ tools/prompt_grounding.py --vl CKPT` asks the *plans* (8 test scenes x 4 prompts
 | + 2,500 steps, locator clips at $\sigma$ 20-80 | 0.78 | 0.66 | 0.38 | -0.172 |
 | + 2,000 steps, those clips in the diffusion loss too | 0.97 | 0.69 | 0.53 | -0.372 |
 | the same, guidance dropping the context only | | | 0.66 | -0.491 |
-| + 2,000 more steps as the last (shipped) | **0.97** | **0.75** | **0.62** | -0.441 |
+| + 2,000 more steps as the last | 0.97 | 0.75 | 0.62 | -0.441 |
+| + 2,000 more (session 16) | 0.97 | 0.59 | **0.72** | -0.536 |
+| + 2,000 more | 0.97 | 0.66 | 0.69 | -0.514 |
+| + 2,000 more (shipped) | **0.97** | 0.72 | 0.69 | -0.519 |
 
 Three lessons. A head trained where the noisy frames still show the answer learns to read the frames
 (the first row): it must be asked where only the prompt can answer. Once the features hold the named

@@ -79,6 +79,12 @@ def seed_everything(seed: int) -> None:
 
 # ---------------------------------------------------------------------------------------------
 # Profiles. Every stage adds its own section; the three profiles share the same keys.
+# one locator leg of the laptop profile's V+L (vdm.stage1_locate): 2,000 steps at half stage1_long's
+# peak rate, 2 high-noise locator clips a step that count in the diffusion loss too
+_LOCATE_LEG = {"steps": 2000, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
+               "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2, "locator_diffuse": True,
+               "data": ("train", "train_second"), "modes": ("VL",)}
+
 _PROFILES: dict[str, dict] = {
     "ci": {
         "device": "cpu",
@@ -156,20 +162,16 @@ _PROFILES: dict[str, dict] = {
             # every figure than these 600 + 6,000 (results/vdm_residual.json, session 4).
             "stage1_long": {"steps": 6000, "lr": 2e-4, "warmup_steps": 100, "ema_decay": 0.999,
                             "modes": ("VL",)},
-            # Then three legs with the locator head (ttlib.vdm.locator, session 15): point at the named
-            # block and its goal from 2 extra clips a step at sigma 20-80, on the demonstrations and a
-            # second task on each of their scenes; the later legs let those clips count in the
-            # diffusion loss too. Prompt grounding 0.22 -> 0.38 -> 0.53 -> 0.62 (tools/prompt_grounding.py).
+            # Then legs with the locator head (ttlib.vdm.locator, sessions 15-16), each from the last
+            # one's weights: point at the named block and its goal from 2 extra clips a step at sigma
+            # 20-80, on the demonstrations and a second task on each of their scenes; the legs after
+            # the first let those clips count in the diffusion loss too. Prompt grounding
+            # (tools/prompt_grounding.py) 0.22 -> 0.38 -> 0.53 -> 0.62 -> 0.72 -> 0.69 -> 0.69;
+            # aligned on 16 test scenes (tools/plan_quality.py) 0.12 after the third leg, then
+            # 0.19, 0.19 and 0.25 after the sixth.
             "stage1_locate": (
-                {"steps": 2500, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
-                 "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2,
-                 "data": ("train", "train_second"), "modes": ("VL",)},
-                {"steps": 2000, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
-                 "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2, "locator_diffuse": True,
-                 "data": ("train", "train_second"), "modes": ("VL",)},
-                {"steps": 2000, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
-                 "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2, "locator_diffuse": True,
-                 "data": ("train", "train_second"), "modes": ("VL",)}),
+                {**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False},
+                *(_LOCATE_LEG,) * 5),
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all"},
