@@ -6,8 +6,8 @@ For each held-out demonstration (runs/data/<data>, in-distribution scenes only) 
 each sigma, one denoiser pass with its prompt: the pick map's most likely cell against the named
 block's start, the goal map's against the goal, and whether the block nearest the pick cell is the
 named one (chance: one over the blocks on the table); the track (session 16): the pick map on
-frames 1..T-1 against where the named block is in each, the fraction within 1.5 cells. At sigma 80 the frames carry nothing, so
-only the prompt and the first frame can answer. Record the folder once with
+frames 1..T-1 against where the named block is in each, the fraction within 1.5 cells. At sigma
+80 the frames carry nothing, so only the prompt and the first frame can answer. Record the folder once with
 `python -m ttlib data record --episodes 32 --seeds 1000030:1000062 --out runs/data/val_vdm`.
 """
 import argparse
@@ -54,10 +54,10 @@ def probe(model, ae, episodes, sigmas, seed=0):
             starts = [pixel_to_cell(intent.start_px(i), hw, lhw) for i in range(len(intent.colours))]
             d = [float((cells[0] - torch.tensor(s)).norm()) for s in starts]
             hits["named"].append(float(int(np.argmin(d)) == intent.pick))
-            idx = unet.last_track[0].argmax(-1)[1:]                                     # frames 1..
-            at = torch.stack([idx // lhw[1], idx % lhw[1]], -1).float()
+            at = predicted_cells(unet.last_track[:, 1:], lhw)[0].float()              # frames 1..
             rows_, cols_ = pixels_to_cells(data.tracks[e][clip["index"]][1:], hw, lhw)
-            hits["track"].append(float(((at - torch.stack([rows_, cols_], -1)).norm(dim=-1) <= 1.5).float().mean()))
+            off = (at - torch.stack([rows_, cols_], -1)).norm(dim=-1)
+            hits["track"].append(float((off <= 1.5).float().mean()))
         rows[sigma] = {k: float(np.mean(x)) for k, x in hits.items()}
     chance = float(np.mean([1.0 / len(intent.colours) for intent in intents]))
     return rows, chance

@@ -527,8 +527,9 @@ print("the named block's path in pixels (x, y):", [tuple(round(v) for v in p) fo
 """)
 md(r"""
 **Exercise 7.** The track's targets must follow the frames when a clip is flipped left-right (section
-4). Using `flip_points`, write the flipped track of the clip above and check that frame 0's point is
-the flipped pick point.
+4). Write the flipped track: a frame of width $W$ maps pixel $x$ to $W - 1 - x$ and keeps $y$. The
+check compares yours with `flip_points` on the track above, on the task's two points and on a tiny
+frame.
 """)
 code(r"""
 from ttlib.vdm.locator import flip_points
@@ -539,12 +540,14 @@ def my_flipped_track(track, width):
     out[:, 0] = width - 1 - out[:, 0]
     return out
     ### END SOLUTION
+""")
+code(r"""
+def ref_flipped_track(track, width):
+    return flip_points(track[None], torch.tensor([True]), width)[0]
 
 W = ep.frames[0].shape[1]
-mine = my_flipped_track(track, W)
-assert torch.allclose(mine, flip_points(track[None], torch.tensor([True]), W)[0]), "the x of each point mirrors, y stays"
-assert torch.allclose(mine[0], flip_points(task_points(ep)[None], torch.tensor([True]), W)[0, 0])
-print("flipped track OK")
+checks.check(my_flipped_track, ref_flipped_track, [(track, W), (task_points(ep), W), (torch.tensor([[0.0, 5.0]]), 48)],
+             name="my_flipped_track")
 """)
 md(r"""
 What the course measured (session 16, laptop profile). Both runs start from the shipped V+L of

@@ -36,8 +36,9 @@ TARGET_SIGMA_CELLS = 0.75     # the soft target's spread: a block is ~2 x 2 late
 
 
 class BlockLocator(nn.Module):
-    """Features (B*T, C, h, w) of T frames -> logits (B, 2, h*w): the pick map of frame 0 and the
-    goal map of frame T - 1; ``track`` gives the pick map of every frame, (B, T, h*w)."""
+    """Features (B*T, C, h, w) of T frames -> the logits of the two points (B, 2, h*w): the pick map
+    of frame 0 and the goal map of frame T - 1; and of the track (B, T, h*w): the pick map of every
+    frame. One pass of the head over all the frames gives both."""
 
     def __init__(self, channels: int):
         super().__init__()
@@ -45,17 +46,11 @@ class BlockLocator(nn.Module):
                                  nn.Conv2d(channels, channels, 1), nn.SiLU(),
                                  nn.Conv2d(channels, len(POINTS), 1))
 
-    def forward(self, features: torch.Tensor, num_frames: int) -> torch.Tensor:
-        bt, c, h, w = features.shape
-        f = features.reshape(bt // num_frames, num_frames, c, h, w)
-        pick = self.net(f[:, 0].float())[:, 0]          # (B, h, w)
-        goal = self.net(f[:, -1].float())[:, 1]
-        return torch.stack([pick, goal], 1).flatten(2)  # (B, 2, h*w)
-
-    def track(self, features: torch.Tensor, num_frames: int) -> torch.Tensor:
-        """The named block's map in each of the T frames: logits (B, T, h*w)."""
+    def forward(self, features: torch.Tensor, num_frames: int) -> tuple[torch.Tensor, torch.Tensor]:
         bt = features.shape[0]
-        return self.net(features.float())[:, 0].reshape(bt // num_frames, num_frames, -1)
+        maps = self.net(features.float()).reshape(bt // num_frames, num_frames, len(POINTS), -1)
+        points = torch.stack([maps[:, 0, 0], maps[:, -1, 1]], 1)     # (B, 2, h*w)
+        return points, maps[:, :, 0]                                  # and the track (B, T, h*w)
 
 
 def pixels_to_cells(points: torch.Tensor, image_hw, latent_hw) -> tuple[torch.Tensor, torch.Tensor]:
@@ -105,7 +100,7 @@ def locator_loss(logits: torch.Tensor, targets: torch.Tensor, keep: torch.Tensor
 
 
 def predicted_cells(logits: torch.Tensor, latent_hw) -> torch.Tensor:
-    """logits (B, 2, h*w) -> the most likely (row, column) of each map, (B, 2, 2) long."""
+    """logits (B, K, h*w) -> the most likely (row, column) of each map, (B, K, 2) long."""
     idx = logits.argmax(-1)
     return torch.stack([idx // latent_hw[1], idx % latent_hw[1]], -1)
 

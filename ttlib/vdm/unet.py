@@ -274,8 +274,7 @@ class VideoUNet(nn.Module):
         for block in self.up_blocks:
             h = block(h, skips, emb, context, mask, num_frames)
         if self.locator is not None:
-            self.last_locator = self.locator(h, num_frames)
-            self.last_track = self.locator.track(h, num_frames)
+            self.last_locator, self.last_track = self.locator(h, num_frames)
         return self.conv_out(F.silu(self.norm_out(h)))
 
     # -- the whole network ----------------------------------------------------------------------
