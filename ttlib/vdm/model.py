@@ -185,26 +185,19 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
     loss = edm_loss(lambda x, sigma: net.denoise(x, sigma, first_latent, context, mask), x0, sigmas,
                     weight=weight, element_weight=cells)
     info = {"sigma_median": float(sigmas.median())}
-    if locator_weight:
-        from .locator import locator_loss, target_maps
-
-        unet = net.denoiser.net.unet
-        if unet.locator is None or "points" not in batch:
-            raise ValueError("locator_weight > 0 needs a UNet with locator=True and clips with points "
-                             "(ClipDataset(points=True))")
-        targets = target_maps(batch["points"], batch["first_frames"].shape[-2:], x0.shape[-2:])
-        located = locator_loss(unet.last_locator, targets.to(x0.device), keep)
-        loss = loss + float(locator_weight) * located
-        info["locator_loss"] = float(located.detach())
-    if track_weight:
+    # the locator's two points and its track: the same head, the same clips, one loss each
+    for w, key, name in ((locator_weight, "points", "locator"), (track_weight, "track", "track")):
+        if not w:
+            continue
         from .locator import locator_loss, point_maps
 
         unet = net.denoiser.net.unet
-        if unet.locator is None or "track" not in batch:
-            raise ValueError("track_weight > 0 needs a UNet with locator=True and clips with their "
-                             "track (ClipDataset(points=True))")
-        targets = point_maps(batch["track"], batch["first_frames"].shape[-2:], x0.shape[-2:])
-        tracked = locator_loss(unet.last_track, targets.to(x0.device), keep)
-        loss = loss + float(track_weight) * tracked
-        info["track_loss"] = float(tracked.detach())
+        if unet.locator is None or key not in batch:
+            raise ValueError(f"{name}_weight > 0 needs a UNet with locator=True and clips with their "
+                             f"{key} (ClipDataset(points=True))")
+        targets = point_maps(batch[key], batch["first_frames"].shape[-2:], x0.shape[-2:])
+        logits = unet.last_locator if key == "points" else unet.last_track
+        part = locator_loss(logits, targets.to(x0.device), keep)
+        loss = loss + float(w) * part
+        info[f"{name}_loss"] = float(part.detach())
     return loss, info
