@@ -8,8 +8,9 @@ from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder
 from ttlib.vdm.clips import ClipDataset, block_track
 from ttlib.vdm.locator import (flip_points, locator_loss, pixel_to_cell, point_maps, predicted_cells,
                                target_maps)
-from ttlib.vdm.model import VideoModel, video_loss
+from ttlib.vdm.model import VideoModel, block_weights, video_loss
 from ttlib.vdm.training import init_weights, load_video_model, train_video_stage
+from ttlib.train import load_checkpoint
 from ttlib.vdm.unet import UNetConfig
 
 TINY = {"channels": (8, 16), "attention": (False, True), "head_dim": 8}
@@ -175,3 +176,48 @@ def test_the_track_loss_trains_the_head_on_every_frame(episodes, ae):
     with pytest.raises(ValueError, match="track_weight"):
         train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
                           settings={"steps": 1, "track_weight": 1.0})
+
+
+# -- the block weights (session 17): the diffusion loss on the named block's cells -------------
+def test_block_weights_favour_the_named_block_and_keep_the_loss_scale():
+    # a block that starts at cell (2, 3) and ends at cell (12, 20) of a 16 x 24 latent
+    track = torch.tensor([[[14.0, 10.0], [40.0, 30.0], [82.0, 50.0]]])   # pixels (x, y), 3 frames
+    w = block_weights(track, (64, 96), (16, 24), 8.0)
+    assert w.shape == (1, 3, 1, 16, 24)
+    assert torch.allclose(w.mean(dim=(1, 2, 3, 4)), torch.ones(1))
+    r0, c0 = (int(round(v)) for v in pixel_to_cell(track[0, 0], (64, 96), (16, 24)))
+    r2, c2 = (int(round(v)) for v in pixel_to_cell(track[0, 2], (64, 96), (16, 24)))
+    assert w[0, 2, 0, r2, c2] > 1 > w[0, 2, 0, 8, 0]         # where it is now counts more
+    assert w[0, 2, 0, r0, c0] > 1                             # and the hole it left
+    assert w[0, 0, 0, r2, c2] < 1                             # its goal, before it gets there, does not
+    assert torch.equal(block_weights(track, (64, 96), (16, 24), 0.0), torch.ones_like(w))
+    with pytest.raises(ValueError, match=">= 0"):
+        block_weights(track, (64, 96), (16, 24), -1.0)
+    with pytest.raises(ValueError, match=r"\(B, T, 2\)"):
+        block_weights(track[0], (64, 96), (16, 24), 1.0)
+
+
+def test_the_block_weight_changes_the_diffusion_loss_and_needs_the_track(episodes, ae):
+    model = tiny(locator=False)
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True)
+    batch = ds.sample(2, torch.Generator().manual_seed(0))
+    losses = {}
+    for name, kw in {"plain": {}, "zero": {"block_weight": 0.0}, "block": {"block_weight": 8.0},
+                     "both": {"block_weight": 8.0, "motion_weight": 4.0}}.items():
+        torch.manual_seed(0)
+        losses[name] = video_loss(model, batch, cond_dropout=0.0, **kw)[0]
+    assert torch.equal(losses["plain"], losses["zero"])
+    assert torch.isfinite(losses["block"]) and losses["block"] != losses["plain"]
+    assert losses["both"] != losses["block"]
+    no_track = {k: v for k, v in batch.items() if k != "track"}
+    with pytest.raises(ValueError, match="track"):
+        video_loss(model, no_track, block_weight=8.0)
+
+
+def test_train_video_stage_takes_the_block_weight(tmp_path, episodes, ae):
+    # no locator head needed: the block weights read the clips' track, not the head
+    res = train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
+                            run_dir=tmp_path / "run", cache_dir=None,
+                            settings={"steps": 2, "block_weight": 8.0})
+    assert len(res.losses) == 2 and all(torch.isfinite(torch.tensor(res.losses)))
+    assert load_checkpoint(res.checkpoint)["config"]["block_weight"] == 8.0

@@ -43,6 +43,8 @@ if __name__ == "__main__":
                     help="the locator's clips count in the diffusion loss too")
     ap.add_argument("--track-weight", type=float, default=0.0,
                     help="the track's loss: the pick map on every frame (ttlib.vdm.locator, session 16)")
+    ap.add_argument("--block-weight", type=float, default=0.0,
+                    help="weight the diffusion loss on the named block's cells (ttlib.vdm.model.block_weights, session 17)")
     ap.add_argument("--init", help="the checkpoint to start from (default: the shipped V+L)")
     ap.add_argument("--lr", type=float, default=MORE["lr"])
     ap.add_argument("--run-name", default="vdm_VL_more", help="the run folder under runs/vdm/")
@@ -61,7 +63,8 @@ if __name__ == "__main__":
                                       "locator_weight": args.locator_weight,
                                       "locator_clips": args.locator_clips,
                                       "locator_diffuse": args.locator_diffuse,
-                                      "track_weight": args.track_weight},
+                                      "track_weight": args.track_weight,
+                                      "block_weight": args.block_weight},
                             unet={"locator": True} if args.locator_weight or args.track_weight else None,
                             progress=True)
     located = res.metrics.get("locator_loss", [])

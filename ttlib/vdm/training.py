@@ -91,9 +91,9 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     clips' latents are kept between stages ("auto": ``latent_cache`` beside run_dir; None: none).
     settings: training settings that replace the profile's for this stage (steps, batch_size, lr,
     schedule, warmup_steps, ema_decay, ckpt_every, motion_weight, locator_weight, locator_clips,
-    locator_diffuse, track_weight), e.g. a longer run. unet: UNetConfig fields that replace the
-    profile's (e.g. ``{"pooled_context": True}``; ``{"locator": True}`` with a ``locator_weight`` or
-    ``track_weight`` setting trains the head of ``ttlib.vdm.locator``).
+    locator_diffuse, track_weight, block_weight), e.g. a longer run. unet: UNetConfig fields that
+    replace the profile's (e.g. ``{"pooled_context": True}``; ``{"locator": True}`` with a
+    ``locator_weight`` or ``track_weight`` setting trains the head of ``ttlib.vdm.locator``).
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
@@ -110,12 +110,13 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
         cache_dir = Path(run_dir).parent / "latent_cache" if run_dir is not None else None
     locate = float(s.get("locator_weight", 0.0))
     track = float(s.get("track_weight", 0.0))
+    block = float(s.get("block_weight", 0.0))
     if (locate or track) and not model.settings["unet"].get("locator"):
         raise ValueError("locator_weight or track_weight > 0 needs the UNet's locator head: "
                          "pass unet={'locator': True}")
     data = ClipDataset(_episodes(episodes, limit), autoencoder, num_frames=v["frames"],
                        flip_p=0.45, noise_aug_strength=v["noise_aug_strength"], progress=progress,
-                       cache_dir=cache_dir, points=bool(locate or track))
+                       cache_dir=cache_dir, points=bool(locate or track or block))
     tcfg = TrainConfig(steps=steps or s["steps"], batch_size=s["batch_size"], lr=s["lr"],
                        warmup_steps=s.get("warmup_steps", 100), schedule=s.get("schedule", "cosine"),
                        grad_clip=1.0, ckpt_every=s.get("ckpt_every", 200), seed=seed,
@@ -134,6 +135,8 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
         provenance["locator_weight"] = locate
     if track:
         provenance["track_weight"] = track
+    if block:
+        provenance["block_weight"] = block
     extra = int(s.get("locator_clips", 0)) if (locate or track) else 0
     diffuse = bool(s.get("locator_diffuse", False)) and extra > 0
     if extra:   # the locator's high-noise clips come on top of the batch (see video_loss)
@@ -141,7 +144,7 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     if diffuse:
         provenance["locator_diffuse"] = True
     sample = data.sample if not extra else (lambda n, g: data.sample(n + extra, g))
-    return fit(model, lambda m, b: video_loss(m, b, drop, motion, locate, extra, diffuse, track),
+    return fit(model, lambda m, b: video_loss(m, b, drop, motion, locate, extra, diffuse, track, block),
                sample, tcfg, run_dir=run_dir, config=provenance)
 
 
