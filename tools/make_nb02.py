@@ -569,6 +569,62 @@ block of 1-2 latent cells, and at high noise its best guess stays a blur of the 
 might be. The course keeps the track as a measured negative result and ships the run without it.
 """)
 md(r"""
+### Weighting the loss on the named block
+
+The judge's most broken rule in the plans above is *no new blob of the picked colour*: the plan
+chooses the block and then draws it faintly, or not at all, at its goal. The diffusion loss is a mean
+over the 16 x 24 latent cells of every frame, and the named block fills about 2 x 2 of them, so a
+plan that loses the block on the way costs the loss almost nothing. Section 7's motion weights
+(`motion_weights`) put more weight where a clip changes from its first frame, but the arm changes a
+fifth of the frame. The **block weights** use the track instead: in frame $t$ each cell $c$ gets
+
+$$w_t(c) \propto 1 + s\,\maxig(b(c; c^*_t),\ b(c; c^*_0)ig), \qquad
+b(c; c^*) = \exp\!\Big(-rac{\lVert c - c^*Vert^2}{2 \cdot 1^2}\Big),$$
+
+where the block is now and where it started (the hole it must leave), scaled to mean 1 over the clip
+so that the loss keeps its size (`video_loss(block_weight=)`; with the motion weights too, their
+product, scaled again).
+""")
+code(r"""
+from ttlib.vdm.model import block_weights
+
+bw = block_weights(track[None], ep.frames[0].shape[:2], tuple(V.latent_hw), 8.0)[0, :, 0]   # (T, h, w)
+fig, axes = plt.subplots(1, len(shown), figsize=(10, 2.0))
+for ax, t in zip(axes, shown):
+    frame = np.asarray(ep.frames)[int(idx[t])]
+    ax.imshow(frame); ax.imshow(bw[t].numpy(), cmap="viridis", alpha=0.5,
+                                extent=(-0.5, frame.shape[1] - 0.5, frame.shape[0] - 0.5, -0.5))
+    ax.set_title(f"frame {t}: weights, max {float(bw[t].max()):.1f}", fontsize=8); ax.set_axis_off()
+print(f"share of the loss on the 2 x 2 cells around the block in the last frame: "
+      f"{float(bw[-1].flatten().topk(4).values.sum() / bw[-1].sum()):.3f} (all alike: {4 / bw[-1].numel():.3f})")
+""")
+md(r"""
+**Exercise 8.** Write the block weights of one clip: `track` is (T, 2) pixels, the result (T, h, w)
+with the mean over all of it equal to 1. Use `pixel_to_cell` (or its batched form
+`ttlib.vdm.locator.pixels_to_cells`) for the cells.
+""")
+code(r"""
+def my_block_weights(track, image_hw, latent_hw, strength):
+    ### BEGIN SOLUTION
+    from ttlib.vdm.locator import pixels_to_cells
+    rows, cols = pixels_to_cells(track.float(), image_hw, latent_hw)          # (T,) each
+    r = torch.arange(latent_hw[0], dtype=torch.float32)[None, :, None]
+    c = torch.arange(latent_hw[1], dtype=torch.float32)[None, None, :]
+    here = torch.exp(-0.5 * ((r - rows[:, None, None]) ** 2 + (c - cols[:, None, None]) ** 2))
+    start = torch.exp(-0.5 * ((r - rows[0]) ** 2 + (c - cols[0]) ** 2)).expand_as(here)
+    w = 1.0 + strength * torch.maximum(here, start)
+    return w / w.mean()
+    ### END SOLUTION
+""")
+code(r"""
+def ref_block_weights(track, image_hw, latent_hw, strength):
+    return block_weights(track[None], image_hw, latent_hw, strength)[0, :, 0]
+
+checks.check(my_block_weights, ref_block_weights,
+             [(track, (64, 96), (16, 24), 8.0), (track, (64, 96), (16, 24), 0.0),
+              (torch.tensor([[3.0, 4.0], [20.0, 10.0]]), (32, 48), (8, 12), 2.0)], name="my_block_weights")
+""")
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)
