@@ -138,11 +138,17 @@ def test_the_track_starts_at_the_intent_and_follows_the_clip(episodes, ae):
     b = ds.sample(2, torch.Generator().manual_seed(0))
     assert b["track"].shape == (2, 4, 2)
     assert torch.allclose(b["track"][:, 0], b["points"][:, 0])  # frame 0 of a clip is the episode's
+    n = len(episodes[0].scene["blocks"])
+    assert b["blocks"].shape == (2, 4, n, 2)
+    assert any(torch.allclose(b["blocks"][0, :, i], b["track"][0]) for i in range(n))  # one is the named
     flipped = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True, flip_p=1.0)
     bf = flipped.sample(2, torch.Generator().manual_seed(0))
     for t, f, fl in zip(b["track"], bf["track"], bf["flipped"]):
         if fl:
             assert torch.allclose(f[:, 0], 95 - t[:, 0]) and torch.allclose(f[:, 1], t[:, 1])
+    for t, f, fl in zip(b["blocks"], bf["blocks"], bf["flipped"]):
+        if fl:
+            assert torch.allclose(f[..., 0], 95 - t[..., 0]) and torch.allclose(f[..., 1], t[..., 1])
 
 
 def test_point_maps_take_any_number_of_points():
@@ -195,6 +201,12 @@ def test_block_weights_favour_the_named_block_and_keep_the_loss_scale():
         block_weights(track, (64, 96), (16, 24), -1.0)
     with pytest.raises(ValueError, match=r"\(B, T, 2\)"):
         block_weights(track[0], (64, 96), (16, 24), 1.0)
+    # with every block: one that stays at (row 12, column 2) counts in every frame too
+    still = torch.tensor([[10.0, 50.0]]).expand(3, 2)[None]
+    both = block_weights(torch.stack([track, still], 2), (64, 96), (16, 24), 8.0)
+    assert torch.allclose(both.mean(dim=(1, 2, 3, 4)), torch.ones(1))
+    assert both[0, 0, 0, 12, 2] > 1 > w[0, 0, 0, 12, 2]
+    assert torch.allclose(block_weights(track[:, :, None], (64, 96), (16, 24), 8.0), w)
 
 
 def test_the_block_weight_changes_the_diffusion_loss_and_needs_the_track(episodes, ae):
@@ -209,15 +221,21 @@ def test_the_block_weight_changes_the_diffusion_loss_and_needs_the_track(episode
     assert torch.equal(losses["plain"], losses["zero"])
     assert torch.isfinite(losses["block"]) and losses["block"] != losses["plain"]
     assert losses["both"] != losses["block"]
-    no_track = {k: v for k, v in batch.items() if k != "track"}
+    torch.manual_seed(0)
+    every = video_loss(model, batch, cond_dropout=0.0, block_weight=8.0, block_weight_all=True)[0]
+    assert torch.isfinite(every) and every != losses["block"]
+    no_track = {k: v for k, v in batch.items() if k not in ("track", "blocks")}
     with pytest.raises(ValueError, match="track"):
         video_loss(model, no_track, block_weight=8.0)
+    with pytest.raises(ValueError, match="blocks"):
+        video_loss(model, no_track, block_weight=8.0, block_weight_all=True)
 
 
 def test_train_video_stage_takes_the_block_weight(tmp_path, episodes, ae):
     # no locator head needed: the block weights read the clips' track, not the head
     res = train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
                             run_dir=tmp_path / "run", cache_dir=None,
-                            settings={"steps": 2, "block_weight": 8.0})
+                            settings={"steps": 2, "block_weight": 8.0, "block_weight_all": True})
     assert len(res.losses) == 2 and all(torch.isfinite(torch.tensor(res.losses)))
-    assert load_checkpoint(res.checkpoint)["config"]["block_weight"] == 8.0
+    stored = load_checkpoint(res.checkpoint)["config"]
+    assert stored["block_weight"] == 8.0 and stored["block_weight_all"] is True

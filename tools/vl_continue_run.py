@@ -45,6 +45,8 @@ if __name__ == "__main__":
                     help="the track's loss: the pick map on every frame (ttlib.vdm.locator, session 16)")
     ap.add_argument("--block-weight", type=float, default=0.0,
                     help="weight the diffusion loss on the named block's cells (ttlib.vdm.model.block_weights, session 17)")
+    ap.add_argument("--block-weight-all", action="store_true",
+                    help="the block weights on every block of the scene, not only the named one")
     ap.add_argument("--init", help="the checkpoint to start from (default: the shipped V+L)")
     ap.add_argument("--lr", type=float, default=MORE["lr"])
     ap.add_argument("--run-name", default="vdm_VL_more", help="the run folder under runs/vdm/")
@@ -64,7 +66,8 @@ if __name__ == "__main__":
                                       "locator_clips": args.locator_clips,
                                       "locator_diffuse": args.locator_diffuse,
                                       "track_weight": args.track_weight,
-                                      "block_weight": args.block_weight},
+                                      "block_weight": args.block_weight,
+                                      "block_weight_all": args.block_weight_all},
                             unet={"locator": True} if args.locator_weight or args.track_weight else None,
                             progress=True)
     located = res.metrics.get("locator_loss", [])

@@ -105,6 +105,8 @@ class ClipDataset:
                                          the locator's loss (``ttlib.vdm.locator``)
     track         (B, T, 2) float        with ``points=True``: the picked block's pixel in each of
                                          the clip's frames (flipped with them), for the track
+    blocks        (B, T, N, 2) float     with ``points=True``: every block's pixel in each frame
+                                         (flipped), for the block weights (``video_loss``)
     """
 
     def __init__(self, episodes: list, autoencoder, num_frames: int = 8, prompt_field: str = "prompt",
@@ -122,6 +124,7 @@ class ClipDataset:
         self.frames, self.latents, self.flipped_latents, self.prompts = [], [], [], []
         self.points = [] if points else None    # one (2, 2) tensor per episode: pick and goal pixels
         self.tracks = [] if points else None    # one (L, 2) tensor per episode: the picked block's pixels
+        self.blocks = [] if points else None    # one (L, N, 2) tensor per episode: every block's pixels
         ae_key = encoder_fingerprint(self.autoencoder) if cache_dir is not None else None
         for ep in tqdm(episodes, desc="encoding clips", disable=not progress, leave=False):
             frames = frames_to_tensor(np.asarray(_get(ep, "frames")))        # (L, 3, H, W) uint8
@@ -134,7 +137,10 @@ class ClipDataset:
             self.flipped_latents.append(flipped)
             if points:
                 self.points.append(task_points(ep))
-                self.tracks.append(block_track(ep))
+                from ttlib.sim.tasks import Task
+
+                self.blocks.append(block_tracks(ep))
+                self.tracks.append(self.blocks[-1][:, int(Task.from_dict(_get(ep, "task")).pick)])
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -168,6 +174,10 @@ class ClipDataset:
             out["points"] = flip_points(pts, out["flipped"], first.shape[-1])
             track = torch.stack([self.tracks[int(e)][c["index"]] for e, c in zip(eps, clips)])
             out["track"] = flip_points(track, out["flipped"], first.shape[-1])
+            blocks = torch.stack([self.blocks[int(e)][c["index"]] for e, c in zip(eps, clips)])
+            b, t, n, _ = blocks.shape
+            out["blocks"] = flip_points(blocks.reshape(b, t * n, 2), out["flipped"],
+                                        first.shape[-1]).reshape(b, t, n, 2)
         return out
 
 
@@ -183,13 +193,19 @@ def task_points(episode) -> torch.Tensor:
 def block_track(episode) -> torch.Tensor:
     """(L, 2) float: the picked block's centre in every frame of a recorded demonstration, (x, y)
     pixels, projected from the simulator's block poses with the episode's camera."""
-    from ttlib.sim.camera import Camera
     from ttlib.sim.tasks import Task
 
+    return block_tracks(episode)[:, int(Task.from_dict(_get(episode, "task")).pick)]
+
+
+def block_tracks(episode) -> torch.Tensor:
+    """(L, N, 2) float: every block's centre in every frame, (x, y) pixels, as :func:`block_track`."""
+    from ttlib.sim.camera import Camera
+
     camera = Camera.from_dict(_get(episode, "camera"))
-    pick = Task.from_dict(_get(episode, "task")).pick
-    centres = np.asarray(_get(episode, "block_poses"))[:, pick, :3]
-    return torch.tensor(np.asarray(camera.project(centres)), dtype=torch.float32)
+    centres = np.asarray(_get(episode, "block_poses"))[:, :, :3]                # (L, N, 3)
+    px = np.asarray(camera.project(centres.reshape(-1, 3))).reshape(*centres.shape[:2], 2)
+    return torch.tensor(px, dtype=torch.float32)
 
 
 def _get(ep, name):

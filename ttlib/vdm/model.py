@@ -136,29 +136,33 @@ BLOCK_SIGMA_CELLS = 1.0   # the named block's bump: a block is ~2 x 2 latent cel
 
 def block_weights(track: torch.Tensor, image_hw, latent_hw, strength: float,
                   sigma: float = BLOCK_SIGMA_CELLS) -> torch.Tensor:
-    """Per-cell loss weights (B, T, 1, h, w) that favour the named block: where it is in each frame
-    and where it started (the hole it leaves), from the clip's ``track`` (B, T, 2) pixels.
+    """Per-cell loss weights (B, T, 1, h, w) that favour blocks: where each is in each frame and
+    where it started (the hole it leaves), from ``track``: (B, T, 2) pixels of the named block, or
+    (B, T, N, 2) of N blocks (the batch's ``blocks``: every block of the scene).
 
-    w = 1 + strength * max(bump(track_t), bump(track_0)), each bump a Gaussian of ``sigma`` cells
-    with peak 1, scaled to mean 1 in each clip as :func:`motion_weights`. Why (session 17): the
-    judge's most broken rule is "no new blob of the picked colour": the plans choose the block but
-    draw it faintly. Motion weights spread their extra weight over the arm too, a fifth of the frame;
-    these put it on the block's 2 x 2 cells alone. strength 0: all ones.
+    w = 1 + strength * max over the blocks of max(bump(track_t), bump(track_0)), each bump a
+    Gaussian of ``sigma`` cells with peak 1, scaled to mean 1 in each clip as :func:`motion_weights`.
+    Why (session 17): the judge's most broken rule is "no new blob of the picked colour": the plans
+    choose the block but draw it faintly. Motion weights spread their extra weight over the arm too,
+    a fifth of the frame; these put it on the blocks' 2 x 2 cells alone (with every block, also on
+    the ones that must stay). strength 0: all ones.
     """
-    if track.ndim != 3 or track.shape[-1] != 2:
-        raise ValueError(f"track must be (B, T, 2) pixels (x, y), got {tuple(track.shape)}")
+    if track.ndim == 3 and track.shape[-1] == 2:
+        track = track[:, :, None]
+    if track.ndim != 4 or track.shape[-1] != 2:
+        raise ValueError(f"track must be (B, T, 2) or (B, T, N, 2) pixels (x, y), got {tuple(track.shape)}")
     if strength < 0:
         raise ValueError(f"block weight strength must be >= 0, got {strength}")
     from .locator import pixels_to_cells
 
     h, w = latent_hw
-    rows, cols = pixels_to_cells(track.float(), image_hw, latent_hw)          # (B, T) each
+    rows, cols = pixels_to_cells(track.float(), image_hw, latent_hw)          # (B, T, N) each
     r = torch.arange(h, dtype=torch.float32, device=track.device)[:, None]
     c = torch.arange(w, dtype=torch.float32, device=track.device)[None, :]
 
     def bump(rr, cc):                                                         # (B, T, h, w)
-        return torch.exp(-0.5 * ((r - rr[..., None, None]) ** 2 + (c - cc[..., None, None]) ** 2)
-                         / sigma ** 2)
+        d2 = (r - rr[..., None, None]) ** 2 + (c - cc[..., None, None]) ** 2   # (B, T, N, h, w)
+        return torch.exp(-0.5 * d2 / sigma ** 2).amax(dim=2)
 
     here = bump(rows, cols)
     start = bump(rows[:, :1].expand_as(rows), cols[:, :1].expand_as(cols))
@@ -172,7 +176,7 @@ LOCATOR_SIGMAS = (20.0, 80.0)   # the locator's clips: noise at which the frames
 def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: float = 0.0,
                locator_weight: float = 0.0, locator_clips: int = 0,
                locator_diffuse: bool = False, track_weight: float = 0.0,
-               block_weight: float = 0.0) -> tuple[torch.Tensor, dict]:
+               block_weight: float = 0.0, block_weight_all: bool = False) -> tuple[torch.Tensor, dict]:
     """The EDM loss of one batch of clips (``ClipDataset.sample``), with conditioning dropout.
 
     weight 1 / c_out^2 per clip, sigmas ln-normal(P_MEAN, P_STD); the dropped clips lose the context
@@ -188,8 +192,9 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
     chosen. With k = 0 the locator's loss covers every clip that kept its conditioning.
     track_weight > 0 adds that times the track's loss, on the same clips: the locator's pick map on
     every frame against where the named block is in that frame (the batch's ``track``).
-    block_weight > 0 weights each latent cell by :func:`block_weights` (the batch needs its
-    ``track``), times the motion weights when both are on, scaled back to mean 1.
+    block_weight > 0 weights each latent cell by :func:`block_weights` on the named block (the
+    batch's ``track``), or with ``block_weight_all`` on every block of the scene (its ``blocks``),
+    times the motion weights when both are on, scaled back to mean 1.
     Random draws come from torch's global generator, which ``ttlib.train.fit`` seeds every step.
     """
     from ttlib.diffusion.noise import sample_log_normal_sigmas
@@ -217,9 +222,10 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
             keep = ~(drop_ctx | drop_lat)
     cells = motion_weights(batch["latents"].float(), motion_weight) if motion_weight else None
     if block_weight:
-        if "track" not in batch:
-            raise ValueError("block_weight > 0 needs clips with their track (ClipDataset(points=True))")
-        named = block_weights(batch["track"], batch["first_frames"].shape[-2:], x0.shape[-2:],
+        key = "blocks" if block_weight_all else "track"
+        if key not in batch:
+            raise ValueError(f"block_weight > 0 needs clips with their {key} (ClipDataset(points=True))")
+        named = block_weights(batch[key], batch["first_frames"].shape[-2:], x0.shape[-2:],
                               block_weight).to(x0.device)
         cells = named if cells is None else cells * named
         cells = cells / cells.mean(dim=(1, 2, 3, 4), keepdim=True)
