@@ -579,7 +579,8 @@ plan that loses the block on the way costs the loss almost nothing. Section 7's 
 fifth of the frame. The **block weights** use the track instead: in frame $t$ each cell $c$ gets
 
 $$w_t(c) \propto 1 + s\,\maxig(b(c; c^*_t),\ b(c; c^*_0)ig), \qquad
-b(c; c^*) = \exp\!\Big(-rac{\lVert c - c^*Vert^2}{2 \cdot 1^2}\Big),$$
+b(c; c^*) = \exp\!\Big(-rac{\lVert c - c^*
+Vert^2}{2 \cdot 1^2}\Big),$$
 
 where the block is now and where it started (the hole it must leave), scaled to mean 1 over the clip
 so that the loss keeps its size (`video_loss(block_weight=)`; with the motion weights too, their
@@ -623,6 +624,27 @@ def ref_block_weights(track, image_hw, latent_hw, strength):
 checks.check(my_block_weights, ref_block_weights,
              [(track, (64, 96), (16, 24), 8.0), (track, (64, 96), (16, 24), 0.0),
               (torch.tensor([[3.0, 4.0], [20.0, 10.0]]), (32, 48), (8, 12), 2.0)], name="my_block_weights")
+""")
+md(r"""
+What the course measured (session 17, laptop profile). Session 16's last leg added the motion
+weights (`--motion-weight 4`) to the locator's recipe; both runs below go on 2,000 steps from it,
+the second with the block weights on every block of the scene (`--block-weight 8
+--block-weight-all`: the named block's path and the others' places, which must stay). The same
+16 test scenes and tools as above; the last two columns count the judge's two most broken rules:
+
+| run (+ 2,000 steps) | plans: named block moved most | contrast | plans aligned (16) | PSNR | SSIM | no new blob | another block left |
+|---|---|---|---|---|---|---|---|
+| start (motion weights from the shipped leg 6) | 0.72 | -0.574 | 0.31 | 18.57 | 0.737 | 6 | 6 |
+| motion weights | **0.81** | -0.623 | 0.38 | 18.61 | 0.738 | 5 | 6 |
+| motion + block weights | 0.75 | -0.599 | **0.50** | 18.60 | 0.738 | **3** | 6 |
+| + 2,000 more, block weights twice as strong (shipped) | 0.78 | **-0.637** | **0.50** | **18.71** | **0.741** | **3** | **5** |
+
+The block weights did what they were for: fewer plans lose the block on the way (3 against 5), and
+half the plans are now aligned, with PSNR and SSIM unchanged. They did little to stop the plans from
+disturbing another block, although those cells are weighted too. With the ramp of guidance to 2
+instead of 3 the shipped model aligned on 0.56 of the same scenes (PSNR 18.67); the course keeps
+SVD-style guidance 1 to 3 as its default, and higher guidance aligned less (session 16's last leg:
+0.38, 0.31, 0.25 and 0.19 for ramps to 2, 3, 2-4 and 5; `results/plan_quality_*_guidance.txt`).
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and

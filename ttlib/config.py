@@ -168,10 +168,16 @@ _PROFILES: dict[str, dict] = {
             # the first let those clips count in the diffusion loss too. Prompt grounding
             # (tools/prompt_grounding.py) 0.22 -> 0.38 -> 0.53 -> 0.62 -> 0.72 -> 0.69 -> 0.69;
             # aligned on 16 test scenes (tools/plan_quality.py) 0.12 after the third leg, then
-            # 0.19, 0.19 and 0.25 after the sixth.
+            # 0.19, 0.19 and 0.25 after the sixth. Session 17: then a leg with the motion weights
+            # (0.31), one with the block weights on every block as well (ttlib.vdm.model.
+            # block_weights: 0.50; the same leg with the motion weights alone 0.38) and one more at
+            # twice their strength (0.50, with PSNR 18.60 -> 18.71).
             "stage1_locate": (
                 {**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False},
-                *(_LOCATE_LEG,) * 5),
+                *(_LOCATE_LEG,) * 5,
+                {**_LOCATE_LEG, "motion_weight": 4.0},
+                {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 8.0, "block_weight_all": True},
+                {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True}),
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all"},
