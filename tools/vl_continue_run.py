@@ -14,6 +14,11 @@ steps without it (W = 0), not with the shipped model, which has had fewer steps.
 in the first frame and at its goal in the last) and W times its loss; `tools/locator_probe.py
 RUN/checkpoint.pt` measures how well it points.
 
+--block-weight S weights the diffusion loss on the named block's cells, where it is in each frame
+and where it started (`ttlib.vdm.model.block_weights`, session 17); with --block-weight-all on every
+block of the scene. The shipped V+L's last two legs: --motion-weight 4 --block-weight 8 (then 16)
+--block-weight-all.
+
 `bench vdm` reads data_samples/checkpoints, so to measure it against the shipped one (session 5):
 clone the repo, `ttlib.reproduce.export_checkpoint` this run's checkpoint.pt over the clone's
 data_samples/checkpoints/vdm_VL/checkpoint.pt, and run `python -m ttlib bench vdm --episodes 8`
@@ -44,7 +49,8 @@ if __name__ == "__main__":
     ap.add_argument("--track-weight", type=float, default=0.0,
                     help="the track's loss: the pick map on every frame (ttlib.vdm.locator, session 16)")
     ap.add_argument("--block-weight", type=float, default=0.0,
-                    help="weight the diffusion loss on the named block's cells (ttlib.vdm.model.block_weights, session 17)")
+                    help="weight the diffusion loss on the named block's cells "
+                         "(ttlib.vdm.model.block_weights, session 17)")
     ap.add_argument("--block-weight-all", action="store_true",
                     help="the block weights on every block of the scene, not only the named one")
     ap.add_argument("--init", help="the checkpoint to start from (default: the shipped V+L)")

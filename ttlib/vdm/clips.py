@@ -137,10 +137,8 @@ class ClipDataset:
             self.flipped_latents.append(flipped)
             if points:
                 self.points.append(task_points(ep))
-                from ttlib.sim.tasks import Task
-
                 self.blocks.append(block_tracks(ep))
-                self.tracks.append(self.blocks[-1][:, int(Task.from_dict(_get(ep, "task")).pick)])
+                self.tracks.append(self.blocks[-1][:, _pick(ep)])
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -193,9 +191,7 @@ def task_points(episode) -> torch.Tensor:
 def block_track(episode) -> torch.Tensor:
     """(L, 2) float: the picked block's centre in every frame of a recorded demonstration, (x, y)
     pixels, projected from the simulator's block poses with the episode's camera."""
-    from ttlib.sim.tasks import Task
-
-    return block_tracks(episode)[:, int(Task.from_dict(_get(episode, "task")).pick)]
+    return block_tracks(episode)[:, _pick(episode)]
 
 
 def block_tracks(episode) -> torch.Tensor:
@@ -206,6 +202,13 @@ def block_tracks(episode) -> torch.Tensor:
     centres = np.asarray(_get(episode, "block_poses"))[:, :, :3]                # (L, N, 3)
     px = np.asarray(camera.project(centres.reshape(-1, 3))).reshape(*centres.shape[:2], 2)
     return torch.tensor(px, dtype=torch.float32)
+
+
+def _pick(episode) -> int:
+    """The index of the block the episode's task picks."""
+    from ttlib.sim.tasks import Task
+
+    return int(Task.from_dict(_get(episode, "task")).pick)
 
 
 def _get(ep, name):

@@ -131,7 +131,7 @@ def motion_weights(latents: torch.Tensor, strength: float) -> torch.Tensor:
     return w / w.mean(dim=(1, 2, 3, 4), keepdim=True)
 
 
-BLOCK_SIGMA_CELLS = 1.0   # the named block's bump: a block is ~2 x 2 latent cells
+BLOCK_SIGMA_CELLS = 1.0   # a block's bump in the block weights: a block is ~2 x 2 latent cells
 
 
 def block_weights(track: torch.Tensor, image_hw, latent_hw, strength: float,
@@ -225,9 +225,9 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
         key = "blocks" if block_weight_all else "track"
         if key not in batch:
             raise ValueError(f"block_weight > 0 needs clips with their {key} (ClipDataset(points=True))")
-        named = block_weights(batch[key], batch["first_frames"].shape[-2:], x0.shape[-2:],
-                              block_weight).to(x0.device)
-        cells = named if cells is None else cells * named
+        on_blocks = block_weights(batch[key], batch["first_frames"].shape[-2:], x0.shape[-2:],
+                                  block_weight).to(x0.device)
+        cells = on_blocks if cells is None else cells * on_blocks
         cells = cells / cells.mean(dim=(1, 2, 3, 4), keepdim=True)
     weight = net.denoiser.loss_weight
     if k and not locator_diffuse:   # the locator's clips count nothing in the diffusion loss

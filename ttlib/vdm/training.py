@@ -91,9 +91,10 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     clips' latents are kept between stages ("auto": ``latent_cache`` beside run_dir; None: none).
     settings: training settings that replace the profile's for this stage (steps, batch_size, lr,
     schedule, warmup_steps, ema_decay, ckpt_every, motion_weight, locator_weight, locator_clips,
-    locator_diffuse, track_weight, block_weight, block_weight_all), e.g. a longer run. unet: UNetConfig fields that
-    replace the profile's (e.g. ``{"pooled_context": True}``; ``{"locator": True}`` with a
-    ``locator_weight`` or ``track_weight`` setting trains the head of ``ttlib.vdm.locator``).
+    locator_diffuse, track_weight, block_weight, block_weight_all), e.g. a longer run. unet:
+    UNetConfig fields that replace the profile's (e.g. ``{"pooled_context": True}``;
+    ``{"locator": True}`` with a ``locator_weight`` or ``track_weight`` setting trains the head of
+    ``ttlib.vdm.locator``; the block weights need no head).
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
