@@ -574,9 +574,10 @@ md(r"""
 The judge's most broken rule in the plans above is *no new blob of the picked colour*: the plan
 chooses the block and then draws it faintly, or not at all, at its goal. The diffusion loss is a mean
 over the 16 x 24 latent cells of every frame, and the named block fills about 2 x 2 of them, so a
-plan that loses the block on the way costs the loss almost nothing. Section 7's motion weights
-(`motion_weights`) put more weight where a clip changes from its first frame, but the arm changes a
-fifth of the frame. The **block weights** use the track instead: in frame $t$ each cell $c$ gets
+plan that loses the block on the way costs the loss almost nothing. The **motion weights**
+(`ttlib.vdm.model.motion_weights`, $w_t(c) \propto 1 + s\,\lvert z_t(c) - z_0(c)\rvert$, the mean
+over the latent channels) put more weight where a clip changes from its first frame, but the arm
+changes a fifth of the frame. The **block weights** use the track instead: in frame $t$ each cell $c$ gets
 
 $$w_t(c) \propto 1 + s\,\maxig(b(c; c^*_t),\ b(c; c^*_0)ig), \qquad
 b(c; c^*) = \exp\!\Big(-rac{\lVert c - c^*
