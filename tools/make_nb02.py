@@ -459,12 +459,17 @@ def pick_map(prompt, sigma=80.0, seed=0):
     logits = loc_model.denoiser.net.unet.last_locator
     return logits[0, 0].softmax(-1).reshape(*V.latent_hw)
 
+def overlay(ax, frame, cell_map, cmap="magma", alpha=0.6):
+    # a map over the latent cells drawn on its frame: each cell covers its 4 x 4 pixels
+    ax.imshow(frame); ax.set_axis_off()
+    ax.imshow(np.asarray(cell_map), cmap=cmap, alpha=alpha,
+              extent=(-0.5, frame.shape[1] - 0.5, frame.shape[0] - 0.5, -0.5))
+
 other = [p for _, p in grounding_prompts(scene, camera) if p != ep.prompt][0]
 fig, axes = plt.subplots(1, 2, figsize=(7, 2.4))
 for ax, prompt in zip(axes, [ep.prompt, other]):
-    ax.imshow(ep.frames[0]); ax.imshow(pick_map(prompt).numpy(), cmap="magma", alpha=0.6,
-                                       extent=(-0.5, ep.frames[0].shape[1] - 0.5, ep.frames[0].shape[0] - 0.5, -0.5))
-    ax.set_title(prompt.replace(" in front of", "\nin front of"), fontsize=7); ax.set_axis_off()
+    overlay(ax, ep.frames[0], pick_map(prompt).numpy())
+    ax.set_title(prompt.replace(" in front of", "\nin front of"), fontsize=7)
 """)
 md(r"""
 What the course measured (sessions 15-16, laptop profile). The shipped V+L of the earlier sessions went on
@@ -517,12 +522,15 @@ idx = clip_indices(len(ep), V.frames)
 track = block_track(ep)[idx]                                   # (T, 2): the named block's pixel per frame
 qt = point_maps(track[None], ep.frames[0].shape[:2], tuple(V.latent_hw))[0].reshape(-1, *V.latent_hw)
 shown = [0, V.frames // 3, 2 * V.frames // 3, V.frames - 1]
-fig, axes = plt.subplots(1, len(shown), figsize=(10, 2.0))
-for ax, t in zip(axes, shown):
-    frame = np.asarray(ep.frames)[int(idx[t])]
-    ax.imshow(frame); ax.imshow(qt[t].numpy(), cmap="magma", alpha=0.5,
-                                extent=(-0.5, frame.shape[1] - 0.5, frame.shape[0] - 0.5, -0.5))
-    ax.set_title(f"frame {t}: target $q_{{{t}}}$", fontsize=8); ax.set_axis_off()
+
+def show_on_clip(maps, title, cmap="magma"):
+    # maps (T, h, w) over the clip's latent cells, drawn on four of its frames
+    fig, axes = plt.subplots(1, len(shown), figsize=(10, 2.0))
+    for ax, t in zip(axes, shown):
+        overlay(ax, np.asarray(ep.frames)[int(idx[t])], maps[t].numpy(), cmap, alpha=0.5)
+        ax.set_title(title(t), fontsize=8)
+
+show_on_clip(qt, lambda t: f"frame {t}: target $q_{{{t}}}$")
 print("the named block's path in pixels (x, y):", [tuple(round(v) for v in p) for p in track.tolist()])
 """)
 md(r"""
@@ -591,12 +599,7 @@ code(r"""
 from ttlib.vdm.model import block_weights
 
 bw = block_weights(track[None], ep.frames[0].shape[:2], tuple(V.latent_hw), 8.0)[0, :, 0]   # (T, h, w)
-fig, axes = plt.subplots(1, len(shown), figsize=(10, 2.0))
-for ax, t in zip(axes, shown):
-    frame = np.asarray(ep.frames)[int(idx[t])]
-    ax.imshow(frame); ax.imshow(bw[t].numpy(), cmap="viridis", alpha=0.5,
-                                extent=(-0.5, frame.shape[1] - 0.5, frame.shape[0] - 0.5, -0.5))
-    ax.set_title(f"frame {t}: weights, max {float(bw[t].max()):.1f}", fontsize=8); ax.set_axis_off()
+show_on_clip(bw, lambda t: f"frame {t}: weights, max {float(bw[t].max()):.1f}", cmap="viridis")
 print(f"share of the loss on the 2 x 2 cells around the block in the last frame: "
       f"{float(bw[-1].flatten().topk(4).values.sum() / bw[-1].sum()):.3f} (all alike: {4 / bw[-1].numel():.3f})")
 """)

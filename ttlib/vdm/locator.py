@@ -78,13 +78,19 @@ def point_maps(points: torch.Tensor, image_hw, latent_hw, sigma: float = TARGET_
     (B, K, h*w), each a Gaussian of ``sigma`` cells around its point, summing to 1."""
     if points.ndim != 3 or points.shape[-1] != 2:
         raise ValueError(f"points must be (B, K, 2) pixels (x, y), got {tuple(points.shape)}")
-    h, w = latent_hw
-    rows, cols = pixels_to_cells(points.float(), image_hw, latent_hw)   # (B, K) each
-    r = torch.arange(h, dtype=torch.float32)[:, None]
-    c = torch.arange(w, dtype=torch.float32)[None, :]
-    d2 = (r - rows[..., None, None]) ** 2 + (c - cols[..., None, None]) ** 2   # (B, K, h, w)
-    q = torch.exp(-0.5 * d2 / sigma ** 2).flatten(2)
+    q = cell_bumps(points, image_hw, latent_hw, sigma).flatten(2)          # (B, K, h*w)
     return q / q.sum(-1, keepdim=True).clamp(min=1e-12)
+
+
+def cell_bumps(points: torch.Tensor, image_hw, latent_hw, sigma: float) -> torch.Tensor:
+    """Pixels (..., 2) -> (..., h, w): a Gaussian of ``sigma`` cells with peak 1 around each point's
+    latent cell (the locator's targets and the block weights of ``ttlib.vdm.model`` both use it)."""
+    h, w = latent_hw
+    rows, cols = pixels_to_cells(points.float(), image_hw, latent_hw)
+    r = torch.arange(h, dtype=torch.float32, device=points.device)[:, None]
+    c = torch.arange(w, dtype=torch.float32, device=points.device)[None, :]
+    d2 = (r - rows[..., None, None]) ** 2 + (c - cols[..., None, None]) ** 2
+    return torch.exp(-0.5 * d2 / sigma ** 2)
 
 
 def locator_loss(logits: torch.Tensor, targets: torch.Tensor, keep: torch.Tensor | None = None) -> torch.Tensor:

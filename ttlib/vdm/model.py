@@ -153,19 +153,10 @@ def block_weights(track: torch.Tensor, image_hw, latent_hw, strength: float,
         raise ValueError(f"track must be (B, T, 2) or (B, T, N, 2) pixels (x, y), got {tuple(track.shape)}")
     if strength < 0:
         raise ValueError(f"block weight strength must be >= 0, got {strength}")
-    from .locator import pixels_to_cells
+    from .locator import cell_bumps
 
-    h, w = latent_hw
-    rows, cols = pixels_to_cells(track.float(), image_hw, latent_hw)          # (B, T, N) each
-    r = torch.arange(h, dtype=torch.float32, device=track.device)[:, None]
-    c = torch.arange(w, dtype=torch.float32, device=track.device)[None, :]
-
-    def bump(rr, cc):                                                         # (B, T, h, w)
-        d2 = (r - rr[..., None, None]) ** 2 + (c - cc[..., None, None]) ** 2   # (B, T, N, h, w)
-        return torch.exp(-0.5 * d2 / sigma ** 2).amax(dim=2)
-
-    here = bump(rows, cols)
-    start = bump(rows[:, :1].expand_as(rows), cols[:, :1].expand_as(cols))
+    here = cell_bumps(track, image_hw, latent_hw, sigma).amax(dim=2)         # (B, T, h, w)
+    start = here[:, :1]                                                       # frame 0: the starts
     wts = 1.0 + float(strength) * torch.maximum(here, start)[:, :, None]
     return wts / wts.mean(dim=(1, 2, 3, 4), keepdim=True)
 
