@@ -6,7 +6,7 @@ import torch
 from ttlib.data.episodes import load_folder, sample_episodes_dir
 from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder
 from ttlib.vdm.clips import ClipDataset, clip_indices, may_flip
-from ttlib.vdm.model import VideoModel, motion_weights, video_loss
+from ttlib.vdm.model import VideoModel, end_weights, motion_weights, video_loss
 from ttlib.vdm.sampling import check_first_frame, generate
 from ttlib.vdm.training import init_weights, load_video_model, train_video_stage
 
@@ -125,6 +125,36 @@ def test_motion_weights_favour_what_changes_and_keep_the_loss_scale(episodes, ae
     torch.manual_seed(0)
     weighted, _ = video_loss(model, batch, cond_dropout=0.0, motion_weight=5.0)
     assert torch.equal(plain, same) and torch.isfinite(weighted) and weighted != plain
+
+
+def test_end_weights_favour_the_last_frames_and_keep_the_loss_scale(tmp_path, episodes, ae):
+    z = torch.zeros(2, 4, 4, 3, 5)
+    w = end_weights(z, 3.0)
+    assert w.shape == (2, 4, 1, 1, 1)
+    assert torch.allclose(w.mean(dim=1), torch.ones(2, 1, 1, 1))
+    assert torch.all(w[:, 1:] > w[:, :-1])                          # each frame more than the last
+    assert torch.allclose(w[:, -1] / w[:, 0], torch.full_like(w[:, 0], 4.0))   # 1 + strength
+    assert torch.equal(end_weights(z, 0.0), torch.ones_like(w))
+    with pytest.raises(ValueError, match=">= 0"):
+        end_weights(z, -1.0)
+    with pytest.raises(ValueError, match=r"\(B, T, C, h, w\)"):
+        end_weights(z[0], 1.0)
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False)
+    model = tiny_model("VL")
+    batch = ds.sample(2, torch.Generator().manual_seed(1))
+    losses = {}
+    for name, kw in {"plain": {}, "zero": {"end_weight": 0.0}, "end": {"end_weight": 3.0},
+                     "both": {"end_weight": 3.0, "motion_weight": 5.0}}.items():
+        torch.manual_seed(0)
+        losses[name] = video_loss(model, batch, cond_dropout=0.0, **kw)[0]
+    assert torch.equal(losses["plain"], losses["zero"])
+    assert torch.isfinite(losses["end"]) and losses["end"] != losses["plain"] != losses["both"]
+    # the setting reaches the loss through train_video_stage and is kept with the checkpoint
+    res = train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
+                            run_dir=tmp_path / "run", cache_dir=None,
+                            settings={"steps": 2, "end_weight": 3.0})
+    assert len(res.losses) == 2 and all(np.isfinite(res.losses))
+    assert torch.load(res.checkpoint, weights_only=False)["config"]["end_weight"] == 3.0
 
 
 def test_stage0_weights_start_stage1(tmp_path, episodes, ae, monkeypatch):

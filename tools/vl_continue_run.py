@@ -53,6 +53,9 @@ if __name__ == "__main__":
                          "(ttlib.vdm.model.block_weights, session 17)")
     ap.add_argument("--block-weight-all", action="store_true",
                     help="the block weights on every block of the scene, not only the named one")
+    ap.add_argument("--end-weight", type=float, default=0.0,
+                    help="weight the diffusion loss on the clip's last frames: the last 1 + S times the "
+                         "first (ttlib.vdm.model.end_weights, session 18)")
     ap.add_argument("--init", help="the checkpoint to start from (default: the shipped V+L)")
     ap.add_argument("--lr", type=float, default=MORE["lr"])
     ap.add_argument("--run-name", default="vdm_VL_more", help="the run folder under runs/vdm/")
@@ -73,7 +76,8 @@ if __name__ == "__main__":
                                       "locator_diffuse": args.locator_diffuse,
                                       "track_weight": args.track_weight,
                                       "block_weight": args.block_weight,
-                                      "block_weight_all": args.block_weight_all},
+                                      "block_weight_all": args.block_weight_all,
+                                      "end_weight": args.end_weight},
                             unet={"locator": True} if args.locator_weight or args.track_weight else None,
                             progress=True)
     located = res.metrics.get("locator_loss", [])

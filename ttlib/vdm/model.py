@@ -161,13 +161,33 @@ def block_weights(track: torch.Tensor, image_hw, latent_hw, strength: float,
     return wts / wts.mean(dim=(1, 2, 3, 4), keepdim=True)
 
 
+def end_weights(latents: torch.Tensor, strength: float) -> torch.Tensor:
+    """Per-frame loss weights (B, T, 1, 1, 1) that grow along the clip: w_t = 1 + strength * t / (T - 1),
+    scaled to mean 1 over the frames, so the last frame weighs 1 + strength times the first.
+
+    Why (session 18): what a plan is for is where it ends: the picked block on its goal, the others
+    where they were. Every rule the judge found broken in the block-weighted plans is about the last
+    frame (another block gone from its start, the block off its goal, no blob of its colour), while
+    frame 0 is given and the middle frames are mostly the arm. strength 0: all ones.
+    """
+    if latents.dim() != 5:
+        raise ValueError(f"latents must be (B, T, C, h, w), got {tuple(latents.shape)}")
+    if strength < 0:
+        raise ValueError(f"end weight strength must be >= 0, got {strength}")
+    b, t = latents.shape[:2]
+    ramp = torch.linspace(0.0, 1.0, t, device=latents.device) if t > 1 else torch.ones(1, device=latents.device)
+    w = (1.0 + float(strength) * ramp).view(1, t, 1, 1, 1).expand(b, t, 1, 1, 1)
+    return w / w.mean(dim=1, keepdim=True)
+
+
 LOCATOR_SIGMAS = (20.0, 80.0)   # the locator's clips: noise at which the frames say nothing
 
 
 def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: float = 0.0,
                locator_weight: float = 0.0, locator_clips: int = 0,
                locator_diffuse: bool = False, track_weight: float = 0.0,
-               block_weight: float = 0.0, block_weight_all: bool = False) -> tuple[torch.Tensor, dict]:
+               block_weight: float = 0.0, block_weight_all: bool = False,
+               end_weight: float = 0.0) -> tuple[torch.Tensor, dict]:
     """The EDM loss of one batch of clips (``ClipDataset.sample``), with conditioning dropout.
 
     weight 1 / c_out^2 per clip, sigmas ln-normal(P_MEAN, P_STD); the dropped clips lose the context
@@ -186,6 +206,7 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
     block_weight > 0 weights each latent cell by :func:`block_weights` on the named block (the
     batch's ``track``), or with ``block_weight_all`` on every block of the scene (its ``blocks``),
     times the motion weights when both are on, scaled back to mean 1.
+    end_weight > 0 weights each frame by :func:`end_weights` (the last frame most), times the rest.
     Random draws come from torch's global generator, which ``ttlib.train.fit`` seeds every step.
     """
     from ttlib.diffusion.noise import sample_log_normal_sigmas
@@ -219,6 +240,10 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
         on_blocks = block_weights(batch[key], batch["first_frames"].shape[-2:], x0.shape[-2:],
                                   block_weight).to(x0.device)
         cells = on_blocks if cells is None else cells * on_blocks
+        cells = cells / cells.mean(dim=(1, 2, 3, 4), keepdim=True)
+    if end_weight:
+        at_end = end_weights(x0, end_weight)
+        cells = at_end if cells is None else cells * at_end
         cells = cells / cells.mean(dim=(1, 2, 3, 4), keepdim=True)
     weight = net.denoiser.loss_weight
     if k and not locator_diffuse:   # the locator's clips count nothing in the diffusion loss
