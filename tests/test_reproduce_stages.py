@@ -9,15 +9,33 @@ from ttlib import config, reproduce
 @pytest.mark.parametrize("profile", ["ci", "laptop", "gpu"])
 def test_every_diva_phase_folder_is_recorded_first(profile):
     policy = config.profile_dict(profile)["policy"]
-    order = reproduce.DEFAULT_STAGES
-    scratch = policy.get("scratch", ())
-    specs = [policy.get(p, {}) for p in ("recover", "more", "extra")] + (
-        [scratch] if isinstance(scratch, dict) else list(scratch))
+    order = reproduce.default_stages(config.profile_dict(profile))
+    scratch = policy.get("scratch", ())    # the scratch legs replace phases 3-5 where a profile has them
+    specs = ([scratch] if isinstance(scratch, dict) else list(scratch)) or [
+        policy.get(p) or {} for p in ("recover", "more", "extra")]
     for spec in specs:
         for folder in spec.get("data", ()):
             stage = f"record_{folder}"
             assert stage in reproduce.STAGES, stage
             assert order.index(stage) < order.index("train_diva"), stage
+
+
+def test_the_default_run_records_only_the_folders_its_training_reads():
+    laptop = config.profile_dict("laptop")
+    assert "perturbed_turn" in reproduce.folders_read(laptop)          # DiVA's scratch legs read it
+    assert "train_second" in reproduce.folders_read(laptop)            # the video model's locator legs
+    dropped = [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(laptop)]
+    # the scratch recipe replaces phases 3-5, so their last folders are never read
+    assert dropped == ["record_perturbed_more", "record_train_extra", "record_perturbed_extra"]
+    # without scratch legs, phases 3-5 read them again
+    phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
+    assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
+        "record_perturbed_turn"]                                       # read by the scratch legs alone
+    assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
+    ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
+    assert reproduce.folders_read(ci) == {"train", "motion"}
+    assert all(not s.startswith("record_") or s in ("record_train", "record_motion")
+               for s in reproduce.default_stages(ci))
 
 
 @pytest.mark.parametrize("stage, earlier, seeds, match", [
@@ -73,7 +91,7 @@ def test_a_scratch_phase_replaces_the_five_and_passes_its_model_settings(tmp_pat
 
 @pytest.mark.parametrize("profile", ["ci", "laptop", "gpu"])
 def test_every_video_locator_folder_is_recorded_first(profile):
-    order = reproduce.DEFAULT_STAGES
+    order = reproduce.default_stages(config.profile_dict(profile))
     for leg in config.profile_dict(profile)["vdm"].get("stage1_locate") or ():
         for folder in leg["data"]:
             stage = f"record_{folder}"

@@ -400,21 +400,48 @@ DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "
                   "train_act_vlg", "bench_rollouts"]
 
 
+def folders_read(profile: dict | None = None) -> set[str]:
+    """The runs/data folders a profile's training reads, as the training stages choose them: train
+    (the autoencoder, V, V+L, the policies), motion (stage 0), the video model's locator legs'
+    ``data``, and DiVA's: its scratch legs' ``data`` where the profile has them, else phases 3-5's."""
+    p = config.profile_dict() if profile is None else profile
+    found = {"train", "motion"}
+    for leg in p["vdm"].get("stage1_locate") or ():
+        found.update(leg["data"])
+    policy = p["policy"]
+    scratch = policy.get("scratch")
+    if scratch:
+        specs = [scratch] if isinstance(scratch, dict) else list(scratch)
+    else:
+        specs = [policy[name] for name in ("recover", "more", "extra") if policy.get(name)]
+    for spec in specs:
+        found.update(spec["data"])
+    return found
+
+
+def default_stages(profile: dict | None = None) -> list[str]:
+    """DEFAULT_STAGES without the recordings this profile's training never reads (session 18: the
+    laptop profile's DiVA, one run from scratch, reads none of phases 3-5's folders)."""
+    read = folders_read(profile)
+    return [s for s in DEFAULT_STAGES if not s.startswith("record_") or s[len("record_"):] in read]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m ttlib reproduce", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--stages", default=",".join(DEFAULT_STAGES),
-                    help=f"comma-separated stages to run (default: {','.join(DEFAULT_STAGES)})")
+    ap.add_argument("--stages", default=None,
+                    help="comma-separated stages to run (default: DEFAULT_STAGES without the recordings "
+                         f"this profile never reads: {','.join(default_stages())})")
     ap.add_argument("--workers", type=int, default=2, help="worker processes for the simulator")
     ap.add_argument("--list", action="store_true", help="list the stages and exit")
     args = ap.parse_args(argv)
     if args.list:
         for name, fn in STAGES.items():
-            mark = "*" if name in DEFAULT_STAGES else " "
+            mark = "*" if name in default_stages() else " "
             print(f"{mark} {name:<18} {(fn.__doc__ or '').strip().splitlines()[0]}")
         print("(* runs by default)")
         return 0
-    names = [s for s in args.stages.split(",") if s]
+    names = default_stages() if args.stages is None else [s for s in args.stages.split(",") if s]
     unknown = [s for s in names if s not in STAGES]
     if unknown:
         ap.error(f"unknown stages {unknown}; choose from {list(STAGES)}")
