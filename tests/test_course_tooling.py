@@ -62,3 +62,12 @@ def test_every_exercise_is_followed_by_a_check():
             if cell["cell_type"] == "code" and course.BEGIN in "".join(cell["source"]):
                 later = "".join("".join(c["source"]) for c in cells[i + 1:i + 3] if c["cell_type"] == "code")
                 assert "checks." in later, f"{path.name} cell {i}: an exercise without a check after it"
+
+
+def test_no_cell_holds_a_control_character():
+    # session 18: a LaTeX "\big" and "\frac" written through a non-raw string became a backspace and a
+    # form feed, and Jupyter drew the equation broken
+    for path in sorted(course.SOLUTIONS.glob("*.ipynb")) + sorted(course.NOTEBOOKS.glob("*.ipynb")):
+        for i, cell in enumerate(json.loads(path.read_text())["cells"]):
+            bad = sorted({hex(ord(ch)) for ch in "".join(cell["source"]) if ord(ch) < 32 and ch not in "\n\t"})
+            assert not bad, f"{path.name} cell {i} holds control characters {bad}"

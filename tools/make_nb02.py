@@ -587,9 +587,8 @@ plan that loses the block on the way costs the loss almost nothing. The **motion
 over the latent channels) put more weight where a clip changes from its first frame, but the arm
 changes a fifth of the frame. The **block weights** use the track instead: in frame $t$ each cell $c$ gets
 
-$$w_t(c) \propto 1 + s\,\maxig(b(c; c^*_t),\ b(c; c^*_0)ig), \qquad
-b(c; c^*) = \exp\!\Big(-rac{\lVert c - c^*
-Vert^2}{2 \cdot 1^2}\Big),$$
+$$w_t(c) \propto 1 + s\,\max\big(b(c; c^*_t),\ b(c; c^*_0)\big), \qquad
+b(c; c^*) = \exp\!\Big(-\frac{\lVert c - c^*\rVert^2}{2 \cdot 1^2}\Big),$$
 
 where the block is now and where it started (the hole it must leave), scaled to mean 1 over the clip
 so that the loss keeps its size (`video_loss(block_weight=)`; with the motion weights too, their
