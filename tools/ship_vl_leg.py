@@ -1,0 +1,61 @@
+"""Ship one more locator leg of the V+L video model over data_samples/checkpoints/vdm_VL (session 18).
+
+    python tools/ship_vl_leg.py RUN_DIR --log LOG --note "a leg with --end-weight 3 (session 18)"
+
+RUN_DIR is a `tools/vl_continue_run.py` run folder that went on from the shipped model (its
+checkpoint.pt), LOG that run's output (its last line: "done WALL LOSS locator (last 100) X ...").
+The shipped metrics are carried over and extended: the leg's wall time is appended to
+``locator_leg_wall_time_s``, ``train_wall_time_s`` becomes stage 1 and stage1_long plus every leg,
+and ``locator_legs`` gains the note. The export is `ttlib.reproduce.export_checkpoint` and
+`ttlib.train.update_metrics`, the calls `python -m ttlib reproduce` makes when it ships a stage.
+Earlier sessions did this with a throwaway script; this one keeps the provenance step in the repo.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+
+
+def read_done_line(log: Path) -> dict:
+    """The wall time and the last-100 losses from a `vl_continue_run.py` log's "done" line."""
+    text = log.read_text(errors="replace").replace("\r", "\n")
+    lines = [ln for ln in text.splitlines() if ln.startswith("done ")]
+    if not lines:
+        raise ValueError(f"{log} has no 'done' line: did the run finish?")
+    words = lines[-1].split()
+    return {"wall": float(words[1]), "loss": float(words[2]),
+            "locator": float(words[words.index("locator") + 3])}
+
+
+def main() -> None:
+    from ttlib import config
+    from ttlib.reproduce import export_checkpoint
+    from ttlib.train import update_metrics
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run", type=Path)
+    ap.add_argument("--log", type=Path, required=True)
+    ap.add_argument("--note", required=True, help="what this leg adds, for the metrics' locator_legs")
+    args = ap.parse_args()
+    target = config.DATA_SAMPLES / "checkpoints" / "vdm_VL" / "checkpoint.pt"
+    old = json.loads(target.with_suffix(".json").read_text())["metrics"]
+    run = json.loads((args.run / "checkpoint.json").read_text())
+    init = run["command"][run["command"].index("--init") + 1] if "--init" in run["command"] else None
+    print(f"the leg started from {init}; it must be the shipped model's run")
+    done = read_done_line(args.log)
+    legs = [*old["locator_leg_wall_time_s"], round(done["wall"], 1)]
+    export_checkpoint(args.run / "checkpoint.pt", target)
+    metrics = {**old, "locator_leg_wall_time_s": legs,
+               "train_wall_time_s": round(old["stage1_and_long_wall_time_s"] + sum(legs), 1),
+               "final_loss_mean_100": round(done["loss"], 4),
+               "locator_loss_mean_100": round(done["locator"], 4),
+               "locator_legs": f"{re.sub(r'; [0-9]+ legs in all', '', old['locator_legs'])}; then {args.note}; "
+                               f"{len(legs)} legs in all"}
+    update_metrics(target, metrics)
+    print(json.dumps(metrics, indent=1))
+
+
+if __name__ == "__main__":
+    main()
