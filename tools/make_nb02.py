@@ -650,6 +650,54 @@ SVD-style guidance 1 to 3 as its default, and higher guidance aligned less (sess
 0.38, 0.31, 0.25 and 0.19 for ramps to 2, 3, 2-4 and 5; `results/plan_quality_*_guidance.txt`).
 """)
 md(r"""
+### Weighting the last frames
+
+A plan is for where it ends: the named block on its goal, the others where they were. Every rule the
+judge found broken in the shipped plans is about the **last frame** (another block gone from its start,
+the block off its goal or never drawn there), while frame 0 is given (its latent is the condition) and
+the middle frames are mostly the arm on its way. The **end weights** tilt the loss along the clip:
+
+$$w_t \propto 1 + s\,\frac{t}{T - 1}, \qquad t = 0, \dots, T - 1,$$
+
+scaled to mean 1 over the frames, so the last frame weighs $1 + s$ times the first and the loss keeps
+its size (`video_loss(end_weight=)`; with the motion and block weights, the product, scaled again).
+""")
+code(r"""
+from ttlib.vdm.model import end_weights
+
+fig, ax = plt.subplots(figsize=(6, 2.4))
+for k, s_end in enumerate((0.0, 3.0, 6.0)):
+    w_end = end_weights(torch.zeros(1, V.frames, 1, 1, 1), s_end)[0, :, 0, 0, 0]
+    ax.bar(np.arange(V.frames) + 0.27 * (k - 1), w_end.numpy(), width=0.27, label=f"s = {s_end:g}")
+ax.set_xlabel("frame t"); ax.set_ylabel("weight"); ax.legend(fontsize=8)
+ax.set_title("end weights: mean 1 over the clip", fontsize=9);
+""")
+md(r"""
+**Exercise 9.** Write the end weights of a clip of `T` frames: a (T,) tensor, linear in t from
+1 to 1 + `strength`, then divided by its mean. (Careful with T = 1.)
+""")
+code(r"""
+def my_end_weights(T, strength):
+    ### BEGIN SOLUTION
+    ramp = torch.linspace(0.0, 1.0, T) if T > 1 else torch.ones(1)
+    w = 1.0 + strength * ramp
+    return w / w.mean()
+    ### END SOLUTION
+""")
+code(r"""
+def ref_end_weights(T, strength):
+    return end_weights(torch.zeros(1, T, 1, 1, 1), strength)[0, :, 0, 0, 0]
+
+checks.check(my_end_weights, ref_end_weights, [(8, 3.0), (8, 0.0), (14, 6.0), (1, 2.0)],
+             name="my_end_weights")
+""")
+md(r"""
+What the course measured (session 18, laptop profile; the same tools and 16 test scenes as above),
+each run 2,000 steps with the shipped recipe's motion and block weights plus the end weights:
+
+END_WEIGHTS_TABLE
+""")
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)

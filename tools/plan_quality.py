@@ -6,7 +6,8 @@
 
 Printed per setting: PSNR and SSIM of the plans against the expert's clip (all frames, and the
 generated frames 1..T-1 alone), the copy-the-first-frame baseline's, the autoencoder's own
-reconstruction of the expert's clip (the ceiling a plan cannot pass), and the judge's aligned rate.
+reconstruction of the expert's clip (the ceiling a plan cannot pass), and the judge's aligned rate;
+then the judge's broken rules, counted, and (session 18) each scene's verdict with its numbers.
 """
 from __future__ import annotations
 
@@ -46,6 +47,7 @@ def main() -> None:
     real = np.stack([subsample(e.frames, T) for e in eps])
     rows = []
     reasons = {}
+    scenes = {}     # each plan's verdict, to read which scenes fail and by how much
 
     def row(name, videos):
         a = compare_videos(_chw(videos), _chw(real))
@@ -65,8 +67,9 @@ def main() -> None:
                                        autoencoder=ae, guidance=(lo, hi), guidance_drop=drop) for e in eps])
             name = f"V+L plans, guidance {lo:g} -> {hi:g} without {drop}"
             row(f"{name} ({(time.perf_counter() - t0) / len(eps):.1f} s a plan)", plans)
-            reasons[name] = Counter(rule_of(f) for v, e in zip(plans, eps)
-                                    for f in judge(v, intent_of(e)).failures)
+            verdicts = [judge(v, intent_of(e)) for v, e in zip(plans, eps)]
+            reasons[name] = Counter(rule_of(f) for v in verdicts for f in v.failures)
+            scenes[name] = [(int(e.seed), e.prompt, v) for e, v in zip(eps, verdicts)]
     print(f"{args.vl or 'shipped V+L'}: {len(eps)} in-distribution test scenes, {args.steps} Heun steps")
     print("| video | PSNR (dB) | SSIM | PSNR frames 1.. | SSIM frames 1.. | aligned |")
     print("|---|---|---|---|---|---|")
@@ -76,6 +79,9 @@ def main() -> None:
         print(f"\n{name}: the judge's broken rules over {len(eps)} plans")
         for rule, n in tally.most_common():
             print(f"  {n:3d}  {rule}")
+        print(f"\n{name}: each scene")
+        for seed, prompt, v in scenes[name]:
+            print(f"  seed {seed} {prompt!r}: " + ("aligned" if v.aligned else "; ".join(v.failures)))
 
 
 if __name__ == "__main__":
