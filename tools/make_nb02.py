@@ -640,7 +640,7 @@ the second with the block weights on every block of the scene (`--block-weight 8
 | start (motion weights from the shipped leg 6) | 0.72 | -0.574 | 0.31 | 18.57 | 0.737 | 6 | 6 |
 | motion weights | **0.81** | -0.623 | 0.38 | 18.61 | 0.738 | 5 | 6 |
 | motion + block weights | 0.75 | -0.599 | **0.50** | 18.60 | 0.738 | **3** | 6 |
-| + 2,000 more, block weights twice as strong (shipped) | 0.78 | **-0.637** | **0.50** | **18.71** | **0.741** | **3** | **5** |
+| + 2,000 more, block weights twice as strong (shipped in session 17) | 0.78 | **-0.637** | **0.50** | **18.71** | **0.741** | **3** | **5** |
 
 The block weights did what they were for: fewer plans lose the block on the way (3 against 5), and
 half the plans are now aligned, with PSNR and SSIM unchanged. They did little to stop the plans from
@@ -695,7 +695,19 @@ md(r"""
 What the course measured (session 18, laptop profile; the same tools and 16 test scenes as above),
 each run 2,000 steps with the shipped recipe's motion and block weights plus the end weights:
 
-END_WEIGHTS_TABLE
+| run (+ 2,000 steps) | plans: named block moved most | contrast | plans aligned (16) | PSNR | SSIM | another block left | far from the goal | picked block still at its start | no new blob |
+|---|---|---|---|---|---|---|---|---|---|
+| start (session 17's shipped model) | 0.78 | **-0.637** | 0.50 | 18.71 | 0.741 | **5** | 5 | **2** | 3 |
+| end weights, s = 3 | 0.78 | -0.628 | **0.56** | 18.72 | 0.737 | 6 | 5 | 3 | 2 |
+| end weights, s = 6 (shipped) | 0.78 | -0.596 | **0.56** | **18.76** | **0.743** | 6 | 5 | 3 | **1** |
+
+One more scene of 16 aligned, and the best PSNR and SSIM the course has measured, but a small step:
+the plans that pick the wrong block (the picked one still at its start, another gone from its place:
+3 of 16) and those that carry the block somewhere else (19-57 px from a goal they must reach within
+4-6 px) did not change. Both are about *which* block and *where*, and weighting the last frame more
+does not tell the model that; the plans that lost the block on the way (no new blob) fell again,
+3 -> 2 -> 1. Read each scene's verdict in `results/plan_quality_end12.txt`
+(`python tools/plan_quality.py --vl CKPT --episodes 16`).
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and

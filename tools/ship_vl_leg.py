@@ -29,6 +29,11 @@ def read_done_line(log: Path) -> dict:
             "locator": float(words[words.index("locator") + 3])}
 
 
+def _flag(command: list, name: str):
+    """The value after ``name`` in a recorded command line, or None."""
+    return command[command.index(name) + 1] if name in command else None
+
+
 def main() -> None:
     from ttlib import config
     from ttlib.reproduce import export_checkpoint
@@ -40,10 +45,15 @@ def main() -> None:
     ap.add_argument("--note", required=True, help="what this leg adds, for the metrics' locator_legs")
     args = ap.parse_args()
     target = config.DATA_SAMPLES / "checkpoints" / "vdm_VL" / "checkpoint.pt"
-    old = json.loads(target.with_suffix(".json").read_text())["metrics"]
+    shipped = json.loads(target.with_suffix(".json").read_text())
+    old = shipped["metrics"]
     run = json.loads((args.run / "checkpoint.json").read_text())
-    init = run["command"][run["command"].index("--init") + 1] if "--init" in run["command"] else None
-    print(f"the leg started from {init}; it must be the shipped model's run")
+    # the leg must go on from the shipped weights, or the metrics would skip a leg's wall time
+    init = _flag(run["command"], "--init")
+    shipped_run = _flag(shipped["command"], "--run-name")
+    if init is None or shipped_run is None or Path(init).parent.name != shipped_run:
+        raise SystemExit(f"{args.run} started from {init}, not from the shipped model's run "
+                         f"(runs/vdm/{shipped_run}): ship the legs in between first")
     done = read_done_line(args.log)
     legs = [*old["locator_leg_wall_time_s"], round(done["wall"], 1)]
     export_checkpoint(args.run / "checkpoint.pt", target)

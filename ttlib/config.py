@@ -171,13 +171,19 @@ _PROFILES: dict[str, dict] = {
             # 0.19, 0.19 and 0.25 after the sixth. Session 17: then a leg with the motion weights
             # (0.31), one with the block weights on every block as well (ttlib.vdm.model.
             # block_weights: 0.50; the same leg with the motion weights alone 0.38) and one more at
-            # twice their strength (0.50, with PSNR 18.60 -> 18.71).
+            # twice their strength (0.50, with PSNR 18.60 -> 18.71). Session 18: two legs with the
+            # end weights as well (ttlib.vdm.model.end_weights: the last frame 1 + s times the
+            # first), s = 3 then 6: 0.56 and 0.56, PSNR 18.72 then 18.76, SSIM 0.737 then 0.743.
             "stage1_locate": (
                 {**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False},
                 *(_LOCATE_LEG,) * 5,
                 {**_LOCATE_LEG, "motion_weight": 4.0},
                 {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 8.0, "block_weight_all": True},
-                {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True}),
+                {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True},
+                {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
+                 "end_weight": 3.0},
+                {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
+                 "end_weight": 6.0}),
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all"},
