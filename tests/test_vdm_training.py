@@ -148,7 +148,8 @@ def test_end_weights_favour_the_last_frames_and_keep_the_loss_scale(tmp_path, ep
         torch.manual_seed(0)
         losses[name] = video_loss(model, batch, cond_dropout=0.0, **kw)[0]
     assert torch.equal(losses["plain"], losses["zero"])
-    assert torch.isfinite(losses["end"]) and losses["end"] != losses["plain"] != losses["both"]
+    assert torch.isfinite(losses["end"]) and losses["end"] != losses["plain"]
+    assert losses["both"] != losses["end"]
     # the setting reaches the loss through train_video_stage and is kept with the checkpoint
     res = train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
                             run_dir=tmp_path / "run", cache_dir=None,

@@ -175,9 +175,16 @@ def end_weights(latents: torch.Tensor, strength: float) -> torch.Tensor:
     if strength < 0:
         raise ValueError(f"end weight strength must be >= 0, got {strength}")
     b, t = latents.shape[:2]
-    ramp = torch.linspace(0.0, 1.0, t, device=latents.device) if t > 1 else torch.ones(1, device=latents.device)
+    ramp = torch.linspace(0.0, 1.0, t, device=latents.device) if t > 1 else latents.new_ones(1)
     w = (1.0 + float(strength) * ramp).view(1, t, 1, 1, 1).expand(b, t, 1, 1, 1)
     return w / w.mean(dim=1, keepdim=True)
+
+
+def _times(cells, more: torch.Tensor) -> torch.Tensor:
+    """Two sets of loss weights together (``cells`` None: only ``more``): their product, scaled back
+    to mean 1 in each clip."""
+    both = more if cells is None else cells * more
+    return both / both.mean(dim=(1, 2, 3, 4), keepdim=True)
 
 
 LOCATOR_SIGMAS = (20.0, 80.0)   # the locator's clips: noise at which the frames say nothing
@@ -239,12 +246,9 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
             raise ValueError(f"block_weight > 0 needs clips with their {key} (ClipDataset(points=True))")
         on_blocks = block_weights(batch[key], batch["first_frames"].shape[-2:], x0.shape[-2:],
                                   block_weight).to(x0.device)
-        cells = on_blocks if cells is None else cells * on_blocks
-        cells = cells / cells.mean(dim=(1, 2, 3, 4), keepdim=True)
+        cells = _times(cells, on_blocks)
     if end_weight:
-        at_end = end_weights(x0, end_weight)
-        cells = at_end if cells is None else cells * at_end
-        cells = cells / cells.mean(dim=(1, 2, 3, 4), keepdim=True)
+        cells = _times(cells, end_weights(x0, end_weight))
     weight = net.denoiser.loss_weight
     if k and not locator_diffuse:   # the locator's clips count nothing in the diffusion loss
         in_diffusion = (torch.arange(b, device=x0.device) < b - k).float() * b / (b - k)
