@@ -490,7 +490,7 @@ tools/prompt_grounding.py --vl CKPT` asks the *plans* (8 test scenes x 4 prompts
 | + 2,000 more steps as the last | 0.97 | 0.75 | 0.62 | -0.441 |
 | + 2,000 more (session 16) | 0.97 | 0.59 | **0.72** | -0.536 |
 | + 2,000 more | 0.97 | 0.66 | 0.69 | -0.514 |
-| + 2,000 more (shipped) | **0.97** | 0.72 | 0.69 | -0.519 |
+| + 2,000 more (shipped in session 16) | **0.97** | 0.72 | 0.69 | -0.519 |
 
 Three lessons. A head trained where the noisy frames still show the answer learns to read the frames
 (the first row): it must be asked where only the prompt can answer. Once the features hold the named
@@ -645,7 +645,7 @@ the second with the block weights on every block of the scene (`--block-weight 8
 The block weights did what they were for: fewer plans lose the block on the way (3 against 5), and
 half the plans are now aligned, with PSNR and SSIM unchanged. They did little to stop the plans from
 disturbing another block, although those cells are weighted too. With the ramp of guidance to 2
-instead of 3 the shipped model aligned on 0.56 of the same scenes (PSNR 18.67); the course keeps
+instead of 3 this model aligned on 0.56 of the same scenes (PSNR 18.67); the course keeps
 SVD-style guidance 1 to 3 as its default, and higher guidance aligned less (session 16's last leg:
 0.38, 0.31, 0.25 and 0.19 for ramps to 2, 3, 2-4 and 5; `results/plan_quality_*_guidance.txt`).
 """)
@@ -653,7 +653,7 @@ md(r"""
 ### Weighting the last frames
 
 A plan is for where it ends: the named block on its goal, the others where they were. Every rule the
-judge found broken in the shipped plans is about the **last frame** (another block gone from its start,
+judge found broken in session 17's plans is about the **last frame** (another block gone from its start,
 the block off its goal or never drawn there), while frame 0 is given (its latent is the condition) and
 the middle frames are mostly the arm on its way. The **end weights** tilt the loss along the clip:
 
@@ -693,7 +693,7 @@ checks.check(my_end_weights, ref_end_weights, [(8, 3.0), (8, 0.0), (14, 6.0), (1
 """)
 md(r"""
 What the course measured (session 18, laptop profile; the same tools and 16 test scenes as above),
-each run 2,000 steps with the shipped recipe's motion and block weights plus the end weights:
+each run 2,000 steps with session 17's motion and block weights (4; 16, every block) plus the end weights:
 
 | run (+ 2,000 steps) | plans: named block moved most | contrast | plans aligned (16) | PSNR | SSIM | another block left | far from the goal | picked block still at its start | no new blob |
 |---|---|---|---|---|---|---|---|---|---|
