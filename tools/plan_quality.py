@@ -1,5 +1,6 @@
 """PSNR, SSIM and alignment of V+L plans under a few sampler settings, on the first test scenes
-(session 15): where do the plans lose against copying the first frame?
+(session 15): where do the plans lose against copying the first frame? Since session 18 on validation
+scenes by default (`--split test`: the benchmark's test scenes, on which sessions 15-17 chose).
 
     python tools/plan_quality.py [--vl CHECKPOINT] [--episodes 8] [--guidance 1:3,1:1.5,1:1] [--steps 25]
                                   [--guidance-drop all,context]
@@ -38,12 +39,16 @@ def main() -> None:
     ap.add_argument("--guidance-drop", default="all,context",
                     help="what guidance's unconditional branch lacks, one or more (ttlib.vdm.generate)")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--split", default="val", choices=("val", "test"),
+                    help="which scenes: validation (default since session 18: choose models here) or the "
+                         "test scenes the benchmark reports (sessions 15-17 chose on these)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     model = load_video_model(args.vl) if args.vl else default_model("vdm_VL")
     ae = default_autoencoder()
     T = model.settings["num_frames"]
-    eps, _ = record_scenes(list(range(*config.seed_range("test")))[:args.episodes], False, progress=False)
+    seeds = list(range(*config.seed_range(args.split)))[:args.episodes]
+    eps, _ = record_scenes(seeds, False, progress=False)
     real = np.stack([subsample(e.frames, T) for e in eps])
     rows = []
     reasons = {}
@@ -70,7 +75,8 @@ def main() -> None:
             verdicts = [judge(v, intent_of(e)) for v, e in zip(plans, eps)]
             reasons[name] = Counter(rule_of(f) for v in verdicts for f in v.failures)
             scenes[name] = [(int(e.seed), e.prompt, v) for e, v in zip(eps, verdicts)]
-    print(f"{args.vl or 'shipped V+L'}: {len(eps)} in-distribution test scenes, {args.steps} Heun steps")
+    split = {"val": "validation", "test": "test"}[args.split]
+    print(f"{args.vl or 'shipped V+L'}: {len(eps)} in-distribution {split} scenes, {args.steps} Heun steps")
     print("| video | PSNR (dB) | SSIM | PSNR frames 1.. | SSIM frames 1.. | aligned |")
     print("|---|---|---|---|---|---|")
     for name, p, s, pl, sl, al in rows:

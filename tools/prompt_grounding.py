@@ -2,8 +2,9 @@
 
     python tools/prompt_grounding.py [--episodes 8] [--seeds A:B] [--vl CHECKPOINT]
 
-For each in-distribution test scene and each block i in it, the shipped V+L model makes a plan for
-"put the <block i> in front of the <block i+1>" from the same first frame and the same noise seed,
+For each in-distribution validation scene (a test scene before session 18) and each block i in
+it, the shipped V+L model makes a plan for "put the <block i> in front of the <block i+1>" from
+the same first frame and the same noise seed,
 so only the prompt changes. In each plan the judge's colour masks say how much of every block is
 still at its start in the last frame (``Judgement.pick_left`` for the named block,
 ``others_kept`` for the rest). Printed: how often the block that lost the most is the named one
@@ -27,7 +28,8 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--episodes", type=int, default=8)
-    ap.add_argument("--seeds", default="", help="A:B (default: the first N in-distribution test seeds)")
+    ap.add_argument("--seeds", default="", help="A:B (default: the first N in-distribution validation seeds; "
+                                                "sessions 15-17 used the test seeds)")
     ap.add_argument("--vl", default="", help="a V+L checkpoint (default: the shipped one)")
     ap.add_argument("--guidance", default="1,3", help="guidance scale at the first and last frame")
     ap.add_argument("--guidance-drop", default=None, choices=("all", "context"),
@@ -35,7 +37,7 @@ def main() -> None:
     args = ap.parse_args()
     guidance = tuple(float(v) for v in args.guidance.split(","))
     seeds = (list(range(*map(int, args.seeds.split(":")))) if args.seeds
-             else list(range(*config.seed_range("test")))[:args.episodes])
+             else list(range(*config.seed_range("val")))[:args.episodes])
     eps, failed = record_scenes(seeds, False, progress=False)
     if args.vl:
         from ttlib.vdm.training import load_video_model
