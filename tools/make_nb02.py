@@ -707,7 +707,13 @@ the plans that pick the wrong block (the picked one still at its start, another 
 4-6 px) did not change. Both are about *which* block and *where*, and weighting the last frame more
 does not tell the model that; the plans that lost the block on the way (no new blob) fell again,
 3 -> 2 -> 1. Read each scene's verdict in `results/plan_quality_end12.txt`
-(`python tools/plan_quality.py --vl CKPT --episodes 16`).
+(`python tools/plan_quality.py --vl CKPT --episodes 16 --split test`).
+
+A caution about every table of this section: sessions 15-18 chose their legs on these 16 test
+scenes, the same ones `bench vdm` reports, so its in-distribution alignment is no longer a clean
+held-out figure (its OOD scenes were never used to choose). A course that picks models should pick
+them on validation scenes; since session 18 the tools read validation seeds by default. Keep that in
+mind when you compare a 0.50 with a 0.56: on 16 scenes that is one scene.
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
