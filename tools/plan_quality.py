@@ -1,6 +1,6 @@
-"""PSNR, SSIM and alignment of V+L plans under a few sampler settings, on the first test scenes
-(session 15): where do the plans lose against copying the first frame? Since session 18 on validation
-scenes by default (`--split test`: the benchmark's test scenes, on which sessions 15-17 chose).
+"""PSNR, SSIM and alignment of V+L plans under a few sampler settings, on the first in-distribution
+scenes (session 15): where do the plans lose against copying the first frame? Validation scenes by
+default since session 18 (`--split test`: the benchmark's test scenes, on which sessions 15-18 chose).
 
     python tools/plan_quality.py [--vl CHECKPOINT] [--episodes 8] [--guidance 1:3,1:1.5,1:1] [--steps 25]
                                   [--guidance-drop all,context]
@@ -41,7 +41,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--split", default="val", choices=("val", "test"),
                     help="which scenes: validation (default since session 18: choose models here) or the "
-                         "test scenes the benchmark reports (sessions 15-17 chose on these)")
+                         "test scenes the benchmark reports (sessions 15-18 chose on these)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     model = load_video_model(args.vl) if args.vl else default_model("vdm_VL")
