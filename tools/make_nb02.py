@@ -674,12 +674,12 @@ ax.set_title("end weights: mean 1 over the clip", fontsize=9);
 """)
 md(r"""
 **Exercise 9.** Write the end weights of a clip of `T` frames: a (T,) tensor, linear in t from
-1 to 1 + `strength`, then divided by its mean. (Careful with T = 1.)
+1 to 1 + `strength`, then divided by its mean.
 """)
 code(r"""
 def my_end_weights(T, strength):
     ### BEGIN SOLUTION
-    ramp = torch.linspace(0.0, 1.0, T) if T > 1 else torch.ones(1)
+    ramp = torch.linspace(0.0, 1.0, T)          # T = 1 gives [0.]: one weight, 1
     w = 1.0 + strength * ramp
     return w / w.mean()
     ### END SOLUTION

@@ -21,7 +21,7 @@ import torch
 
 def main() -> None:
     from ttlib import config
-    from ttlib.bench.vdm import _chw, aligned_rate, record_scenes
+    from ttlib.bench.vdm import _chw, record_scenes
     from collections import Counter
 
     from ttlib.eval.alignment import intent_of, judge, subsample
@@ -55,9 +55,13 @@ def main() -> None:
     scenes = {}     # each plan's verdict, to read which scenes fail and by how much
 
     def row(name, videos):
+        """One table row; returns the judge's verdict on each video."""
         a = compare_videos(_chw(videos), _chw(real))
         later = compare_videos(_chw(videos[:, 1:]), _chw(real[:, 1:]))
-        rows.append((name, a["psnr_db"], a["ssim"], later["psnr_db"], later["ssim"], aligned_rate(videos, eps)))
+        verdicts = [judge(v, intent_of(e)) for v, e in zip(videos, eps)]
+        aligned = float(np.mean([v.aligned for v in verdicts]))
+        rows.append((name, a["psnr_db"], a["ssim"], later["psnr_db"], later["ssim"], aligned))
+        return verdicts
 
     row("copy the first frame", np.repeat(real[:, :1], T, 1))
     with torch.no_grad():
@@ -71,8 +75,7 @@ def main() -> None:
             plans = np.stack([generate(e.frames[0], e.prompt, steps=args.steps, seed=int(e.seed), model=model,
                                        autoencoder=ae, guidance=(lo, hi), guidance_drop=drop) for e in eps])
             name = f"V+L plans, guidance {lo:g} -> {hi:g} without {drop}"
-            row(f"{name} ({(time.perf_counter() - t0) / len(eps):.1f} s a plan)", plans)
-            verdicts = [judge(v, intent_of(e)) for v, e in zip(plans, eps)]
+            verdicts = row(f"{name} ({(time.perf_counter() - t0) / len(eps):.1f} s a plan)", plans)
             reasons[name] = Counter(rule_of(f) for v in verdicts for f in v.failures)
             scenes[name] = [(int(e.seed), e.prompt, v) for e, v in zip(eps, verdicts)]
     split = {"val": "validation", "test": "test"}[args.split]

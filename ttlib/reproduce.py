@@ -436,8 +436,9 @@ def main(argv=None) -> int:
     ap.add_argument("--list", action="store_true", help="list the stages and exit")
     args = ap.parse_args(argv)
     if args.list:
+        by_default = default_stages()
         for name, fn in STAGES.items():
-            mark = "*" if name in default_stages() else " "
+            mark = "*" if name in by_default else " "
             print(f"{mark} {name:<18} {(fn.__doc__ or '').strip().splitlines()[0]}")
         print("(* runs by default)")
         return 0

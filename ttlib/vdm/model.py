@@ -175,7 +175,7 @@ def end_weights(latents: torch.Tensor, strength: float) -> torch.Tensor:
     if strength < 0:
         raise ValueError(f"end weight strength must be >= 0, got {strength}")
     b, t = latents.shape[:2]
-    ramp = torch.linspace(0.0, 1.0, t, device=latents.device) if t > 1 else latents.new_ones(1)
+    ramp = torch.linspace(0.0, 1.0, t, device=latents.device)      # one frame: [0], weight 1
     w = (1.0 + float(strength) * ramp).view(1, t, 1, 1, 1).expand(b, t, 1, 1, 1)
     return w / w.mean(dim=1, keepdim=True)
 
