@@ -1,6 +1,7 @@
 """PSNR, SSIM and alignment of V+L plans under a few sampler settings, on the first in-distribution
 scenes (session 15): where do the plans lose against copying the first frame? Validation scenes by
-default since session 18 (`--split test`: the benchmark's test scenes, on which sessions 15-18 chose).
+default since session 18 (`--split test`: the benchmark's test scenes, on which sessions 15-18 chose;
+`--split train`: the first scenes of runs/data/train, the model's own, to tell a fit from a generalisation gap).
 
     python tools/plan_quality.py [--vl CHECKPOINT] [--episodes 8] [--guidance 1:3,1:1.5,1:1] [--steps 25]
                                   [--guidance-drop all,context]
@@ -39,15 +40,21 @@ def main() -> None:
     ap.add_argument("--guidance-drop", default="all,context",
                     help="what guidance's unconditional branch lacks, one or more (ttlib.vdm.generate)")
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--split", default="val", choices=("val", "test"),
-                    help="which scenes: validation (default since session 18: choose models here) or the "
-                         "test scenes the benchmark reports (sessions 15-18 chose on these)")
+    ap.add_argument("--split", default="val", choices=("val", "test", "train"),
+                    help="which scenes: validation (default since session 18: choose models here), the "
+                         "test scenes the benchmark reports (sessions 15-18 chose on these), or the "
+                         "training scenes themselves (session 19: how far the model fits what it saw)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     model = load_video_model(args.vl) if args.vl else default_model("vdm_VL")
     ae = default_autoencoder()
     T = model.settings["num_frames"]
-    seeds = list(range(*config.seed_range(args.split)))[:args.episodes]
+    if args.split == "train":   # the scenes of runs/data/train (seeds 0:24 are the shipped samples, not trained on)
+        from ttlib.reproduce import TRAIN_SEEDS
+
+        seeds = list(range(*(int(v) for v in TRAIN_SEEDS.split(":"))))[:args.episodes]
+    else:
+        seeds = list(range(*config.seed_range(args.split)))[:args.episodes]
     eps, _ = record_scenes(seeds, False, progress=False)
     real = np.stack([subsample(e.frames, T) for e in eps])
     rows = []
@@ -78,7 +85,7 @@ def main() -> None:
             verdicts = row(f"{name} ({(time.perf_counter() - t0) / len(eps):.1f} s a plan)", plans)
             reasons[name] = Counter(rule_of(f) for v in verdicts for f in v.failures)
             scenes[name] = [(int(e.seed), e.prompt, v) for e, v in zip(eps, verdicts)]
-    split = {"val": "validation", "test": "test"}[args.split]
+    split = {"val": "validation", "test": "test", "train": "training"}[args.split]
     print(f"{args.vl or 'shipped V+L'}: {len(eps)} in-distribution {split} scenes, {args.steps} Heun steps")
     print("| video | PSNR (dB) | SSIM | PSNR frames 1.. | SSIM frames 1.. | aligned |")
     print("|---|---|---|---|---|---|")
