@@ -716,6 +716,73 @@ them on validation scenes; since session 18 the tools read validation seeds by d
 mind when you compare a 0.50 with a 0.56: on 16 scenes that is one scene.
 """)
 md(r"""
+### How sure is a rate on a few scenes?
+
+Session 19 measured the shipped model of session 18 on scenes that no one had chosen on: it aligned
+on **12 of 32 validation scenes** (0.38) and on 2 of 16 other unseen in-distribution scenes (seeds
+0-15, the shipped sample scenes: 0.12), against 9 of the 16 test scenes the legs had been picked on
+(0.56). That is the *winner's curse*: pick the best of several noisy measurements on the same scenes
+and the pick looks better than it is, on those scenes. The honest figure comes from scenes the choice
+never saw, and it needs its error bar. For k aligned plans of n, with $\hat p = k/n$, the Wilson
+score interval at $z = 1.96$ (95 %) is
+
+$$\frac{\hat p + \frac{z^2}{2n}}{1 + \frac{z^2}{n}} \;\pm\; \frac{z}{1 + \frac{z^2}{n}}
+\sqrt{\frac{\hat p(1-\hat p)}{n} + \frac{z^2}{4n^2}},$$
+
+which, unlike $\hat p \pm z\sqrt{\hat p(1-\hat p)/n}$, stays inside [0, 1] and is not empty at
+k = 0 (`ttlib.eval.rates.wilson_interval`).
+""")
+code(r"""
+from ttlib.eval.rates import wilson_interval
+
+measured = {"16 test scenes (chosen on)": (9, 16), "32 validation scenes": (12, 32),
+            "16 other unseen scenes": (2, 16)}
+fig, ax = plt.subplots(figsize=(6, 2.2))
+for i, (k, n) in enumerate(measured.values()):
+    lo, hi = wilson_interval(k, n)
+    ax.errorbar(k / n, i, xerr=[[k / n - lo], [hi - k / n]], fmt="o", capsize=4)
+    ax.text(hi + 0.02, i, f"{k}/{n}", va="center", fontsize=8)
+ax.axvline(0.80, color="k", ls="--", lw=1, label="target 0.80")
+ax.set_yticks(range(len(measured))); ax.set_yticklabels(list(measured), fontsize=8)
+ax.set_xlim(0, 1); ax.set_xlabel("plans aligned with the intent (95 % Wilson interval)")
+ax.legend(fontsize=8, loc="lower right"); ax.set_title("session 18's shipped V+L", fontsize=9);
+""")
+md(r"""
+**Exercise 10.** Write the Wilson interval `(low, high)` of `k` successes in `n` trials from the
+equation above, clipped to [0, 1]. The cell after the check asks the reference how many scenes it
+takes to tell 0.38 from 0.50, that is until their intervals no longer overlap.
+""")
+code(r"""
+def my_wilson(k, n, z=1.96):
+    ### BEGIN SOLUTION
+    p = k / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z / denom * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
+    ### END SOLUTION
+""")
+code(r"""
+checks.check(my_wilson, wilson_interval, [(9, 16), (12, 32), (0, 16), (16, 16), (3, 7, 2.58)],
+             name="my_wilson")
+n_apart = next(n for n in range(16, 2001, 16)
+               if wilson_interval(round(0.38 * n), n)[1] < wilson_interval(round(0.50 * n), n)[0])
+print(f"0.38 and 0.50 part at about {n_apart} scenes each")
+""")
+md(r"""
+What session 19 did with this: it chose its one new leg on the 32 validation scenes, against the
+shipped model measured on the same 32 (both with `tools/plan_quality.py --split val --episodes 32`,
+which prints the interval too):
+
+| run | plans aligned (32 validation scenes) | PSNR | SSIM | another block left | far from the goal | picked block still at its start | no new blob |
+|---|---|---|---|---|---|---|---|
+| session 18's shipped model (leg 12) | 0.38 [0.23, 0.55] | 18.64 | 0.733 | 16 | 12 | 10 | 6 |
+| + 1,200 steps, locator weight 1.0 (shipped) | **0.41** [0.26, 0.58] | **18.71** | **0.737** | **14** | 12 | **8** | **5** |
+
+One scene of 32 more, and better PSNR and SSIM: shipped, but inside each other's interval. Both are
+far from the 0.80 target, which lies outside both intervals: that gap is real.
+""")
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)

@@ -26,6 +26,7 @@ def main() -> None:
     from collections import Counter
 
     from ttlib.eval.alignment import intent_of, judge, subsample
+    from ttlib.eval.rates import rate_with_interval
     from plan_verdicts import rule_of
     from ttlib.eval.video import compare_videos
     from ttlib.vdm.frames import to_uint8
@@ -91,6 +92,9 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for name, p, s, pl, sl, al in rows:
         print(f"| {name} | {p:.2f} | {s:.3f} | {pl:.2f} | {sl:.3f} | {al:.2f} |")
+    for name in reasons:   # how sure each aligned rate is on this many scenes (session 19)
+        al = next(r[-1] for r in rows if r[0].startswith(name))
+        print(f"{name}: aligned {rate_with_interval(round(al * len(eps)), len(eps))}, 95 % Wilson interval")
     for name, tally in reasons.items():   # the judge's broken rules (a plan can break several)
         print(f"\n{name}: the judge's broken rules over {len(eps)} plans")
         for rule, n in tally.most_common():

@@ -3,7 +3,8 @@
     python tools/ship_vl_leg.py RUN_DIR --log LOG --note "a leg with --end-weight 3 (session 18)"
 
 RUN_DIR is a `tools/vl_continue_run.py` run folder that went on from the shipped model (its
-checkpoint.pt), LOG that run's output (its last line: "done WALL LOSS locator (last 100) X ...").
+checkpoint.pt; with --init the shipped run's folder, without it the shipped file as it was at the
+run's git commit), LOG that run's output (its last line: "done WALL LOSS locator (last 100) X ...").
 The shipped metrics are carried over and extended: the leg's wall time is appended to
 ``locator_leg_wall_time_s``, ``train_wall_time_s`` becomes stage 1 and stage1_long plus every leg,
 and ``locator_legs`` gains the note. The export is `ttlib.reproduce.export_checkpoint` and
@@ -34,6 +35,17 @@ def _flag(command: list, name: str):
     return command[command.index(name) + 1] if name in command else None
 
 
+def _shipped_unchanged_since(commit, folder: Path) -> bool:
+    """Whether ``folder`` (the shipped checkpoint) is what it was at ``commit``, uncommitted changes
+    included (session 19: a leg run without --init starts from the shipped file itself)."""
+    import subprocess
+
+    if not commit:
+        return False
+    res = subprocess.run(["git", "diff", "--quiet", commit, "--", str(folder)], cwd=folder, check=False)
+    return res.returncode == 0
+
+
 def main() -> None:
     from ttlib import config
     from ttlib.reproduce import export_checkpoint
@@ -51,7 +63,11 @@ def main() -> None:
     # the leg must go on from the shipped weights, or the metrics would skip a leg's wall time
     init = _flag(run["command"], "--init")
     shipped_run = _flag(shipped["command"], "--run-name")
-    if init is None or shipped_run is None or Path(init).parent.name != shipped_run:
+    if init is None:   # started from the shipped file itself: it must not have changed since
+        if not _shipped_unchanged_since(run.get("git_commit"), target.parent):
+            raise SystemExit(f"{args.run} started from the shipped checkpoint of commit "
+                             f"{run.get('git_commit')}, and {target.parent} has changed since")
+    elif shipped_run is None or Path(init).parent.name != shipped_run:
         raise SystemExit(f"{args.run} started from {init}, not from the shipped model's run "
                          f"(runs/vdm/{shipped_run}): ship the legs in between first")
     done = read_done_line(args.log)

@@ -174,6 +174,8 @@ _PROFILES: dict[str, dict] = {
             # twice their strength (0.50, with PSNR 18.60 -> 18.71). Session 18: two legs with the
             # end weights as well (ttlib.vdm.model.end_weights: the last frame 1 + s times the
             # first), s = 3 then 6: 0.56 and 0.56, PSNR 18.72 then 18.76, SSIM 0.737 then 0.743.
+            # Session 19, chosen on 32 validation scenes (those 16 test scenes had been chosen on):
+            # 1,200 steps with the locator's weight 1.0, aligned 0.41 there against the last leg's 0.38.
             "stage1_locate": (
                 {**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False},
                 *(_LOCATE_LEG,) * 5,
@@ -183,7 +185,9 @@ _PROFILES: dict[str, dict] = {
                 {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
                  "end_weight": 3.0},
                 {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
-                 "end_weight": 6.0}),
+                 "end_weight": 6.0},
+                {**_LOCATE_LEG, "steps": 1200, "locator_weight": 1.0, "motion_weight": 4.0,
+                 "block_weight": 16.0, "block_weight_all": True, "end_weight": 6.0}),
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all"},

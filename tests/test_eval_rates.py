@@ -1,0 +1,45 @@
+"""The Wilson score interval of a rate measured on a few scenes (ttlib.eval.rates, session 19)."""
+import math
+
+import pytest
+
+from ttlib.eval.rates import rate_with_interval, wilson_interval
+
+
+def test_wilson_interval_known_values_and_edges():
+    lo, hi = wilson_interval(9, 16)          # 0.5625: by hand from the formula, z = 1.96
+    assert lo == pytest.approx(0.3318, abs=1e-4) and hi == pytest.approx(0.7690, abs=1e-4)
+    assert lo < 9 / 16 < hi
+    lo0, hi0 = wilson_interval(0, 16)        # never empty, never below 0
+    assert lo0 == 0.0 and 0.15 < hi0 < 0.25
+    lon, hin = wilson_interval(16, 16)
+    assert hin == 1.0 and 0.75 < lon < 0.85
+    # symmetric in successes and failures
+    a, b = wilson_interval(3, 20)
+    c, d = wilson_interval(17, 20)
+    assert a == pytest.approx(1 - d) and b == pytest.approx(1 - c)
+
+
+def test_wilson_interval_narrows_with_more_scenes_and_wider_z():
+    w16 = (lambda lh: lh[1] - lh[0])(wilson_interval(8, 16))
+    w64 = (lambda lh: lh[1] - lh[0])(wilson_interval(32, 64))
+    assert w64 < w16 and w64 == pytest.approx(w16 / 2, rel=0.15)   # ~1 / sqrt(n)
+    lo1, hi1 = wilson_interval(8, 16, z=1.0)
+    lo2, hi2 = wilson_interval(8, 16, z=2.58)
+    assert lo2 < lo1 < 0.5 < hi1 < hi2
+    assert math.isclose(sum(wilson_interval(8, 16)), 1.0)          # p = 0.5: centred
+
+
+def test_rate_with_interval_text():
+    assert rate_with_interval(12, 32) == "0.38 [0.23, 0.55] (12 / 32)"
+
+
+@pytest.mark.parametrize("k, n", [(-1, 4), (5, 4), (1, 0), (1.5, 4), (True, 4)])
+def test_wilson_interval_bad_counts(k, n):
+    with pytest.raises(ValueError, match="k"):
+        wilson_interval(k, n)
+
+
+def test_wilson_interval_bad_z():
+    with pytest.raises(ValueError, match="z"):
+        wilson_interval(1, 4, z=0)
