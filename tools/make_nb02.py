@@ -699,7 +699,7 @@ each run 2,000 steps with session 17's motion and block weights (4; 16, every bl
 |---|---|---|---|---|---|---|---|---|---|
 | start (session 17's shipped model) | 0.78 | **-0.637** | 0.50 | 18.71 | 0.741 | **5** | 5 | **2** | 3 |
 | end weights, s = 3 | 0.78 | -0.628 | **0.56** | 18.72 | 0.737 | 6 | 5 | 3 | 2 |
-| end weights, s = 6 (shipped) | 0.78 | -0.596 | **0.56** | **18.76** | **0.743** | 6 | 5 | 3 | **1** |
+| end weights, s = 6 (shipped in session 18) | 0.78 | -0.596 | **0.56** | **18.76** | **0.743** | 6 | 5 | 3 | **1** |
 
 One more scene of 16 aligned, and the best PSNR and SSIM the course has measured, but a small step:
 the plans that pick the wrong block (the picked one still at its start, another gone from its place:
@@ -777,10 +777,11 @@ which prints the interval too):
 | run | plans aligned (32 validation scenes) | PSNR | SSIM | another block left | far from the goal | picked block still at its start | no new blob |
 |---|---|---|---|---|---|---|---|
 | session 18's shipped model (leg 12) | 0.38 [0.23, 0.55] | 18.64 | 0.733 | 16 | 12 | 10 | 6 |
-| + 1,200 steps, locator weight 1.0 (shipped) | **0.41** [0.26, 0.58] | **18.71** | **0.737** | **14** | 12 | **8** | **5** |
+| + 1,200 steps, locator weight 1.0 (shipped in session 19) | **0.41** [0.26, 0.58] | **18.71** | **0.737** | **14** | 12 | **8** | **5** |
 
 One scene of 32 more, and better PSNR and SSIM: shipped, but inside each other's interval. Both are
-far from the 0.80 target, which lies outside both intervals: that gap is real.
+far from the 0.80 target, which lies outside both intervals: that gap is real. On the benchmark's 16
+test scenes the new model gives 18.74 dB / 0.738 / TTFD 4.4 and the same 0.56 as the old one.
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
