@@ -1,7 +1,7 @@
 """PSNR, SSIM and alignment of V+L plans under a few sampler settings, on the first in-distribution
 scenes (session 15): where do the plans lose against copying the first frame? Validation scenes by
 default since session 18 (`--split test`: the benchmark's test scenes, on which sessions 15-18 chose;
-`--split train`: the first scenes of runs/data/train, the model's own, to tell a fit from a generalisation gap).
+`--split train`: the first scenes of runs/data/train, the model's own: a fit or a generalisation gap?).
 
     python tools/plan_quality.py [--vl CHECKPOINT] [--episodes 8] [--guidance 1:3,1:1.5,1:1] [--steps 25]
                                   [--guidance-drop all,context]
@@ -50,10 +50,10 @@ def main() -> None:
     model = load_video_model(args.vl) if args.vl else default_model("vdm_VL")
     ae = default_autoencoder()
     T = model.settings["num_frames"]
-    if args.split == "train":   # the scenes of runs/data/train (seeds 0:24 are the shipped samples, not trained on)
+    if args.split == "train":   # runs/data/train's scenes; seeds 0:24 are the samples, never trained on
         from ttlib.reproduce import TRAIN_SEEDS
 
-        seeds = list(range(*(int(v) for v in TRAIN_SEEDS.split(":"))))[:args.episodes]
+        seeds = list(config.parse_seeds(TRAIN_SEEDS, within="train"))[:args.episodes]
     else:
         seeds = list(range(*config.seed_range(args.split)))[:args.episodes]
     eps, _ = record_scenes(seeds, False, progress=False)
