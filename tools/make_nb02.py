@@ -745,7 +745,7 @@ for i, (k, n) in enumerate(measured.values()):
 ax.axvline(0.80, color="k", ls="--", lw=1, label="target 0.80")
 ax.set_yticks(range(len(measured))); ax.set_yticklabels(list(measured), fontsize=8)
 ax.set_xlim(0, 1); ax.set_xlabel("plans aligned with the intent (95 % Wilson interval)")
-ax.legend(fontsize=8, loc="lower right"); ax.set_title("session 18's shipped V+L", fontsize=9);
+ax.legend(fontsize=8, loc="upper right"); ax.set_title("session 18's shipped V+L", fontsize=9);
 """)
 md(r"""
 **Exercise 10.** Write the Wilson interval `(low, high)` of `k` successes in `n` trials from the
