@@ -92,9 +92,9 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for name, p, s, pl, sl, al in rows:
         print(f"| {name} | {p:.2f} | {s:.3f} | {pl:.2f} | {sl:.3f} | {al:.2f} |")
-    for name in reasons:   # how sure each aligned rate is on this many scenes (session 19)
-        al = next(r[-1] for r in rows if r[0].startswith(name))
-        print(f"{name}: aligned {rate_with_interval(round(al * len(eps)), len(eps))}, 95 % Wilson interval")
+    for name, verdicts in scenes.items():   # how sure each aligned rate is on this many scenes (session 19)
+        k = sum(v.aligned for _, _, v in verdicts)
+        print(f"{name}: aligned {rate_with_interval(k, len(verdicts))}, 95 % Wilson interval")
     for name, tally in reasons.items():   # the judge's broken rules (a plan can break several)
         print(f"\n{name}: the judge's broken rules over {len(eps)} plans")
         for rule, n in tally.most_common():
