@@ -26,11 +26,12 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     assert "train_second" in reproduce.folders_read(laptop)            # the video model's locator legs
     dropped = [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(laptop)]
     # the scratch recipe replaces phases 3-5, so their last folders are never read
-    assert dropped == ["record_perturbed_more", "record_train_extra", "record_perturbed_extra"]
+    assert dropped == ["record_perturbed_more", "record_train_extra", "record_perturbed_extra",
+                       "record_train_more_second"]
     # without scratch legs, phases 3-5 read them again
     phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
-        "record_perturbed_turn"]                                       # read by the scratch legs alone
+        "record_perturbed_turn", "record_train_more_second"]      # the scratch legs', no video leg's
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
     ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
     assert reproduce.folders_read(ci) == {"train", "motion"}
@@ -138,3 +139,22 @@ def test_the_video_locator_legs_follow_stage1_long(tmp_path, monkeypatch):
     assert calls[2]["settings"] == {"steps": 5, "locator_weight": 0.2, "locator_clips": 2}
     assert calls[3]["settings"]["locator_diffuse"] is True and calls[0]["unet"] is None
     assert out["wall_time_s"] == 8.0 and out["checkpoint"][0] == "vdm_VL"
+
+
+def test_the_second_task_stage_records_train_mores_scenes_again(tmp_path, monkeypatch):
+    """record_train_more_second: a second task (kind second_task) on train_more's seeds, as many
+    episodes as train_more holds, into its own folder."""
+    from ttlib.sim import recorder
+
+    monkeypatch.setattr(config, "RUNS", tmp_path)
+    monkeypatch.setenv("TT_PROFILE", "laptop")
+    calls = []
+    monkeypatch.setattr(recorder, "main_record", lambda argv: calls.append(argv) or 0)
+    out = reproduce.STAGES["record_train_more_second"](type("A", (), {"workers": 2})())
+    argv = dict(zip(calls[0][::2], calls[0][1::2]))
+    assert argv["--kind"] == "second_task" and argv["--seeds"] == reproduce.TRAIN_MORE_SEEDS
+    assert argv["--episodes"] == str(reproduce.TRAIN_MORE_EPISODES["laptop"]) == str(out["episodes"])
+    assert argv["--out"] == str(tmp_path / "data" / "train_more_second")
+    monkeypatch.setattr(recorder, "main_record", lambda argv: 1)   # a failed recording stops the run
+    with pytest.raises(RuntimeError, match="second tasks on train_more"):
+        reproduce.STAGES["record_train_more_second"](type("A", (), {"workers": 2})())

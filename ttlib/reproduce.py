@@ -118,6 +118,14 @@ def stage_record_train_more(args) -> dict:
     return _record_train_more(args)
 
 
+# Session 20: the video model's wider leg reads a second task on each of train_more's scenes too,
+# so that its 500 new first frames also come with two prompts (as train_second does for train's).
+stage_record_train_more_second = _record_stage("train_more_second", TRAIN_MORE_EPISODES, TRAIN_MORE_SEEDS,
+                                               "second tasks on train_more's scenes", kind="second_task")
+stage_record_train_more_second.__doc__ = ("Record runs/data/train_more_second: a second task on each of "
+                                          "train_more's scenes (the video model's last leg reads it).")
+
+
 stage_record_perturbed_more = _record_stage("perturbed_more", PERTURBED_MORE_EPISODES, PERTURBED_MORE_SEEDS,
                                             "more perturbed demonstrations", kind="perturbed")
 stage_record_perturbed_more.__doc__ = "Record runs/data/perturbed_more: 300 more perturbed demonstrations for DiVA's phase 4."
@@ -335,9 +343,10 @@ def _train_vdm_stage(stage: str, mode: str, data: str, init: str | None):
             from .data.episodes import load_folder
 
             folders = [config.RUNS / "data" / f for f in leg["data"]]
-            missing = [str(f) for f in folders if not (f / "manifest.json").is_file()]
+            missing = [f for f in folders if not (f / "manifest.json").is_file()]
             if missing:
-                raise FileNotFoundError(f"the locator leg reads {missing}: run the record_train_second stage first")
+                raise FileNotFoundError(f"the locator leg reads {[str(f) for f in missing]}: run "
+                                        f"{', '.join('record_' + f.name for f in missing)} first")
             episodes = [ep for f in folders for ep in load_folder(f, ood=False)]
             settings = {k: v for k, v in leg.items() if k not in ("modes", "data")}
             res = train_video_stage(stage, episodes, ae, mode=mode, init=res.checkpoint,
@@ -376,6 +385,7 @@ STAGES = {
     "record_motion": stage_record_motion,
     "record_perturbed": stage_record_perturbed,
     "record_train_more": stage_record_train_more,
+    "record_train_more_second": stage_record_train_more_second,
     "record_perturbed_more": stage_record_perturbed_more,
     "record_train_extra": stage_record_train_extra,
     "record_perturbed_extra": stage_record_perturbed_extra,
@@ -394,7 +404,8 @@ STAGES = {
 # that need them. On 2 fp32 cores the whole job takes about 14 hours; each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_train_more", "record_perturbed_more", "record_train_extra",
-                  "record_perturbed_extra", "record_perturbed_turn", "record_train_second", "record_motion",
+                  "record_perturbed_extra", "record_perturbed_turn", "record_train_second",
+                  "record_train_more_second", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]
