@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from ttlib.eval.rates import rate_with_interval, wilson_interval
+from ttlib.eval.rates import difference_interval, paired_sign_test, rate_with_interval, wilson_interval
 
 
 def test_wilson_interval_known_values_and_edges():
@@ -43,3 +43,32 @@ def test_wilson_interval_bad_counts(k, n):
 def test_wilson_interval_bad_z():
     with pytest.raises(ValueError, match="z"):
         wilson_interval(1, 4, z=0)
+
+
+def test_difference_interval_matches_newcombe_and_is_antisymmetric():
+    d, lo, hi = difference_interval(56, 70, 48, 80)       # Newcombe (1998), method 10: 0.0524 to 0.3339
+    assert d == pytest.approx(0.2) and lo == pytest.approx(0.0524, abs=1e-4)
+    assert hi == pytest.approx(0.3339, abs=1e-4)
+    d2, lo2, hi2 = difference_interval(48, 80, 56, 70)     # swap the two rates: the interval flips
+    assert d2 == pytest.approx(-d) and lo2 == pytest.approx(-hi) and hi2 == pytest.approx(-lo)
+
+
+def test_difference_interval_stays_in_range_and_holds_zero_for_equal_rates():
+    d, lo, hi = difference_interval(5, 5, 0, 5)
+    assert d == 1.0 and hi == 1.0 and 0.0 < lo < 1.0       # never past +-1
+    d, lo, hi = difference_interval(8, 16, 16, 32)
+    assert d == 0.0 and lo < 0.0 < hi
+    narrow = difference_interval(80, 160, 160, 320)
+    assert narrow[2] - narrow[1] < hi - lo                 # more scenes, a narrower interval
+    with pytest.raises(ValueError, match="0 <= k <= n"):
+        difference_interval(3, 2, 1, 4)
+
+
+def test_paired_sign_test_counts_only_the_disagreements():
+    assert paired_sign_test(0, 0) == 1.0 and paired_sign_test(3, 3) == 1.0
+    assert paired_sign_test(5, 0) == pytest.approx(2 / 32)          # 2 * 0.5^5
+    assert paired_sign_test(0, 5) == paired_sign_test(5, 0)
+    assert paired_sign_test(8, 2) == pytest.approx(2 * (1 + 10 + 45) / 1024)
+    assert paired_sign_test(10, 0) < 0.01 < paired_sign_test(3, 1)
+    with pytest.raises(ValueError, match="count"):
+        paired_sign_test(-1, 2)

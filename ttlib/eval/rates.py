@@ -35,3 +35,32 @@ def rate_with_interval(k: int, n: int, z: float = 1.96) -> str:
     """'0.38 [0.23, 0.55] (12 / 32)': the rate, its interval and the counts, for tables."""
     lo, hi = wilson_interval(k, n, z)
     return f"{k / n:.2f} [{lo:.2f}, {hi:.2f}] ({k} / {n})"
+
+
+def difference_interval(k1: int, n1: int, k2: int, n2: int, z: float = 1.96) -> tuple[float, float, float]:
+    """(difference, low, high): p1 - p2 of two independent rates and its interval from their two
+    Wilson intervals (Newcombe 1998, method 10; session 20).
+
+        d = p1 - p2,   low = d - sqrt((p1 - l1)^2 + (u2 - p2)^2),   high = d + sqrt((u1 - p1)^2 + (p2 - l2)^2)
+
+    Independent: two sets of scenes, e.g. a model's own training scenes against validation scenes.
+    Two models on the *same* scenes are paired, and this interval is then too wide (conservative).
+    """
+    l1, u1 = wilson_interval(k1, n1, z)
+    l2, u2 = wilson_interval(k2, n2, z)
+    p1, p2 = k1 / n1, k2 / n2
+    d = p1 - p2
+    return d, d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2), d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2)
+
+
+def paired_sign_test(wins: int, losses: int) -> float:
+    """Two-sided exact p-value that two models on the *same* scenes align equally often, from the
+    scenes where they disagree: ``wins`` that only the first aligns, ``losses`` only the second
+    (McNemar's exact test; session 20). The scenes both or neither align say nothing about which
+    is better. With no disagreement the answer is 1.0."""
+    for name, v in (("wins", wins), ("losses", losses)):
+        if isinstance(v, bool) or int(v) != v or v < 0:
+            raise ValueError(f"{name} must be a count >= 0, got {v!r}")
+    n, k = int(wins + losses), int(min(wins, losses))
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n
+    return min(1.0, 2 * tail)
