@@ -784,6 +784,58 @@ far from the 0.80 target, which lies outside both intervals: that gap is real. O
 test scenes the new model gives 18.74 dB / 0.738 / TTFD 4.4 and the same 0.56 as the old one.
 """)
 md(r"""
+### Fitting or generalising?
+
+At the end of session 19 the shipped model was measured once more, on the first 16 of its *own*
+training scenes (`tools/plan_quality.py --split train --episodes 16`): it aligned on **12 of 16**
+there (0.75), against 13 of 32 on validation scenes. A model that does much better on the scenes it
+trained on than on new ones has fitted them more than it has learnt the task: a *generalisation
+gap*, the usual sign of too few training scenes for the model. Two rates on two sets of scenes are
+independent, and the interval of their difference $d = \hat p_1 - \hat p_2$ can be built from their
+two Wilson intervals $[l_1, u_1]$ and $[l_2, u_2]$ (Newcombe's method):
+
+$$\Big[\, d - \sqrt{(\hat p_1 - l_1)^2 + (u_2 - \hat p_2)^2},\;\;
+d + \sqrt{(u_1 - \hat p_1)^2 + (\hat p_2 - l_2)^2} \,\Big].$$
+""")
+code(r"""
+from ttlib.eval.rates import difference_interval, paired_sign_test
+
+d, lo, hi = difference_interval(12, 16, 13, 32)
+print(f"own training scenes minus validation scenes: {d:+.2f} [{lo:+.2f}, {hi:+.2f}]")
+""")
+md(r"""
+The interval stays above zero: the gap is real, if its size is not known well. Two *models* on the
+same scenes are another matter: they are paired, and a scene that both align, or neither, says
+nothing about which is better. Only the scenes where they disagree do. If the models were equally
+good, each disagreement would go either way with probability 1/2, so with $w$ scenes that only the
+first aligns and $\ell$ that only the second does, the two-sided p-value of the exact sign test
+(McNemar's) is
+
+$$p = \min\Big(1,\; 2 \sum_{i=0}^{\min(w, \ell)} \binom{w + \ell}{i} 2^{-(w + \ell)}\Big).$$
+
+Leg 12 and leg 13 disagreed on 3 of the 32 validation scenes (1 only leg 12 aligned, 2 only leg 13):
+`python tools/compare_plans.py results/plan_quality_val32_leg12.txt results/plan_quality_val32_loc13.txt`
+counts them from the two outputs.
+
+**Exercise 11.** Write the sign test's p-value from the equation (`math.comb` gives the binomial
+coefficient). With no disagreement at all, p is 1.
+""")
+code(r"""
+import math
+
+
+def my_sign_test(wins, losses):
+    ### BEGIN SOLUTION
+    n, k = wins + losses, min(wins, losses)
+    return min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n)
+    ### END SOLUTION
+""")
+code(r"""
+checks.check(my_sign_test, paired_sign_test, [(1, 2), (0, 0), (5, 0), (8, 2), (0, 7), (12, 12)],
+             name="my_sign_test")
+print(f"leg 12 against leg 13 on 32 validation scenes: p = {paired_sign_test(1, 2):.2f}")
+""")
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)
