@@ -25,13 +25,14 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     assert "perturbed_turn" in reproduce.folders_read(laptop)          # DiVA's scratch legs read it
     assert "train_second" in reproduce.folders_read(laptop)            # the video model's locator legs
     dropped = [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(laptop)]
-    # the scratch recipe replaces phases 3-5, so their last folders are never read
-    assert dropped == ["record_perturbed_more", "record_train_extra", "record_perturbed_extra",
-                       "record_train_more_second"]
+    # the scratch recipe replaces phases 3-5, so their perturbed folders are never read (session 20:
+    # the video model's last leg reads train_extra and train_more_second)
+    assert dropped == ["record_perturbed_more", "record_perturbed_extra"]
+    assert {"train_more", "train_extra", "train_more_second"} <= reproduce.folders_read(laptop)
     # without scratch legs, phases 3-5 read them again
     phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
-        "record_perturbed_turn", "record_train_more_second"]      # the scratch legs', no video leg's
+        "record_perturbed_turn"]                                       # read by the scratch legs alone
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
     ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
     assert reproduce.folders_read(ci) == {"train", "motion"}

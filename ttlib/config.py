@@ -176,6 +176,9 @@ _PROFILES: dict[str, dict] = {
             # first), s = 3 then 6: 0.56 and 0.56, PSNR 18.72 then 18.76, SSIM 0.737 then 0.743.
             # Session 19, chosen on 32 validation scenes (those 16 test scenes had been chosen on):
             # 1,200 steps with the locator's weight 1.0, aligned 0.41 there against the last leg's 0.38.
+            # Session 20, against a generalisation gap (0.75 of its own training scenes, 0.41 of
+            # validation): 2,400 steps with the same flags on 1,900 scenes instead of 400 (train_more,
+            # train_extra and a second task on train_more's), aligned 0.56 (18 of 32) on validation.
             "stage1_locate": (
                 {**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False},
                 *(_LOCATE_LEG,) * 5,
@@ -187,7 +190,10 @@ _PROFILES: dict[str, dict] = {
                 {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
                  "end_weight": 6.0},
                 {**_LOCATE_LEG, "steps": 1200, "locator_weight": 1.0, "motion_weight": 4.0,
-                 "block_weight": 16.0, "block_weight_all": True, "end_weight": 6.0}),
+                 "block_weight": 16.0, "block_weight_all": True, "end_weight": 6.0},
+                {**_LOCATE_LEG, "steps": 2400, "locator_weight": 1.0, "motion_weight": 4.0,
+                 "block_weight": 16.0, "block_weight_all": True, "end_weight": 6.0,
+                 "data": ("train", "train_second", "train_more", "train_extra", "train_more_second")}),
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all"},

@@ -401,7 +401,8 @@ STAGES = {
                                           "--workers", "2"]),
 }
 # What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
-# that need them. On 2 fp32 cores the whole job takes about 14 hours; each stage resumes.
+# that need them. On 2 fp32 cores the whole job takes about 16 hours (session 20 added ~2: the
+# recordings and the 2,400 steps of the last video leg); each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_train_more", "record_perturbed_more", "record_train_extra",
                   "record_perturbed_extra", "record_perturbed_turn", "record_train_second",
