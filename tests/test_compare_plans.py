@@ -37,6 +37,8 @@ def test_compare_plans_refuses_other_files_and_other_scenes(tmp_path):
     junk.write_text("nothing here\n")
     with pytest.raises(ValueError, match="no 'each scene' section"):
         compare_plans.verdicts(junk)
+    assert compare_plans.main([str(junk), str(junk)]) == 2          # a message, not a traceback
+    assert compare_plans.main([str(tmp_path / "missing.txt"), str(junk)]) == 2
     a = _output(tmp_path, "a.txt", [True, False])
     b = _output(tmp_path, "b.txt", [True, False, True])
     assert compare_plans.main([str(a), str(b)]) == 2

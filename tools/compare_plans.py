@@ -41,7 +41,11 @@ def main(argv=None) -> int:
     ap.add_argument("first", type=Path)
     ap.add_argument("second", type=Path)
     args = ap.parse_args(argv)
-    a, b = verdicts(args.first), verdicts(args.second)
+    try:
+        a, b = verdicts(args.first), verdicts(args.second)
+    except (OSError, ValueError) as err:
+        print(f"compare_plans: {err}", file=sys.stderr)
+        return 2
     if set(a) != set(b):
         print(f"the two files hold different scenes ({len(set(a) ^ set(b))} differ): not paired", file=sys.stderr)
         return 2

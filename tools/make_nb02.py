@@ -836,6 +836,28 @@ checks.check(my_sign_test, paired_sign_test, [(1, 2), (0, 0), (5, 0), (8, 2), (0
 print(f"leg 12 against leg 13 on 32 validation scenes: p = {paired_sign_test(1, 2):.2f}")
 """)
 md(r"""
+Session 20 pulled the lever the gap points at: more scenes, not another loss weight. It recorded
+1,500 more demonstrations (runs/data/train_more and train_extra, seeds 500-3,999) and a second task
+on each of train_more's 500 scenes, and trained one more leg of 2,400 steps with leg 13's flags on
+all of them: 2,800 clips of 1,900 scenes, against 800 clips of 400 scenes before.
+
+| run (32 validation scenes) | aligned | PSNR | SSIM | another block left | far from the goal | picked block still at its start | no new blob |
+|---|---|---|---|---|---|---|---|
+| leg 13 (400 scenes; shipped in session 19) | 0.41 [0.26, 0.58] | 18.71 | 0.737 | 14 | 12 | 8 | **5** |
+| leg 14: + 2,400 steps on 1,900 scenes (shipped) | **0.56** [0.39, 0.72] | **19.35** | **0.757** | **7** | **5** | **4** | 6 |
+
+`tools/compare_plans.py` on the two outputs: both align 12 scenes, only leg 13 aligns 1, only leg 14
+aligns 6, neither 13; the sign test gives p = 0.125. The best evidence any leg has had, but not yet
+proof at 5 %: 32 more validation scenes would say more. The plans that carry the wrong block or put
+it in the wrong place halved, and PSNR and SSIM rose more than any leg of sessions 17-19 moved them.
+The leg took 3,001 s on a 2.0 GHz Xeon (fp32), and encoding the new clips into the latent cache
+another ~22 minutes.
+
+The same 32 scenes also measured how many Heun steps a plan needs (`--steps`): at **15** instead
+of 25 every scene got the same verdict (18 aligned; 19.31 dB, 0.755) in 4.6 s a plan against 9.6 s,
+and at 12, 17 aligned (19.27 dB, 0.752; 2 scenes lost, 1 gained). The benchmark keeps the issue's 25.
+""")
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)

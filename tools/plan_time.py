@@ -1,6 +1,10 @@
 """Time one V+L plan (25 Heun steps with guidance) of the shipped video model on an idle machine.
 
-    TT_PROFILE=laptop python tools/plan_time.py [--threads 2]
+    TT_PROFILE=laptop python tools/plan_time.py [--threads 2] [--steps 25]
+
+Session 20: 15 Heun steps gave the same judge's verdict as 25 on all 32 validation scenes
+(results/plan_quality_val32_wide14_steps15.txt), at about 0.6 of the time (29 network evaluations
+against 49).
 
 `bench vdm` times plans too, under whatever load and OMP_NUM_THREADS it runs with; this is the
 figure for the issue's target (one plan within 5 s on 2 cores).
@@ -17,6 +21,7 @@ from ttlib.vdm.sampling import generate
 ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
 ap.add_argument("--threads", type=int, default=2)
 ap.add_argument("--plans", type=int, default=3)
+ap.add_argument("--steps", type=int, default=25, help="Heun steps (the issue's target is set at 25)")
 args = ap.parse_args()
 torch.set_num_threads(args.threads)
 ep = episodes.load_folder(episodes.sample_episodes_dir(), ood=False, limit=1)[0]
@@ -24,7 +29,7 @@ generate(ep.frames[0], ep.prompt, steps=2)   # load the models once, warm up
 ts = []
 for s in range(args.plans):
     t0 = time.perf_counter()
-    generate(ep.frames[0], ep.prompt, steps=25, seed=s)
+    generate(ep.frames[0], ep.prompt, steps=args.steps, seed=s)
     ts.append(time.perf_counter() - t0)
-print(f"one V+L plan (25 Heun steps, guidance), {args.threads} threads: "
+print(f"one V+L plan ({args.steps} Heun steps, guidance), {args.threads} threads: "
       f"{[round(t, 2) for t in ts]} s, median {np.median(ts):.2f} s")
