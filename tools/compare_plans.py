@@ -47,7 +47,8 @@ def main(argv=None) -> int:
         print(f"compare_plans: {err}", file=sys.stderr)
         return 2
     if set(a) != set(b):
-        print(f"the two files hold different scenes ({len(set(a) ^ set(b))} differ): not paired", file=sys.stderr)
+        print(f"the two files hold different scenes ({len(set(a) ^ set(b))} differ): not paired",
+              file=sys.stderr)
         return 2
     both = sum(a[s] and b[s] for s in a)
     only_a = sum(a[s] and not b[s] for s in a)
@@ -55,7 +56,8 @@ def main(argv=None) -> int:
     n = len(a)
     print(f"{args.first}: aligned {rate_with_interval(sum(a.values()), n)}")
     print(f"{args.second}: aligned {rate_with_interval(sum(b.values()), n)}")
-    print(f"both {both}, only the first {only_a}, only the second {only_b}, neither {n - both - only_a - only_b}")
+    neither = n - both - only_a - only_b
+    print(f"both {both}, only the first {only_a}, only the second {only_b}, neither {neither}")
     print(f"paired sign test (two-sided): p = {paired_sign_test(only_a, only_b):.3f}")
     return 0
 

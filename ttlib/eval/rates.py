@@ -10,6 +10,10 @@ one scene is 0.06, and the 95 % interval of 9 / 16 runs from 0.33 to 0.77: two m
 
 Wilson's interval rather than p +- z sqrt(p (1 - p) / n): it stays inside [0, 1] and is not empty at
 k = 0 or k = n, which on a handful of scenes is where rates often are.
+
+Session 20 added the two comparisons a choice needs: ``difference_interval`` for two rates on two
+sets of scenes (a model's training scenes against validation scenes), ``paired_sign_test`` for two
+models on the same scenes (only the scenes where they disagree count).
 """
 from __future__ import annotations
 
