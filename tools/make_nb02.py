@@ -851,7 +851,10 @@ aligns 6, neither 13; the sign test gives p = 0.125. The best evidence any leg h
 proof at 5 %: 32 more validation scenes would say more. The plans that carry the wrong block or put
 it in the wrong place halved, and PSNR and SSIM rose more than any leg of sessions 17-19 moved them.
 The leg took 3,001 s on a 2.0 GHz Xeon (fp32), and encoding the new clips into the latent cache
-another ~22 minutes.
+another ~22 minutes. The benchmark's test scenes do not echo the gain: there the new model gives
+18.73 dB / 0.743 / TTFD 6.4 (leg 13: 18.74 / 0.738 / 4.4) and aligns on 8 of 16 in-distribution
+scenes and 2 of 16 OOD ones (leg 13: 9 and 4). One and two scenes of 16, well inside the intervals,
+but the other way: the course chose on validation, as section 9 says it should, and reports both.
 
 The same 32 scenes also measured how many Heun steps a plan needs (`--steps`): at **15** instead
 of 25 every scene got the same verdict (18 aligned; 19.31 dB, 0.755) in 4.6 s a plan against 9.6 s,
