@@ -857,7 +857,8 @@ scenes and 2 of 16 OOD ones (leg 13: 9 and 4). One and two scenes of 16, well in
 but the other way: the course chose on validation, as section 9 says it should, and reports both.
 
 The same 32 scenes also measured how many Heun steps a plan needs (`--steps`): at **15** instead
-of 25 every scene got the same verdict (18 aligned; 19.31 dB, 0.755) in 4.6 s a plan against 9.6 s,
+of 25 every scene got the same verdict (18 aligned; 19.31 dB, 0.755) in 4.6 s a plan against 9.6 s
+(`tools/plan_time.py` alone: 5.7 s against 9.0 s),
 and at 12, 17 aligned (19.27 dB, 0.752; 2 scenes lost, 1 gained). The benchmark keeps the issue's 25.
 """)
 md(r"""
