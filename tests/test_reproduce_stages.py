@@ -26,8 +26,10 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     assert "train_second" in reproduce.folders_read(laptop)            # the video model's locator legs
     dropped = [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(laptop)]
     # the scratch recipe replaces phases 3-5, so their perturbed folders are never read (session 20:
-    # the video model's last leg reads train_extra and train_more_second)
-    assert dropped == ["record_perturbed_more", "record_perturbed_extra"]
+    # the video model's last leg reads train_extra and train_more_second; session 21's wider
+    # folders are read by no shipped leg)
+    assert dropped == ["record_perturbed_more", "record_perturbed_extra", "record_train_wide",
+                       "record_train_wide_second"]
     assert {"train_more", "train_extra", "train_more_second"} <= reproduce.folders_read(laptop)
     # without scratch legs, phases 3-5 read them again
     phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
@@ -43,6 +45,7 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
 @pytest.mark.parametrize("stage, earlier, seeds, match", [
     ("stage_record_train_more", "train", [100, 612], "train already holds seeds up to 612"),
     ("stage_record_train_extra", "train_more", [500, 2003], "train_more already holds seeds up to 2003"),
+    ("stage_record_train_wide", "train_extra", [2000, 4001], "train_extra already holds seeds up to 4001"),
 ])
 def test_a_record_stage_refuses_seeds_the_folder_before_it_holds(tmp_path, monkeypatch, stage, earlier,
                                                                  seeds, match):
@@ -142,20 +145,46 @@ def test_the_video_locator_legs_follow_stage1_long(tmp_path, monkeypatch):
     assert out["wall_time_s"] == 8.0 and out["checkpoint"][0] == "vdm_VL"
 
 
-def test_the_second_task_stage_records_train_mores_scenes_again(tmp_path, monkeypatch):
-    """record_train_more_second: a second task (kind second_task) on train_more's seeds, as many
-    episodes as train_more holds, into its own folder."""
+@pytest.mark.parametrize("folder, seeds, counts", [
+    ("train_more", "TRAIN_MORE_SEEDS", "TRAIN_MORE_EPISODES"),
+    ("train_wide", "TRAIN_WIDE_SEEDS", "TRAIN_WIDE_EPISODES"),
+])
+def test_the_second_task_stage_records_the_folders_scenes_again(tmp_path, monkeypatch, folder, seeds, counts):
+    """record_<folder>_second: a second task (kind second_task) on the folder's seeds, as many
+    episodes as the folder holds, into its own folder."""
     from ttlib.sim import recorder
 
     monkeypatch.setattr(config, "RUNS", tmp_path)
     monkeypatch.setenv("TT_PROFILE", "laptop")
     calls = []
     monkeypatch.setattr(recorder, "main_record", lambda argv: calls.append(argv) or 0)
-    out = reproduce.STAGES["record_train_more_second"](type("A", (), {"workers": 2})())
+    out = reproduce.STAGES[f"record_{folder}_second"](type("A", (), {"workers": 2})())
     argv = dict(zip(calls[0][::2], calls[0][1::2]))
-    assert argv["--kind"] == "second_task" and argv["--seeds"] == reproduce.TRAIN_MORE_SEEDS
-    assert argv["--episodes"] == str(reproduce.TRAIN_MORE_EPISODES["laptop"]) == str(out["episodes"])
-    assert argv["--out"] == str(tmp_path / "data" / "train_more_second")
+    assert argv["--kind"] == "second_task" and argv["--seeds"] == getattr(reproduce, seeds)
+    assert argv["--episodes"] == str(getattr(reproduce, counts)["laptop"]) == str(out["episodes"])
+    assert argv["--out"] == str(tmp_path / "data" / f"{folder}_second")
     monkeypatch.setattr(recorder, "main_record", lambda argv: 1)   # a failed recording stops the run
-    with pytest.raises(RuntimeError, match="second tasks on train_more"):
-        reproduce.STAGES["record_train_more_second"](type("A", (), {"workers": 2})())
+    with pytest.raises(RuntimeError, match=f"second tasks on {folder}"):
+        reproduce.STAGES[f"record_{folder}_second"](type("A", (), {"workers": 2})())
+
+
+def test_the_log_keeps_each_finished_stage_with_paths_from_the_repo_root(tmp_path, monkeypatch):
+    """results/reproduce_log.json gains each stage's entry as it ends (session 21), so a run stopped
+    by a later stage keeps the earlier ones, merged with what the file held; paths inside the repo
+    are written from its root."""
+    def first(args):
+        return {"dir": str(config.REPO_ROOT / "runs" / "data" / "x"), "outside": "/elsewhere/y"}
+
+    def second(args):
+        raise RuntimeError("stopped")
+
+    monkeypatch.setattr(reproduce, "RESULTS", tmp_path)
+    monkeypatch.setitem(reproduce.STAGES, "fake_first", first)
+    monkeypatch.setitem(reproduce.STAGES, "fake_second", second)
+    (tmp_path / "reproduce_log.json").write_text(json.dumps({"older": {"wall_time_s": 1.0}}))
+    with pytest.raises(RuntimeError, match="stopped"):
+        reproduce.main(["--stages", "fake_first,fake_second"])
+    log = json.loads((tmp_path / "reproduce_log.json").read_text())
+    assert set(log) == {"older", "fake_first"}
+    assert log["fake_first"]["dir"] == "runs/data/x" and log["fake_first"]["outside"] == "/elsewhere/y"
+    assert log["fake_first"]["wall_time_s"] >= 0

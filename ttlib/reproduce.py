@@ -153,6 +153,26 @@ stage_record_perturbed_extra.__doc__ = ("Record runs/data/perturbed_extra: 1,000
                                         "for DiVA's phase 5.")
 
 
+# Session 21: the video model's generalisation gap (session 19) closed most when its legs saw more
+# scenes (session 20: 400 -> 1,900), so a further leg reads 1,000 new scenes, each with two tasks.
+TRAIN_WIDE_EPISODES = {"ci": 4, "laptop": 1000, "gpu": 1000}
+TRAIN_WIDE_SEEDS = "4000:8000"            # after train_extra's range (2000:4000)
+_record_train_wide = _record_stage("train_wide", TRAIN_WIDE_EPISODES, TRAIN_WIDE_SEEDS,
+                                   "wide training episodes")
+
+
+def stage_record_train_wide(args) -> dict:
+    """Record runs/data/train_wide: 1,000 demonstrations on new scenes for the video model's last leg."""
+    _refuse_shared_seeds("train_extra", TRAIN_WIDE_SEEDS, "train_wide")
+    return _record_train_wide(args)
+
+
+stage_record_train_wide_second = _record_stage("train_wide_second", TRAIN_WIDE_EPISODES, TRAIN_WIDE_SEEDS,
+                                               "second tasks on train_wide's scenes", kind="second_task")
+stage_record_train_wide_second.__doc__ = ("Record runs/data/train_wide_second: a second task on each of "
+                                          "train_wide's scenes (the video model's last leg reads it).")
+
+
 # For DiVA's recipe from scratch (profile key policy.scratch, session 14): 2,000 demonstrations whose
 # turn to the cube is executed 0-20 steps late (ttlib.sim.perturb, NoiseSettings.turn_delay_max);
 # seeds after the session-12 folders.
@@ -389,6 +409,8 @@ STAGES = {
     "record_perturbed_more": stage_record_perturbed_more,
     "record_train_extra": stage_record_train_extra,
     "record_perturbed_extra": stage_record_perturbed_extra,
+    "record_train_wide": stage_record_train_wide,
+    "record_train_wide_second": stage_record_train_wide_second,
     "record_perturbed_turn": stage_record_perturbed_turn,
     "train_vdm_autoencoder": stage_train_vdm_autoencoder,
     "train_vdm_decoder": stage_train_vdm_decoder,
@@ -406,7 +428,7 @@ STAGES = {
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_train_more", "record_perturbed_more", "record_train_extra",
                   "record_perturbed_extra", "record_perturbed_turn", "record_train_second",
-                  "record_train_more_second", "record_motion",
+                  "record_train_more_second", "record_train_wide", "record_train_wide_second", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]
@@ -458,15 +480,26 @@ def main(argv=None) -> int:
     unknown = [s for s in names if s not in STAGES]
     if unknown:
         ap.error(f"unknown stages {unknown}; choose from {list(STAGES)}")
-    log = {}
     for name in names:
         t0 = time.perf_counter()
         print(f"== reproduce: {name}", flush=True)
         info = STAGES[name](args)
-        log[name] = {**info, "wall_time_s": round(time.perf_counter() - t0, 1)}
-        print(f"== {name} done in {log[name]['wall_time_s']} s", flush=True)
-    RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / "reproduce_log.json"   # merged: a run of some stages keeps the others' entries
-    earlier = json.loads(path.read_text()) if path.exists() else {}
-    path.write_text(json.dumps({**earlier, **log}, indent=2) + "\n")
+        entry = {**_repo_relative(info), "wall_time_s": round(time.perf_counter() - t0, 1)}
+        _log_stage(name, entry)   # after each stage: a run stopped later keeps what it finished
+        print(f"== {name} done in {entry['wall_time_s']} s", flush=True)
     return 0
+
+
+def _repo_relative(info: dict) -> dict:
+    """``info`` with absolute paths inside the repository written from its root (session 21), so
+    that the log reads the same on every machine."""
+    root = str(config.REPO_ROOT) + "/"
+    return {k: v[len(root):] if isinstance(v, str) and v.startswith(root) else v for k, v in info.items()}
+
+
+def _log_stage(name: str, entry: dict) -> None:
+    """Merge one stage's entry into results/reproduce_log.json (the other stages' entries stay)."""
+    RESULTS.mkdir(exist_ok=True)
+    path = RESULTS / "reproduce_log.json"
+    earlier = json.loads(path.read_text()) if path.exists() else {}
+    path.write_text(json.dumps({**earlier, name: entry}, indent=2) + "\n")
