@@ -34,7 +34,8 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     # without scratch legs, phases 3-5 read them again
     phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
-        "record_perturbed_turn"]                                       # read by the scratch legs alone
+        "record_perturbed_turn",                                       # read by the scratch legs alone
+        "record_train_wide", "record_train_wide_second"]
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
     ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
     assert reproduce.folders_read(ci) == {"train", "motion"}
