@@ -15,6 +15,7 @@ import time
 import numpy as np
 import torch
 
+from ttlib.bench import warn_if_busy
 from ttlib.data import episodes
 from ttlib.vdm.sampling import generate
 
@@ -24,6 +25,7 @@ ap.add_argument("--plans", type=int, default=3)
 ap.add_argument("--steps", type=int, default=25, help="Heun steps (the issue's target is set at 25)")
 args = ap.parse_args()
 torch.set_num_threads(args.threads)
+warn_if_busy("plan_time")
 ep = episodes.load_folder(episodes.sample_episodes_dir(), ood=False, limit=1)[0]
 generate(ep.frames[0], ep.prompt, steps=2)   # load the models once, warm up
 ts = []

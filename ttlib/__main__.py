@@ -37,6 +37,9 @@ def _bench(argv: list[str]) -> int:
     except ModuleNotFoundError as err:
         print(f"benchmark {name!r} is not built yet ({err})", file=sys.stderr)
         return 2
+    if not any(a in ("-h", "--help") for a in rest):
+        from .bench import warn_if_busy
+        warn_if_busy(f"bench {name}")
     return int(module.main(rest) or 0)
 
 

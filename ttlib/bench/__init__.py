@@ -32,3 +32,45 @@ def steal_fraction(start: tuple[int, int] | None, end: tuple[int, int] | None = 
     if start is None or end is None or end[0] <= start[0]:
         return None
     return (end[1] - start[1]) / (end[0] - start[0])
+
+
+def _busy_idle() -> tuple[int, int] | None:
+    """(busy, idle) clock ticks of all CPUs since boot, from /proc/stat; None off Linux."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(x) for x in f.readline().split()[1:8]]
+    except (OSError, ValueError):
+        return None
+    idle = fields[3] + fields[4]   # idle + iowait
+    return sum(fields) - idle, idle
+
+
+def busy_cores(seconds: float = 1.0, sample=None) -> float | None:
+    """How many cores other processes keep busy, measured over ``seconds`` while this one sleeps;
+    None off Linux. ``sample`` (for tests) replaces the /proc/stat reader."""
+    import os
+    import time
+
+    read = sample or _busy_idle
+    start = read()
+    time.sleep(seconds)
+    end = read()
+    if start is None or end is None:
+        return None
+    busy, idle = end[0] - start[0], end[1] - start[1]
+    if busy + idle <= 0:
+        return None
+    return busy / (busy + idle) * (os.cpu_count() or 1)
+
+
+def warn_if_busy(what: str, threshold: float = 0.5, seconds: float = 1.0, sample=None) -> float | None:
+    """Print a warning (stderr) when other processes keep more than ``threshold`` cores busy before a
+    timing starts: on 2 cores a second torch job halves every speed figure (sessions 15 and 17 lost
+    timings to one). Returns :func:`busy_cores`' reading."""
+    import sys
+
+    cores = busy_cores(seconds, sample=sample)
+    if cores is not None and cores > threshold:
+        print(f"warning: other processes keep {cores:.1f} of this machine's cores busy; the times "
+              f"{what} measures will be slower than on an idle machine", file=sys.stderr)
+    return cores
