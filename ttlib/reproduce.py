@@ -55,17 +55,22 @@ TRAIN_EPISODES = {"ci": 24, "laptop": 400, "gpu": 900}   # the paper trains DiVA
 TRAIN_SEEDS = "100:2000"   # training range; the sample uses 0:24
 
 
-def _record_stage(folder: str, counts: dict, seeds: str, what: str, kind: str = "demo"):
-    """A stage that records ``counts[profile]`` episodes of ``kind`` into runs/data/<folder> (resumes)."""
+def _record_stage(folder: str, counts: dict, seeds: str, what: str, kind: str = "demo",
+                  after: str | None = None, doc: str | None = None):
+    """A stage that records ``counts[profile]`` episodes of ``kind`` into runs/data/<folder> (resumes);
+    with ``after``, it first refuses to start if runs/data/<after> reaches into ``seeds``."""
     def run(args) -> dict:
         from .sim.recorder import main_record
 
+        if after is not None:
+            _refuse_shared_seeds(after, seeds, folder)
         n = counts[config.profile_name()]
         out = config.RUNS / "data" / folder
         if main_record(["--kind", kind, "--episodes", str(n), "--seeds", seeds, "--out", str(out),
                         "--workers", str(args.workers)]):
             raise RuntimeError(f"recording the {what} failed")
         return {"episodes": n, "dir": str(out)}
+    run.__doc__ = doc
     return run
 
 
@@ -97,7 +102,6 @@ TRAIN_MORE_SEEDS = "500:2000"           # training range, after the 400 of runs/
 PERTURBED_MORE_EPISODES = {"ci": 4, "laptop": 300, "gpu": 300}
 PERTURBED_MORE_SEEDS = "300600:302000"  # after the 600 of runs/data/perturbed
 
-_record_train_more = _record_stage("train_more", TRAIN_MORE_EPISODES, TRAIN_MORE_SEEDS, "more training episodes")
 
 
 def _refuse_shared_seeds(earlier: str, seeds: str, later: str):
@@ -112,10 +116,9 @@ def _refuse_shared_seeds(earlier: str, seeds: str, later: str):
                            f"{seeds}: the two folders would share scenes")
 
 
-def stage_record_train_more(args) -> dict:
-    """Record runs/data/train_more: 500 more demonstrations for DiVA's phase 4 (not shipped; resumes)."""
-    _refuse_shared_seeds("train", TRAIN_MORE_SEEDS, "train_more")
-    return _record_train_more(args)
+stage_record_train_more = _record_stage(
+    "train_more", TRAIN_MORE_EPISODES, TRAIN_MORE_SEEDS, "more training episodes", after="train",
+    doc="Record runs/data/train_more: 500 more demonstrations for DiVA's phase 4 (not shipped; resumes).")
 
 
 # Session 20: the video model's wider leg reads a second task on each of train_more's scenes too,
@@ -137,14 +140,9 @@ TRAIN_EXTRA_EPISODES = {"ci": 4, "laptop": 1000, "gpu": 1000}
 TRAIN_EXTRA_SEEDS = "2000:4000"           # after train_more's range (500:2000)
 PERTURBED_EXTRA_EPISODES = {"ci": 4, "laptop": 1000, "gpu": 1000}
 PERTURBED_EXTRA_SEEDS = "302000:304000"   # after perturbed_more's range (300600:302000)
-_record_train_extra = _record_stage("train_extra", TRAIN_EXTRA_EPISODES, TRAIN_EXTRA_SEEDS,
-                                    "extra training episodes")
-
-
-def stage_record_train_extra(args) -> dict:
-    """Record runs/data/train_extra: 1,000 more demonstrations for DiVA's phase 5 (not shipped; resumes)."""
-    _refuse_shared_seeds("train_more", TRAIN_EXTRA_SEEDS, "train_extra")
-    return _record_train_extra(args)
+stage_record_train_extra = _record_stage(
+    "train_extra", TRAIN_EXTRA_EPISODES, TRAIN_EXTRA_SEEDS, "extra training episodes", after="train_more",
+    doc="Record runs/data/train_extra: 1,000 more demonstrations for DiVA's phase 5 (not shipped; resumes).")
 
 
 stage_record_perturbed_extra = _record_stage("perturbed_extra", PERTURBED_EXTRA_EPISODES, PERTURBED_EXTRA_SEEDS,
@@ -154,23 +152,18 @@ stage_record_perturbed_extra.__doc__ = ("Record runs/data/perturbed_extra: 1,000
 
 
 # Session 21: the video model's generalisation gap (session 19) closed most when its legs saw more
-# scenes (session 20: 400 -> 1,900), so a further leg reads 1,000 new scenes, each with two tasks.
+# scenes (session 20: 400 -> 1,900), so a further leg reads 1,000 new scenes; a second task on each
+# is there for a leg after it (recording and encoding both cost time: one folder at a time).
 TRAIN_WIDE_EPISODES = {"ci": 4, "laptop": 1000, "gpu": 1000}
 TRAIN_WIDE_SEEDS = "4000:8000"            # after train_extra's range (2000:4000)
-_record_train_wide = _record_stage("train_wide", TRAIN_WIDE_EPISODES, TRAIN_WIDE_SEEDS,
-                                   "wide training episodes")
+stage_record_train_wide = _record_stage(
+    "train_wide", TRAIN_WIDE_EPISODES, TRAIN_WIDE_SEEDS, "wide training episodes", after="train_extra",
+    doc="Record runs/data/train_wide: 1,000 demonstrations on new scenes for the video model's last leg.")
 
 
-def stage_record_train_wide(args) -> dict:
-    """Record runs/data/train_wide: 1,000 demonstrations on new scenes for the video model's last leg."""
-    _refuse_shared_seeds("train_extra", TRAIN_WIDE_SEEDS, "train_wide")
-    return _record_train_wide(args)
-
-
-stage_record_train_wide_second = _record_stage("train_wide_second", TRAIN_WIDE_EPISODES, TRAIN_WIDE_SEEDS,
-                                               "second tasks on train_wide's scenes", kind="second_task")
-stage_record_train_wide_second.__doc__ = ("Record runs/data/train_wide_second: a second task on each of "
-                                          "train_wide's scenes (the video model's last leg reads it).")
+stage_record_train_wide_second = _record_stage(
+    "train_wide_second", TRAIN_WIDE_EPISODES, TRAIN_WIDE_SEEDS, "second tasks on train_wide's scenes",
+    kind="second_task", doc="Record runs/data/train_wide_second: a second task on each of train_wide's scenes.")
 
 
 # For DiVA's recipe from scratch (profile key policy.scratch, session 14): 2,000 demonstrations whose
