@@ -4,7 +4,7 @@ default since session 18 (`--split test`: the benchmark's test scenes, on which 
 `--split train`: the first scenes of runs/data/train, the model's own: a fit or a generalisation gap?).
 
     python tools/plan_quality.py [--vl CHECKPOINT] [--episodes 8] [--guidance 1:3,1:1.5,1:1] [--steps 25]
-                                  [--guidance-drop all,context]
+                                  [--guidance-drop all,context] [--split val] [--ood]
 
 Printed per setting: PSNR and SSIM of the plans against the expert's clip (all frames, and the
 generated frames 1..T-1 alone), the copy-the-first-frame baseline's, the autoencoder's own
@@ -45,6 +45,9 @@ def main() -> None:
                     help="which scenes: validation (default since session 18: choose models here), the "
                          "test scenes the benchmark reports (sessions 15-18 chose on these), or the "
                          "training scenes themselves (session 19: how far the model fits what it saw)")
+    ap.add_argument("--ood", action="store_true",
+                    help="the split's seeds as OOD scenes (four identical blocks; session 21): an OOD "
+                         "validation set apart from the benchmark's OOD test range")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     model = load_video_model(args.vl) if args.vl else default_model("vdm_VL")
@@ -56,7 +59,7 @@ def main() -> None:
         seeds = list(config.parse_seeds(TRAIN_SEEDS, within="train"))[:args.episodes]
     else:
         seeds = list(range(*config.seed_range(args.split)))[:args.episodes]
-    eps, _ = record_scenes(seeds, False, progress=False)
+    eps, _ = record_scenes(seeds, args.ood, progress=False)
     real = np.stack([subsample(e.frames, T) for e in eps])
     rows = []
     reasons = {}
@@ -87,7 +90,8 @@ def main() -> None:
             reasons[name] = Counter(rule_of(f) for v in verdicts for f in v.failures)
             scenes[name] = [(int(e.seed), e.prompt, v) for e, v in zip(eps, verdicts)]
     split = {"val": "validation", "test": "test", "train": "training"}[args.split]
-    print(f"{args.vl or 'shipped V+L'}: {len(eps)} in-distribution {split} scenes, {args.steps} Heun steps")
+    kind = "OOD" if args.ood else "in-distribution"
+    print(f"{args.vl or 'shipped V+L'}: {len(eps)} {kind} {split} scenes, {args.steps} Heun steps")
     print("| video | PSNR (dB) | SSIM | PSNR frames 1.. | SSIM frames 1.. | aligned |")
     print("|---|---|---|---|---|---|")
     for name, p, s, pl, sl, al in rows:
