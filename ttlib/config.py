@@ -179,6 +179,8 @@ _PROFILES: dict[str, dict] = {
             # Session 20, against a generalisation gap (0.75 of its own training scenes, 0.41 of
             # validation): 2,400 steps with the same flags on 1,900 scenes instead of 400 (train_more,
             # train_extra and a second task on train_more's), aligned 0.56 (18 of 32) on validation.
+            # Session 21: 2,400 more on 2,900 scenes (+ train_wide, 1,000 new ones), aligned 0.69
+            # (22 of 32; every scene leg 14 aligned, and 4 more).
             "stage1_locate": (
                 {**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False},
                 *(_LOCATE_LEG,) * 5,
@@ -193,7 +195,11 @@ _PROFILES: dict[str, dict] = {
                  "block_weight": 16.0, "block_weight_all": True, "end_weight": 6.0},
                 {**_LOCATE_LEG, "steps": 2400, "locator_weight": 1.0, "motion_weight": 4.0,
                  "block_weight": 16.0, "block_weight_all": True, "end_weight": 6.0,
-                 "data": ("train", "train_second", "train_more", "train_extra", "train_more_second")}),
+                 "data": ("train", "train_second", "train_more", "train_extra", "train_more_second")},
+                {**_LOCATE_LEG, "steps": 2400, "locator_weight": 1.0, "motion_weight": 4.0,
+                 "block_weight": 16.0, "block_weight_all": True, "end_weight": 6.0,
+                 "data": ("train", "train_second", "train_more", "train_extra", "train_more_second",
+                          "train_wide")}),
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all"},
