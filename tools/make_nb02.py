@@ -862,6 +862,41 @@ of 25 every scene got the same verdict (18 aligned; 19.31 dB, 0.755) in 4.6 s a 
 and at 12, 17 aligned (19.27 dB, 0.752; 2 scenes lost, 1 gained). The benchmark keeps the issue's 25.
 """)
 md(r"""
+Session 21 asked the question a skeptic asks of that table: was it the scenes, or only 2,400 more
+steps? It recorded 1,000 more scenes (runs/data/train_wide, seeds 4,000-7,999, stage
+`record_train_wide`) and trained two legs from leg 14 that differ in one thing only, their data:
+the same flags, steps, learning rate and random seed, one on the 1,900 scenes leg 14 saw and one on
+those plus the new ones (3,800 clips of 2,900 scenes). A *control* like this is the only way to tell
+the two causes apart. Both ran on an AMD EPYC, where leg 14 was measured again first: every one of
+the 32 validation scenes got the same verdict as on session 20's Xeon.
+
+| run (32 validation scenes) | aligned | PSNR | SSIM | another block left | far from the goal | picked block still at its start | no new blob |
+|---|---|---|---|---|---|---|---|
+| leg 14 (1,900 scenes; shipped in session 20) | 0.56 [0.39, 0.72] | 19.35 | 0.757 | 7 | 5 | 4 | 6 |
+| control: + 2,400 steps on the same 1,900 scenes | 0.56 [0.39, 0.72] | 19.43 | 0.759 | 7 | 6 | **3** | 5 |
+| leg 15: + 2,400 steps on 2,900 scenes (shipped) | **0.69** [0.51, 0.82] | **19.72** | **0.767** | **6** | **5** | 4 | **2** |
+
+More steps on the same scenes changed the verdict of 2 scenes of 32, one each way. More scenes
+aligned every scene that leg 14 aligned and 4 more. Four disagreements, all one way:
+""")
+code(r"""
+print(f"leg 14 against leg 15: p = {paired_sign_test(0, 4):.3f}   control against leg 15: p = {paired_sign_test(0, 4):.3f}")
+d, lo, hi = difference_interval(22, 32, 5, 32)
+print(f"leg 15, validation scenes minus OOD validation scenes: {d:+.2f} [{lo:+.2f}, {hi:+.2f}]")
+""")
+md(r"""
+p = 0.125 is as small as four disagreements can make it (both tails, $2 \cdot 2^{-4}$): evidence,
+not yet proof at 5 %, but now two steps of more scenes have each helped, and more steps alone have
+not. The second line is a new measurement. `tools/plan_quality.py --ood` turns the validation
+seeds into OOD scenes, four blocks that all look the same, so that OOD choices need not be made on
+the benchmark's test scenes either. On 32 of them leg 14 aligns 6 and leg 15 5 (paired p = 1.00).
+No language model can close that gap: when four blocks look alike, "the red cube" does not say
+which one is meant, and a plan from words alone can only guess. Pointing at it can, and that is
+what the gestures of notebook 03 add. On the benchmark's test scenes leg 15 gives 18.93 dB / 0.747 /
+TTFD 7.3 and aligns 9 of 16 in-distribution scenes and 3 of 16 OOD ones (leg 14: 18.73 / 0.743 /
+6.4, 8 and 2): the same direction as validation on every figure but TTFD.
+""")
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)
