@@ -103,7 +103,6 @@ PERTURBED_MORE_EPISODES = {"ci": 4, "laptop": 300, "gpu": 300}
 PERTURBED_MORE_SEEDS = "300600:302000"  # after the 600 of runs/data/perturbed
 
 
-
 def _refuse_shared_seeds(earlier: str, seeds: str, later: str):
     """Stop if runs/data/<earlier> already reaches the first seed of ``seeds`` (the recorder skips
     failed seeds, so a folder can run past its count): the two folders would share scenes."""
@@ -416,8 +415,9 @@ STAGES = {
                                           "--workers", "2"]),
 }
 # What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
-# that need them. On 2 fp32 cores the whole job takes about 16 hours (session 20 added ~2: the
-# recordings and the 2,400 steps of the last video leg); each stage resumes.
+# that need them. On 2 fp32 cores the whole job takes about 17 hours (session 20 added ~2: the
+# recordings and the 2,400 steps of a video leg; session 21 ~0.7 more: train_wide and one more
+# leg); each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_train_more", "record_perturbed_more", "record_train_extra",
                   "record_perturbed_extra", "record_perturbed_turn", "record_train_second",
