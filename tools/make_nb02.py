@@ -876,8 +876,8 @@ the 32 validation scenes got the same verdict as on session 20's Xeon.
 | control: + 2,400 steps on the same 1,900 scenes | 0.56 [0.39, 0.72] | 19.43 | 0.759 | 7 | 6 | **3** | 5 |
 | leg 15: + 2,400 steps on 2,900 scenes (shipped) | **0.69** [0.51, 0.82] | **19.72** | **0.767** | **6** | **5** | 4 | **2** |
 
-More steps on the same scenes changed the verdict of 2 scenes of 32, one each way. More scenes
-aligned every scene that leg 14 aligned and 4 more. Four disagreements, all one way:
+On these 32 scenes more steps on the same scenes changed the verdict of 2, one each way, and more
+scenes aligned every scene that leg 14 aligned and 4 more. Four disagreements, all one way:
 """)
 code(r"""
 print(f"leg 14 against leg 15: p = {paired_sign_test(0, 4):.3f}   control against leg 15: p = {paired_sign_test(0, 4):.3f}")
@@ -886,8 +886,15 @@ print(f"leg 15, validation scenes minus OOD validation scenes: {d:+.2f} [{lo:+.2
 """)
 md(r"""
 p = 0.125 is as small as four disagreements can make it (both tails, $2 \cdot 2^{-4}$): evidence,
-not yet proof at 5 %, but now two steps of more scenes have each helped, and more steps alone have
-not. The second line is a new measurement. `tools/plan_quality.py --ood` turns the validation
+not yet proof at 5 %. So the course measured 32 *more* validation scenes (seeds 1000032-1000063),
+after the choice. On those, leg 14 aligns 20, the control 21 and leg 15 19. On all 64: **38, 39
+and 41** (0.59, 0.61, 0.64), PSNR / SSIM 19.48 / 0.764, 19.58 / 0.768, 19.78 / 0.772, and the
+paired tests give p = 0.45 (leg 15 against leg 14) and 0.75 (against the control). The first 32
+scenes had already chosen earlier legs, and a rate measured on the scenes you chose on is too kind
+(the winner's curse of section 9): the 4 to 0 was mostly their luck. Leg 15 stays shipped, as the
+best on every figure, but the data cannot yet say whether scenes or steps did more.
+
+The second line is a new measurement. `tools/plan_quality.py --ood` turns the validation
 seeds into OOD scenes, four blocks that all look the same, so that OOD choices need not be made on
 the benchmark's test scenes either. On 32 of them leg 14 aligns 6 and leg 15 5 (paired p = 1.00).
 No language model can close that gap: when four blocks look alike, "the red cube" does not say

@@ -180,7 +180,8 @@ _PROFILES: dict[str, dict] = {
             # validation): 2,400 steps with the same flags on 1,900 scenes instead of 400 (train_more,
             # train_extra and a second task on train_more's), aligned 0.56 (18 of 32) on validation.
             # Session 21: 2,400 more on 2,900 scenes (+ train_wide, 1,000 new ones), aligned 0.69
-            # (22 of 32; every scene leg 14 aligned, and 4 more).
+            # (22 of 32; every scene leg 14 aligned, and 4 more); on 64 scenes 41 against 38 (and
+            # 39 for 2,400 steps on the old scenes): the best, by no significant margin.
             "stage1_locate": (
                 {**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False},
                 *(_LOCATE_LEG,) * 5,
