@@ -17,13 +17,20 @@ def cpu_times() -> tuple[int, int] | None:
     "Steal" is time the hypervisor gave this virtual machine's CPUs to another guest: on a shared
     cloud host it can slow a benchmark by half without any process of ours showing it.
     """
-    try:
-        with open("/proc/stat") as f:
-            fields = [int(x) for x in f.readline().split()[1:]]
-    except (OSError, ValueError):
+    fields = _proc_stat()
+    if fields is None:
         return None
     # user nice system idle iowait irq softirq steal [guest guest_nice, already inside user / nice]
     return sum(fields[:8]), (fields[7] if len(fields) > 7 else 0)
+
+
+def _proc_stat() -> list[int] | None:
+    """The all-CPU line of /proc/stat, in clock ticks since boot; None off Linux."""
+    try:
+        with open("/proc/stat") as f:
+            return [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
 
 
 def steal_fraction(start: tuple[int, int] | None, end: tuple[int, int] | None = None) -> float | None:
@@ -36,13 +43,11 @@ def steal_fraction(start: tuple[int, int] | None, end: tuple[int, int] | None = 
 
 def _busy_idle() -> tuple[int, int] | None:
     """(busy, idle) clock ticks of all CPUs since boot, from /proc/stat; None off Linux."""
-    try:
-        with open("/proc/stat") as f:
-            fields = [int(x) for x in f.readline().split()[1:8]]
-    except (OSError, ValueError):
+    fields = _proc_stat()
+    if fields is None:
         return None
     idle = fields[3] + fields[4]   # idle + iowait
-    return sum(fields) - idle, idle
+    return sum(fields[:7]) - idle, idle
 
 
 def busy_cores(seconds: float = 1.0, sample=None) -> float | None:
