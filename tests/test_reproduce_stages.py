@@ -28,13 +28,14 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     # the scratch recipe replaces phases 3-5, so their perturbed folders are never read (session 20:
     # the video model's legs read train_extra and train_more_second; session 21's last leg reads
     # train_wide, and no leg yet the second task on its scenes)
-    assert dropped == ["record_perturbed_more", "record_perturbed_extra", "record_train_wide_second"]
+    assert dropped == ["record_perturbed_more", "record_perturbed_extra", "record_train_wide_second",
+                       "record_train_vast"]
     assert {"train_more", "train_extra", "train_more_second", "train_wide"} <= reproduce.folders_read(laptop)
     # without scratch legs, phases 3-5 read them again
     phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
         "record_perturbed_turn",                                       # read by the scratch legs alone
-        "record_train_wide_second"]
+        "record_train_wide_second", "record_train_vast"]
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
     ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
     assert reproduce.folders_read(ci) == {"train", "motion"}
@@ -46,6 +47,7 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     ("stage_record_train_more", "train", [100, 612], "train already holds seeds up to 612"),
     ("stage_record_train_extra", "train_more", [500, 2003], "train_more already holds seeds up to 2003"),
     ("stage_record_train_wide", "train_extra", [2000, 4001], "train_extra already holds seeds up to 4001"),
+    ("stage_record_train_vast", "train_wide", [4000, 8000], "train_wide already holds seeds up to 8000"),
 ])
 def test_a_record_stage_refuses_seeds_the_folder_before_it_holds(tmp_path, monkeypatch, stage, earlier,
                                                                  seeds, match):

@@ -4,7 +4,7 @@ default since session 18 (`--split test`: the benchmark's test scenes, on which 
 `--split train`: the first scenes of runs/data/train, the model's own: a fit or a generalisation gap?).
 
     python tools/plan_quality.py [--vl CHECKPOINT] [--episodes 8] [--guidance 1:3,1:1.5,1:1] [--steps 25]
-                                  [--guidance-drop all,context] [--split val] [--ood]
+                                  [--guidance-drop all,context] [--split val] [--ood] [--skip K]
 
 Printed per setting: PSNR and SSIM of the plans against the expert's clip (all frames, and the
 generated frames 1..T-1 alone), the copy-the-first-frame baseline's, the autoencoder's own
@@ -20,8 +20,20 @@ import numpy as np
 import torch
 
 
-def main() -> None:
+def scene_seeds(split: str, episodes: int, skip: int = 0) -> list[int]:
+    """The seeds of a split's scenes ``skip`` to ``skip + episodes``, in order."""
     from ttlib import config
+
+    if split == "train":   # runs/data/train's scenes; seeds 0:24 are the samples, never trained on
+        from ttlib.reproduce import TRAIN_SEEDS
+
+        first = config.parse_seeds(TRAIN_SEEDS, within="train")
+    else:
+        first = range(*config.seed_range(split))
+    return list(first[skip:skip + episodes])
+
+
+def main() -> None:
     from ttlib.bench.vdm import _chw, record_scenes
     from collections import Counter
 
@@ -48,17 +60,17 @@ def main() -> None:
     ap.add_argument("--ood", action="store_true",
                     help="the split's seeds as OOD scenes (four identical blocks; session 21): an OOD "
                          "validation set apart from the benchmark's OOD test range")
+    ap.add_argument("--skip", type=int, default=0,
+                    help="leave out the split's first K seeds (session 22: validation seeds 1000000-1000063 "
+                         "have chosen legs 12-15, so a fresh choice starts at --skip 64)")
     args = ap.parse_args()
+    if args.skip < 0 or args.episodes < 1:
+        ap.error("--skip must be at least 0 and --episodes at least 1")
     torch.set_num_threads(args.threads)
     model = load_video_model(args.vl) if args.vl else default_model("vdm_VL")
     ae = default_autoencoder()
     T = model.settings["num_frames"]
-    if args.split == "train":   # runs/data/train's scenes; seeds 0:24 are the samples, never trained on
-        from ttlib.reproduce import TRAIN_SEEDS
-
-        seeds = list(config.parse_seeds(TRAIN_SEEDS, within="train"))[:args.episodes]
-    else:
-        seeds = list(range(*config.seed_range(args.split)))[:args.episodes]
+    seeds = scene_seeds(args.split, args.episodes, args.skip)
     eps, _ = record_scenes(seeds, args.ood, progress=False)
     real = np.stack([subsample(e.frames, T) for e in eps])
     rows = []
@@ -91,7 +103,8 @@ def main() -> None:
             scenes[name] = [(int(e.seed), e.prompt, v) for e, v in zip(eps, verdicts)]
     split = {"val": "validation", "test": "test", "train": "training"}[args.split]
     kind = "OOD" if args.ood else "in-distribution"
-    print(f"{args.vl or 'shipped V+L'}: {len(eps)} {kind} {split} scenes, {args.steps} Heun steps")
+    print(f"{args.vl or 'shipped V+L'}: {len(eps)} {kind} {split} scenes (seeds {seeds[0]}-{seeds[-1]}), "
+          f"{args.steps} Heun steps")
     print("| video | PSNR (dB) | SSIM | PSNR frames 1.. | SSIM frames 1.. | aligned |")
     print("|---|---|---|---|---|---|")
     for name, p, s, pl, sl, al in rows:

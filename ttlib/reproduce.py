@@ -165,6 +165,16 @@ stage_record_train_wide_second = _record_stage(
     kind="second_task", doc="Record runs/data/train_wide_second: a second task on each of train_wide's scenes.")
 
 
+# Session 22: the step from 1,900 to 2,900 scenes (1.5x) could not be told from 2,400 more steps on
+# the old ones (session 21), where 400 -> 1,900 (4.75x) had been the largest gain; so 2,000 more
+# scenes, seeds after train_wide's (4000:5000 of its range), for a leg on 4,900.
+TRAIN_VAST_EPISODES = {"ci": 4, "laptop": 2000, "gpu": 2000}
+TRAIN_VAST_SEEDS = "8000:14000"           # after train_wide's range (4000:8000)
+stage_record_train_vast = _record_stage(
+    "train_vast", TRAIN_VAST_EPISODES, TRAIN_VAST_SEEDS, "vast training episodes", after="train_wide",
+    doc="Record runs/data/train_vast: 2,000 demonstrations on new scenes for the video model's last leg.")
+
+
 # For DiVA's recipe from scratch (profile key policy.scratch, session 14): 2,000 demonstrations whose
 # turn to the cube is executed 0-20 steps late (ttlib.sim.perturb, NoiseSettings.turn_delay_max);
 # seeds after the session-12 folders.
@@ -403,6 +413,7 @@ STAGES = {
     "record_perturbed_extra": stage_record_perturbed_extra,
     "record_train_wide": stage_record_train_wide,
     "record_train_wide_second": stage_record_train_wide_second,
+    "record_train_vast": stage_record_train_vast,
     "record_perturbed_turn": stage_record_perturbed_turn,
     "train_vdm_autoencoder": stage_train_vdm_autoencoder,
     "train_vdm_decoder": stage_train_vdm_decoder,
@@ -421,7 +432,8 @@ STAGES = {
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_train_more", "record_perturbed_more", "record_train_extra",
                   "record_perturbed_extra", "record_perturbed_turn", "record_train_second",
-                  "record_train_more_second", "record_train_wide", "record_train_wide_second", "record_motion",
+                  "record_train_more_second", "record_train_wide", "record_train_wide_second", "record_train_vast",
+                  "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]

@@ -1,0 +1,21 @@
+"""tools/plan_quality.py's choice of scenes: `--skip K` moves to fresh seeds of the same split."""
+import importlib.util
+
+from ttlib import config
+
+spec = importlib.util.spec_from_file_location("plan_quality", config.REPO_ROOT / "tools" / "plan_quality.py")
+plan_quality = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(plan_quality)
+
+
+def test_skip_moves_to_the_next_seeds_of_the_split():
+    lo, hi = config.seed_range("val")
+    assert plan_quality.scene_seeds("val", 4) == [lo, lo + 1, lo + 2, lo + 3]
+    fresh = plan_quality.scene_seeds("val", 64, skip=64)
+    assert fresh[0] == lo + 64 and len(fresh) == 64 and fresh[-1] < hi
+    assert not set(fresh) & set(plan_quality.scene_seeds("val", 64))   # no scene chosen on before
+
+
+def test_the_training_split_skips_the_sample_seeds():
+    seeds = plan_quality.scene_seeds("train", 3, skip=2)
+    assert seeds == [102, 103, 104] and all(config.split_of_seed(s) == "train" for s in seeds)
