@@ -74,15 +74,16 @@ def _record_stage(folder: str, counts: dict, seeds: str, what: str, kind: str = 
     return run
 
 
-stage_record_train = _record_stage("train", TRAIN_EPISODES, TRAIN_SEEDS, "training episodes")
-stage_record_train.__doc__ = "Record the training demonstrations into runs/data/train (not shipped; resumes)."
+stage_record_train = _record_stage("train", TRAIN_EPISODES, TRAIN_SEEDS, "training episodes",
+                                   doc="Record the training demonstrations into runs/data/train "
+                                       "(not shipped; resumes).")
 
 # The video model's locator leg (session 15): each training scene's second task, a demonstration
 # that picks another block from the same first frame, so that only the prompt tells two clips apart.
 stage_record_train_second = _record_stage("train_second", TRAIN_EPISODES, TRAIN_SEEDS,
-                                          "second-task demonstrations", kind="second_task")
-stage_record_train_second.__doc__ = ("Record runs/data/train_second: a second task on each training scene "
-                                     "(the video model's locator leg reads it beside runs/data/train).")
+                                          "second-task demonstrations", kind="second_task",
+                                          doc="Record runs/data/train_second: a second task on each training scene "
+                                              "(the video model's locator leg reads it beside runs/data/train).")
 
 
 PERTURBED_EPISODES = {"ci": 8, "laptop": 600, "gpu": 900}
@@ -90,9 +91,9 @@ PERTURBED_SEEDS = "300000:302000"   # training range, apart from the clean demon
 
 
 stage_record_perturbed = _record_stage("perturbed", PERTURBED_EPISODES, PERTURBED_SEEDS,
-                                       "perturbed demonstrations", kind="perturbed")
-stage_record_perturbed.__doc__ = ("Record runs/data/perturbed: demonstrations executed with noise, labelled "
-                                  "with the expert's clean actions (ttlib.sim.perturb, DART).")
+                                       "perturbed demonstrations", kind="perturbed",
+                                       doc="Record runs/data/perturbed: demonstrations executed with noise, labelled "
+                                           "with the expert's clean actions (ttlib.sim.perturb, DART).")
 
 
 # DiVA's phase 4 (session 11): 500 more clean demonstrations and 300 more perturbed ones, so that it
@@ -123,14 +124,15 @@ stage_record_train_more = _record_stage(
 # Session 20: the video model's wider leg reads a second task on each of train_more's scenes too,
 # so that its 500 new first frames also come with two prompts (as train_second does for train's).
 stage_record_train_more_second = _record_stage("train_more_second", TRAIN_MORE_EPISODES, TRAIN_MORE_SEEDS,
-                                               "second tasks on train_more's scenes", kind="second_task")
-stage_record_train_more_second.__doc__ = ("Record runs/data/train_more_second: a second task on each of "
-                                          "train_more's scenes (the video model's last leg reads it).")
+                                               "second tasks on train_more's scenes", kind="second_task",
+                                               doc="Record runs/data/train_more_second: a second task on each of "
+                                                   "train_more's scenes (the video model's last leg reads it).")
 
 
 stage_record_perturbed_more = _record_stage("perturbed_more", PERTURBED_MORE_EPISODES, PERTURBED_MORE_SEEDS,
-                                            "more perturbed demonstrations", kind="perturbed")
-stage_record_perturbed_more.__doc__ = "Record runs/data/perturbed_more: 300 more perturbed demonstrations for DiVA's phase 4."
+                                            "more perturbed demonstrations", kind="perturbed",
+                                            doc="Record runs/data/perturbed_more: 300 more perturbed "
+                                                "demonstrations for DiVA's phase 4.")
 
 
 # DiVA's phase 5 (session 12): 1,000 more of each, seeds after the folders above, so that it trains on
@@ -145,9 +147,9 @@ stage_record_train_extra = _record_stage(
 
 
 stage_record_perturbed_extra = _record_stage("perturbed_extra", PERTURBED_EXTRA_EPISODES, PERTURBED_EXTRA_SEEDS,
-                                             "extra perturbed demonstrations", kind="perturbed")
-stage_record_perturbed_extra.__doc__ = ("Record runs/data/perturbed_extra: 1,000 more perturbed demonstrations "
-                                        "for DiVA's phase 5.")
+                                             "extra perturbed demonstrations", kind="perturbed",
+                                             doc="Record runs/data/perturbed_extra: 1,000 more perturbed "
+                                                 "demonstrations for DiVA's phase 5.")
 
 
 # Session 21: the video model's generalisation gap (session 19) closed most when its legs saw more
@@ -181,9 +183,9 @@ stage_record_train_vast = _record_stage(
 PERTURBED_TURN_EPISODES = {"ci": 4, "laptop": 2000, "gpu": 2000}
 PERTURBED_TURN_SEEDS = "306000:309000"
 stage_record_perturbed_turn = _record_stage("perturbed_turn", PERTURBED_TURN_EPISODES, PERTURBED_TURN_SEEDS,
-                                            "delayed-turn demonstrations", kind="perturbed_turn")
-stage_record_perturbed_turn.__doc__ = ("Record runs/data/perturbed_turn: 2,000 demonstrations executed with "
-                                       "noise whose turn to the cube comes 0-20 steps late (DiVA's data).")
+                                            "delayed-turn demonstrations", kind="perturbed_turn",
+                                            doc="Record runs/data/perturbed_turn: 2,000 demonstrations executed with "
+                                                "noise whose turn to the cube comes 0-20 steps late (DiVA's data).")
 
 
 HALF_MIN_NUMEL = 1024   # weight tensors at least this big ship in float16
@@ -283,9 +285,9 @@ MOTION_SEEDS = "500000:501000"   # training range, apart from the demonstrations
 
 
 stage_record_motion = _record_stage("motion", MOTION_EPISODES, MOTION_SEEDS, "motion episodes",
-                                    kind="motion")
-stage_record_motion.__doc__ = ("Record runs/data/motion: generic arm motion, pushes and drops (the video "
-                               "model's stage 0).")
+                                    kind="motion",
+                                    doc="Record runs/data/motion: generic arm motion, pushes and drops (the video "
+                                        "model's stage 0).")
 
 
 def _ship(run_ckpt: Path, name: str, metrics: dict, half: bool = True) -> str:
