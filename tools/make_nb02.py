@@ -904,6 +904,33 @@ TTFD 7.3 and aligns 9 of 16 in-distribution scenes and 3 of 16 OOD ones (leg 14:
 6.4, 8 and 2): the same direction as validation on every figure but TTFD.
 """)
 md(r"""
+Session 22 took the scenes a larger step, as session 20's had been: a second task on train_wide's
+1,000 scenes and 2,000 demonstrations on new ones (stages `record_train_wide_second` and
+`record_train_vast`), then one leg from leg 15 with the same flags on 6,800 clips of 4,900 scenes.
+It was chosen on **64 fresh validation scenes** (seeds 1000064-1000127, `tools/plan_quality.py
+--skip 64 --episodes 64`), because the first 64 had chosen before:
+
+| run (64 fresh validation scenes) | aligned | PSNR | SSIM | another block left | picked block still at its start | far from the goal | no new blob |
+|---|---|---|---|---|---|---|---|
+| leg 15 (2,900 scenes; shipped) | 44, 0.69 [0.57, 0.79] | 19.40 | 0.766 | 11 | 7 | 7 | 10 |
+| leg 16: + 2,400 steps on 4,900 scenes | 45, 0.70 [0.58, 0.80] | 19.47 | 0.767 | 11 | 8 | 7 | 6 |
+
+Seven scenes disagree, 4 to 3:
+""")
+code(r"""
+from ttlib.eval.rates import rate_with_interval
+
+print(f"leg 15 against leg 16 on 64 fresh scenes: p = {paired_sign_test(3, 4):.2f}")
+print("leg 15 on all 128 validation scenes:", rate_with_interval(41 + 44, 128))
+""")
+md(r"""
+So 1.7 times the scenes bought nothing a test can see on new scenes, and leg 16 is not shipped: it
+would cost `reproduce` about 45 more minutes for one scene in 64. On 32 scenes both legs trained on
+(`--split train`) leg 16 aligns 27 and leg 15 23 (p = 0.125): the extra steps fit the scenes it saw
+a little better. Where session 20's gain came from 400 to 1,900 scenes, from 2,900 on the number
+of scenes is no longer what holds the plans back.
+""")
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)
