@@ -925,9 +925,9 @@ print("leg 15 on all 128 validation scenes:", rate_with_interval(41 + 44, 128))
 """)
 md(r"""
 So 1.7 times the scenes bought nothing a test can see on new scenes, and leg 16 is not shipped: it
-would cost `reproduce` about 45 more minutes for one scene in 64. On 32 scenes both legs trained on
-(`--split train`) leg 16 aligns 27 and leg 15 23 (p = 0.125): the extra steps fit the scenes it saw
-a little better. Where session 20's gain came from 400 to 1,900 scenes, from 2,900 on the number
+would cost `reproduce` about 70 more minutes (25 recording, 17 encoding, 30 training) for one
+scene in 64. On 32 scenes both legs trained on (`--split train`) leg 16 aligns 27 and leg 15 23
+(p = 0.125): the extra steps fit the scenes it saw a little better. Where session 20's gain came from 400 to 1,900 scenes, from 2,900 on the number
 of scenes is no longer what holds the plans back.
 """)
 md(r"""
