@@ -914,21 +914,26 @@ It was chosen on **64 fresh validation scenes** (seeds 1000064-1000127, `tools/p
 |---|---|---|---|---|---|---|---|
 | leg 15 (2,900 scenes; shipped) | 44, 0.69 [0.57, 0.79] | 19.40 | 0.766 | 11 | 7 | 7 | 10 |
 | leg 16: + 2,400 steps on 4,900 scenes | 45, 0.70 [0.58, 0.80] | 19.47 | 0.767 | 11 | 8 | 7 | 6 |
+| leg 17: + 2,400 more on the same 4,900 | 46, 0.72 [0.60, 0.81] | 19.65 | 0.772 | 11 | 7 | 6 | 7 |
 
-Seven scenes disagree, 4 to 3:
+Leg 16 against leg 15: seven scenes disagree, 4 to 3; leg 17 against leg 15: eight, 5 to 3:
 """)
 code(r"""
 from ttlib.eval.rates import rate_with_interval
 
 print(f"leg 15 against leg 16 on 64 fresh scenes: p = {paired_sign_test(3, 4):.2f}")
+print(f"leg 15 against leg 17 on 64 fresh scenes: p = {paired_sign_test(3, 5):.2f}")
 print("leg 15 on all 128 validation scenes:", rate_with_interval(41 + 44, 128))
 """)
 md(r"""
 So 1.7 times the scenes bought nothing a test can see on new scenes, and leg 16 is not shipped: it
 would cost `reproduce` about 70 more minutes (25 recording, 17 encoding, 30 training) for one
 scene in 64. On 32 scenes both legs trained on (`--split train`) leg 16 aligns 27 and leg 15 23
-(p = 0.125): the extra steps fit the scenes it saw a little better. Where session 20's gain came from 400 to 1,900 scenes, from 2,900 on the number
-of scenes is no longer what holds the plans back.
+(p = 0.125): the extra steps fit the scenes it saw a little better. Leg 17, 2,400 more steps on the
+same 4,900 scenes, moves PSNR and SSIM up a little and alignment by one more scene. Session 20's gain
+came from 400 to 1,900 scenes; from 2,900 on, neither more scenes nor more steps moves alignment
+beyond what 64 scenes can tell apart, so what holds the plans back now is elsewhere (the model's
+size, or its loss: the most frequent broken rule is still another block leaving its place).
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
