@@ -907,7 +907,7 @@ md(r"""
 Session 22 took the scenes a larger step, as session 20's had been: a second task on train_wide's
 1,000 scenes and 2,000 demonstrations on new ones (stages `record_train_wide_second` and
 `record_train_vast`), then one leg from leg 15 with the same flags on 6,800 clips of 4,900 scenes.
-It was chosen on **64 fresh validation scenes** (seeds 1000064-1000127, `tools/plan_quality.py
+It was measured on **64 fresh validation scenes** (seeds 1000064-1000127, `tools/plan_quality.py
 --skip 64 --episodes 64`), because the first 64 had chosen before:
 
 | run (64 fresh validation scenes) | aligned | PSNR | SSIM | another block left | picked block still at its start | far from the goal | no new blob |
