@@ -1,13 +1,9 @@
 """tools/compare_plans.py: two plan_quality outputs on the same scenes, compared scene by scene."""
-import importlib.util
-
 import pytest
 
-from ttlib import config
+from _tools import load_tool
 
-spec = importlib.util.spec_from_file_location("compare_plans", config.REPO_ROOT / "tools" / "compare_plans.py")
-compare_plans = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(compare_plans)
+compare_plans = load_tool("compare_plans")
 
 
 def _output(tmp_path, name, aligned):

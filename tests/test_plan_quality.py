@@ -1,11 +1,8 @@
 """tools/plan_quality.py's choice of scenes: `--skip K` moves to fresh seeds of the same split."""
-import importlib.util
-
+from _tools import load_tool
 from ttlib import config
 
-spec = importlib.util.spec_from_file_location("plan_quality", config.REPO_ROOT / "tools" / "plan_quality.py")
-plan_quality = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(plan_quality)
+plan_quality = load_tool("plan_quality")
 
 
 def test_skip_moves_to_the_next_seeds_of_the_split():

@@ -84,6 +84,11 @@ def seed_everything(seed: int) -> None:
 _LOCATE_LEG = {"steps": 2000, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
                "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2, "locator_diffuse": True,
                "data": ("train", "train_second"), "modes": ("VL",)}
+# the last three legs' flags (sessions 19-21): the locator at weight 1.0, the motion, block and end
+# weights; and the folders of the 1,900 scenes the last two start from
+_LOCATE_LEG_STRONG = {**_LOCATE_LEG, "locator_weight": 1.0, "motion_weight": 4.0, "block_weight": 16.0,
+                      "block_weight_all": True, "end_weight": 6.0}
+_WIDER_DATA = ("train", "train_second", "train_more", "train_extra", "train_more_second")
 
 _PROFILES: dict[str, dict] = {
     "ci": {
@@ -192,15 +197,9 @@ _PROFILES: dict[str, dict] = {
                  "end_weight": 3.0},
                 {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
                  "end_weight": 6.0},
-                {**_LOCATE_LEG, "steps": 1200, "locator_weight": 1.0, "motion_weight": 4.0,
-                 "block_weight": 16.0, "block_weight_all": True, "end_weight": 6.0},
-                {**_LOCATE_LEG, "steps": 2400, "locator_weight": 1.0, "motion_weight": 4.0,
-                 "block_weight": 16.0, "block_weight_all": True, "end_weight": 6.0,
-                 "data": ("train", "train_second", "train_more", "train_extra", "train_more_second")},
-                {**_LOCATE_LEG, "steps": 2400, "locator_weight": 1.0, "motion_weight": 4.0,
-                 "block_weight": 16.0, "block_weight_all": True, "end_weight": 6.0,
-                 "data": ("train", "train_second", "train_more", "train_extra", "train_more_second",
-                          "train_wide")}),
+                {**_LOCATE_LEG_STRONG, "steps": 1200},
+                {**_LOCATE_LEG_STRONG, "steps": 2400, "data": _WIDER_DATA},
+                {**_LOCATE_LEG_STRONG, "steps": 2400, "data": (*_WIDER_DATA, "train_wide")}),
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all"},
