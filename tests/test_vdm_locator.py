@@ -8,7 +8,7 @@ from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder
 from ttlib.vdm.clips import ClipDataset, block_track
 from ttlib.vdm.locator import (flip_points, locator_loss, pixel_to_cell, point_maps, predicted_cells,
                                target_maps)
-from ttlib.vdm.model import VideoModel, block_weights, video_loss
+from ttlib.vdm.model import VideoModel, block_weights, contrast_emphasis, video_loss
 from ttlib.vdm.training import init_weights, load_video_model, train_video_stage
 from ttlib.train import load_checkpoint
 from ttlib.vdm.unet import UNetConfig
@@ -239,3 +239,59 @@ def test_train_video_stage_takes_the_block_weight(tmp_path, episodes, ae):
     assert len(res.losses) == 2 and all(torch.isfinite(torch.tensor(res.losses)))
     stored = load_checkpoint(res.checkpoint)["config"]
     assert stored["block_weight"] == 8.0 and stored["block_weight_all"] is True
+    assert "block_contrast" not in stored      # recorded only when on, so older runs still resume
+
+
+# -- the contrast emphasis (session 23): a faint block costs the loss as much as a bright one ----
+def _table_with_blocks():
+    """A 16 x 24 latent of table (all 1) with a bright block (5 away) at cell (4, 4) and a faint one
+    (2 away) at cell (10, 16); their start pixels in a 64 x 96 frame (cell centre: 4 c + 1.5)."""
+    z = torch.ones(1, 4, 16, 24)
+    z[0, :, 4, 4] += 2.5          # || (2.5, 2.5, 2.5, 2.5) || = 5
+    z[0, :, 10, 16] += 1.0        # 2
+    starts = torch.tensor([[[4 * 4 + 1.5, 4 * 4 + 1.5], [16 * 4 + 1.5, 10 * 4 + 1.5]]])
+    return z, starts
+
+
+def test_contrast_emphasis_boosts_the_faint_block_by_the_squared_ratio():
+    z, starts = _table_with_blocks()
+    f = contrast_emphasis(z, starts, (64, 96))
+    assert f.shape == (1, 2)
+    assert f[0, 0] == 1.0                                     # the bright block keeps its weight
+    assert torch.isclose(f[0, 1], torch.tensor((3.5 / 2.0) ** 2))   # (mean contrast / its own)^2
+    assert contrast_emphasis(z, starts, (64, 96), max_boost=2.0)[0, 1] == 2.0   # and no more than this
+    same = contrast_emphasis(z, starts[:, :1].expand(1, 2, 2), (64, 96))
+    assert torch.equal(same, torch.ones(1, 2))                # two alike blocks: nothing changes
+    with pytest.raises(ValueError, match=r"\(B, N, 2\)"):
+        contrast_emphasis(z, starts[0], (64, 96))
+    with pytest.raises(ValueError, match=">= 1"):
+        contrast_emphasis(z, starts, (64, 96), max_boost=0.5)
+
+
+def test_block_weights_take_the_emphasis_per_block():
+    z, starts = _table_with_blocks()
+    track = starts[:, None].expand(1, 3, 2, 2)                # both blocks stay, 3 frames
+    plain = block_weights(track, (64, 96), (16, 24), 8.0)
+    boosted = block_weights(track, (64, 96), (16, 24), 8.0, emphasis=contrast_emphasis(z, starts, (64, 96)))
+    assert torch.allclose(boosted.mean(dim=(1, 2, 3, 4)), torch.ones(1))
+    # the faint block's cell gains against the bright one's
+    assert boosted[0, 0, 0, 10, 16] / boosted[0, 0, 0, 4, 4] > plain[0, 0, 0, 10, 16] / plain[0, 0, 0, 4, 4]
+    with pytest.raises(ValueError, match="one factor a block"):
+        block_weights(track, (64, 96), (16, 24), 8.0, emphasis=torch.ones(1, 3))
+
+
+def test_the_contrast_needs_every_block_and_is_recorded(tmp_path, episodes, ae):
+    model = tiny(locator=False)
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True)
+    batch = ds.sample(2, torch.Generator().manual_seed(0))
+    with pytest.raises(ValueError, match="block_weight_all"):
+        video_loss(model, batch, block_weight=8.0, block_contrast=True)
+    torch.manual_seed(0)
+    loss = video_loss(model, batch, cond_dropout=0.0, block_weight=8.0, block_weight_all=True,
+                      block_contrast=True)[0]
+    assert torch.isfinite(loss)
+    res = train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
+                            run_dir=tmp_path / "run", cache_dir=None,
+                            settings={"steps": 1, "block_weight": 8.0, "block_weight_all": True,
+                                      "block_contrast": True})
+    assert load_checkpoint(res.checkpoint)["config"]["block_contrast"] is True

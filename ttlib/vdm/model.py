@@ -135,7 +135,7 @@ BLOCK_SIGMA_CELLS = 1.0   # a block's bump in the block weights: a block is ~2 x
 
 
 def block_weights(track: torch.Tensor, image_hw, latent_hw, strength: float,
-                  sigma: float = BLOCK_SIGMA_CELLS) -> torch.Tensor:
+                  sigma: float = BLOCK_SIGMA_CELLS, emphasis: torch.Tensor | None = None) -> torch.Tensor:
     """Per-cell loss weights (B, T, 1, h, w) that favour blocks: where each is in each frame and
     where it started (the hole it leaves), from ``track``: (B, T, 2) pixels of the named block, or
     (B, T, N, 2) of N blocks (the batch's ``blocks``: every block of the scene).
@@ -146,6 +146,8 @@ def block_weights(track: torch.Tensor, image_hw, latent_hw, strength: float,
     choose the block but draw it faintly. Motion weights spread their extra weight over the arm too,
     a fifth of the frame; these put it on the blocks' 2 x 2 cells alone (with every block, also on
     the ones that must stay). strength 0: all ones.
+
+    emphasis: (B, N) factors, one a block, that scale its bump (:func:`contrast_emphasis`, session 23).
     """
     if track.ndim == 3 and track.shape[-1] == 2:
         track = track[:, :, None]
@@ -155,10 +157,51 @@ def block_weights(track: torch.Tensor, image_hw, latent_hw, strength: float,
         raise ValueError(f"block weight strength must be >= 0, got {strength}")
     from .locator import cell_bumps
 
-    here = cell_bumps(track, image_hw, latent_hw, sigma).amax(dim=2)         # (B, T, h, w)
+    bumps = cell_bumps(track, image_hw, latent_hw, sigma)                   # (B, T, N, h, w)
+    if emphasis is not None:
+        want = (bumps.shape[0], bumps.shape[2])
+        if tuple(emphasis.shape) != want:
+            raise ValueError(f"emphasis must be (B, N) = {want}, one factor a block, got "
+                             f"{tuple(emphasis.shape)}")
+        bumps = bumps * emphasis[:, None, :, None, None].to(bumps)
+    here = bumps.amax(dim=2)                                                  # (B, T, h, w)
     start = here[:, :1]                                                       # frame 0: the starts
     wts = 1.0 + float(strength) * torch.maximum(here, start)[:, :, None]
     return wts / wts.mean(dim=(1, 2, 3, 4), keepdim=True)
+
+
+CONTRAST_BOOST_MAX = 4.0   # no block's bump weighs more than 4 times as much as before
+
+
+def contrast_emphasis(first_latent: torch.Tensor, starts: torch.Tensor, image_hw,
+                      max_boost: float = CONTRAST_BOOST_MAX) -> torch.Tensor:
+    """Per-block factors (B, N) that make every block cost the loss alike, however faint it is.
+
+    A block's contrast c_n is how far its latent lies from the table's: the largest
+    || z_0(cell) - z_table || over the cells within one of its start (z_table: the median cell of
+    frame 0, which is mostly table). A block drawn wrong costs the squared error about c_n^2, so its
+    factor is (mean_n c_n / c_n)^2, clipped to [1, max_boost]: the faint blocks gain, the bright
+    ones keep the weight they had.
+    Why (session 23): of the shipped model's plans on 128 validation scenes, 6 of 24 aligned when the
+    named block was grey and 79 of 104 otherwise; a grey block lies 3.1 from the table in latent
+    space against 4.3-7.2 for the other colours (300 training clips), so drawing it faintly cost the
+    loss about a quarter of what it costs for a blue one.
+    first_latent: (B, C, h, w) clean latents of frame 0; starts: (B, N, 2) pixels (x, y) of the blocks.
+    """
+    if first_latent.dim() != 4 or starts.dim() != 3 or starts.shape[-1] != 2:
+        raise ValueError(f"first_latent must be (B, C, h, w) and starts (B, N, 2), got "
+                         f"{tuple(first_latent.shape)} and {tuple(starts.shape)}")
+    if max_boost < 1:
+        raise ValueError(f"max_boost must be >= 1, got {max_boost}")
+    from .locator import cell_bumps
+
+    z = first_latent.float()
+    table = z.flatten(2).median(dim=-1).values[:, :, None, None]              # (B, C, 1, 1)
+    away = (z - table).norm(dim=1)                                            # (B, h, w)
+    near = cell_bumps(starts, image_hw, z.shape[-2:], 1.0) > math.exp(-0.5)   # within one cell
+    contrast = (away[:, None] * near).flatten(2).amax(-1).clamp(min=1e-3)     # (B, N)
+    factor = (contrast.mean(dim=1, keepdim=True) / contrast) ** 2
+    return factor.clamp(1.0, max_boost)
 
 
 def end_weights(latents: torch.Tensor, strength: float) -> torch.Tensor:
@@ -194,7 +237,7 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
                locator_weight: float = 0.0, locator_clips: int = 0,
                locator_diffuse: bool = False, track_weight: float = 0.0,
                block_weight: float = 0.0, block_weight_all: bool = False,
-               end_weight: float = 0.0) -> tuple[torch.Tensor, dict]:
+               end_weight: float = 0.0, block_contrast: bool = False) -> tuple[torch.Tensor, dict]:
     """The EDM loss of one batch of clips (``ClipDataset.sample``), with conditioning dropout.
 
     weight 1 / c_out^2 per clip, sigmas ln-normal(P_MEAN, P_STD); the dropped clips lose the context
@@ -212,7 +255,8 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
     every frame against where the named block is in that frame (the batch's ``track``).
     block_weight > 0 weights each latent cell by :func:`block_weights` on the named block (the
     batch's ``track``), or with ``block_weight_all`` on every block of the scene (its ``blocks``),
-    times the motion weights when both are on, scaled back to mean 1.
+    times the motion weights when both are on, scaled back to mean 1. ``block_contrast`` (with
+    ``block_weight_all``) scales each block's bump by :func:`contrast_emphasis`: faint blocks more.
     end_weight > 0 weights each frame by :func:`end_weights` (the last frame most), times the rest.
     Random draws come from torch's global generator, which ``ttlib.train.fit`` seeds every step.
     """
@@ -244,8 +288,14 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
         key = "blocks" if block_weight_all else "track"
         if key not in batch:
             raise ValueError(f"block_weight > 0 needs clips with their {key} (ClipDataset(points=True))")
-        on_blocks = block_weights(batch[key], batch["first_frames"].shape[-2:], x0.shape[-2:],
-                                  block_weight).to(x0.device)
+        if block_contrast and not block_weight_all:
+            raise ValueError("block_contrast weighs each block against the scene's others: it needs "
+                             "block_weight_all")
+        image_hw = batch["first_frames"].shape[-2:]
+        emphasis = (contrast_emphasis(batch["latents"][:, 0], batch[key][:, 0], image_hw)
+                    if block_contrast else None)
+        on_blocks = block_weights(batch[key], image_hw, x0.shape[-2:], block_weight,
+                                  emphasis=emphasis).to(x0.device)
         cells = _times(cells, on_blocks)
     if end_weight:
         cells = _times(cells, end_weights(x0, end_weight))

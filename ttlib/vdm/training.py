@@ -91,7 +91,8 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     clips' latents are kept between stages ("auto": ``latent_cache`` beside run_dir; None: none).
     settings: training settings that replace the profile's for this stage (steps, batch_size, lr,
     schedule, warmup_steps, ema_decay, ckpt_every, motion_weight, locator_weight, locator_clips,
-    locator_diffuse, track_weight, block_weight, block_weight_all, end_weight), e.g. a longer run. unet:
+    locator_diffuse, track_weight, block_weight, block_weight_all, block_contrast, end_weight), e.g. a
+    longer run. unet:
     UNetConfig fields that replace the profile's (e.g. ``{"pooled_context": True}``;
     ``{"locator": True}`` with a ``locator_weight`` or ``track_weight`` setting trains the head of
     ``ttlib.vdm.locator``; the block weights need no head).
@@ -141,6 +142,9 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
         provenance["block_weight"] = block
     if block_all:
         provenance["block_weight_all"] = True
+    contrast = bool(s.get("block_contrast", False)) and block > 0
+    if contrast:
+        provenance["block_contrast"] = True
     end = float(s.get("end_weight", 0.0))
     if end:
         provenance["end_weight"] = end
@@ -152,7 +156,7 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
         provenance["locator_diffuse"] = True
     sample = data.sample if not extra else (lambda n, g: data.sample(n + extra, g))
     return fit(model, lambda m, b: video_loss(m, b, drop, motion, locate, extra, diffuse, track, block,
-                                                block_all, end),
+                                                block_all, end, contrast),
                sample, tcfg, run_dir=run_dir, config=provenance)
 
 
