@@ -16,3 +16,17 @@ def test_skip_moves_to_the_next_seeds_of_the_split():
 def test_the_training_split_skips_the_sample_seeds():
     seeds = plan_quality.scene_seeds("train", 3, skip=2)
     assert seeds == [102, 103, 104] and all(config.split_of_seed(s) == "train" for s in seeds)
+
+
+def test_by_colour_counts_each_named_blocks_colour():
+    from types import SimpleNamespace
+
+    from ttlib.data.episodes import load_folder, sample_episodes_dir
+    from ttlib.sim.tasks import Task
+
+    eps = load_folder(sample_episodes_dir(), ood=False, limit=3)
+    verdicts = [SimpleNamespace(aligned=a) for a in (True, False, True)]
+    tally = plan_quality.by_colour(eps, verdicts)
+    assert sum(n for _, n in tally.values()) == 3 and sum(k for k, _ in tally.values()) == 2
+    first = eps[0].scene["blocks"][Task.from_dict(eps[0].task).pick]["colour"]
+    assert first in eps[0].prompt and tally[first][0] >= 1     # the prompt names that colour

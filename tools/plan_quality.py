@@ -9,7 +9,8 @@ default since session 18 (`--split test`: the benchmark's test scenes, on which 
 Printed per setting: PSNR and SSIM of the plans against the expert's clip (all frames, and the
 generated frames 1..T-1 alone), the copy-the-first-frame baseline's, the autoencoder's own
 reconstruction of the expert's clip (the ceiling a plan cannot pass), and the judge's aligned rate;
-then the judge's broken rules, counted, and (session 18) each scene's verdict with its numbers.
+then the judge's broken rules, counted, the aligned plans by the named block's colour (session 23),
+and (session 18) each scene's verdict with its numbers.
 """
 from __future__ import annotations
 
@@ -31,6 +32,19 @@ def scene_seeds(split: str, episodes: int, skip: int = 0) -> list[int]:
     else:
         first = range(*config.seed_range(split))
     return list(first[skip:skip + episodes])
+
+
+def by_colour(episodes, verdicts) -> dict[str, tuple[int, int]]:
+    """{colour of the named block: (plans aligned, plans)} (session 23: grey blocks failed most)."""
+    from ttlib.sim.tasks import Task
+
+    out: dict[str, list[int]] = {}
+    for e, v in zip(episodes, verdicts):
+        colour = e.scene["blocks"][Task.from_dict(e.task).pick]["colour"]
+        out.setdefault(colour, [0, 0])
+        out[colour][0] += int(v.aligned)
+        out[colour][1] += 1
+    return {c: (k, n) for c, (k, n) in out.items()}
 
 
 def main() -> None:
@@ -116,6 +130,9 @@ def main() -> None:
         print(f"\n{name}: the judge's broken rules over {len(eps)} plans")
         for rule, n in tally.most_common():
             print(f"  {n:3d}  {rule}")
+        print(f"\n{name}: aligned by the named block's colour")
+        for colour, (k, n) in sorted(by_colour(eps, [v for _, _, v in scenes[name]]).items()):
+            print(f"  {colour:8s} {k:3d} / {n}")
         print(f"\n{name}: each scene")
         for seed, prompt, v in scenes[name]:
             print(f"  seed {seed} {prompt!r}: " + ("aligned" if v.aligned else "; ".join(v.failures)))

@@ -173,33 +173,38 @@ def block_weights(track: torch.Tensor, image_hw, latent_hw, strength: float,
 CONTRAST_BOOST_MAX = 4.0   # no block's bump weighs more than 4 times as much as before
 
 
-def contrast_emphasis(first_latent: torch.Tensor, starts: torch.Tensor, image_hw,
-                      max_boost: float = CONTRAST_BOOST_MAX) -> torch.Tensor:
-    """Per-block factors (B, N) that make every block cost the loss alike, however faint it is.
-
-    A block's contrast c_n is how far its latent lies from the table's: the largest
-    || z_0(cell) - z_table || over the cells within one of its start (z_table: the median cell of
-    frame 0, which is mostly table). A block drawn wrong costs the squared error about c_n^2, so its
-    factor is (mean_n c_n / c_n)^2, clipped to [1, max_boost]: the faint blocks gain, the bright
-    ones keep the weight they had.
-    Why (session 23): of the shipped model's plans on 128 validation scenes, 6 of 24 aligned when the
-    named block was grey and 79 of 104 otherwise; a grey block lies 3.1 from the table in latent
-    space against 4.3-7.2 for the other colours (300 training clips), so drawing it faintly cost the
-    loss about a quarter of what it costs for a blue one.
-    first_latent: (B, C, h, w) clean latents of frame 0; starts: (B, N, 2) pixels (x, y) of the blocks.
-    """
+def block_contrasts(first_latent: torch.Tensor, starts: torch.Tensor, image_hw) -> torch.Tensor:
+    """How far each block lies from the table in latent space, (B, N): the largest
+    || z_0(cell) - z_table || over the cells within one of its start, z_table the median cell of
+    frame 0 (which is mostly table). first_latent: (B, C, h, w) clean latents of frame 0;
+    starts: (B, N, 2) pixels (x, y) of the blocks."""
     if first_latent.dim() != 4 or starts.dim() != 3 or starts.shape[-1] != 2:
         raise ValueError(f"first_latent must be (B, C, h, w) and starts (B, N, 2), got "
                          f"{tuple(first_latent.shape)} and {tuple(starts.shape)}")
-    if max_boost < 1:
-        raise ValueError(f"max_boost must be >= 1, got {max_boost}")
     from .locator import cell_bumps
 
     z = first_latent.float()
     table = z.flatten(2).median(dim=-1).values[:, :, None, None]              # (B, C, 1, 1)
     away = (z - table).norm(dim=1)                                            # (B, h, w)
     near = cell_bumps(starts, image_hw, z.shape[-2:], 1.0) > math.exp(-0.5)   # within one cell
-    contrast = (away[:, None] * near).flatten(2).amax(-1).clamp(min=1e-3)     # (B, N)
+    return (away[:, None] * near).flatten(2).amax(-1).clamp(min=1e-3)
+
+
+def contrast_emphasis(first_latent: torch.Tensor, starts: torch.Tensor, image_hw,
+                      max_boost: float = CONTRAST_BOOST_MAX) -> torch.Tensor:
+    """Per-block factors (B, N) that make every block cost the loss alike, however faint it is.
+
+    A block drawn wrong costs the squared error about c_n^2, c_n its :func:`block_contrasts`, so
+    its factor is (mean_n c_n / c_n)^2, clipped to [1, max_boost]: the faint blocks gain, the bright
+    ones keep the weight they had.
+    Why (session 23): of the shipped model's plans on 128 validation scenes, 6 of 24 aligned when the
+    named block was grey and 79 of 104 otherwise; a grey block lies about half as far from the table
+    in latent space as the other colours (``tools/block_contrast.py``), so drawing it faintly cost
+    the loss about a quarter of what it costs for a blue one. Arguments as :func:`block_contrasts`.
+    """
+    if max_boost < 1:
+        raise ValueError(f"max_boost must be >= 1, got {max_boost}")
+    contrast = block_contrasts(first_latent, starts, image_hw)
     factor = (contrast.mean(dim=1, keepdim=True) / contrast) ** 2
     return factor.clamp(1.0, max_boost)
 
