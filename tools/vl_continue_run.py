@@ -17,7 +17,8 @@ RUN/checkpoint.pt` measures how well it points.
 --block-weight S weights the diffusion loss on the named block's cells, where it is in each frame
 and where it started (`ttlib.vdm.model.block_weights`, session 17); with --block-weight-all on every
 block of the scene. The shipped V+L's last two legs: --motion-weight 4 --block-weight 8 (then 16)
---block-weight-all.
+--block-weight-all. --block-contrast (session 23) scales each block's weight by how faint it is
+against the table (`ttlib.vdm.model.contrast_emphasis`: a grey block about 2.6 times).
 
 `bench vdm` reads data_samples/checkpoints, so to measure it against the shipped one (session 5):
 clone the repo, `ttlib.reproduce.export_checkpoint` this run's checkpoint.pt over the clone's
@@ -53,6 +54,9 @@ if __name__ == "__main__":
                          "(ttlib.vdm.model.block_weights, session 17)")
     ap.add_argument("--block-weight-all", action="store_true",
                     help="the block weights on every block of the scene, not only the named one")
+    ap.add_argument("--block-contrast", action="store_true",
+                    help="with --block-weight-all, scale each block's weight by how faint it is against "
+                         "the table (ttlib.vdm.model.contrast_emphasis, session 23)")
     ap.add_argument("--end-weight", type=float, default=0.0,
                     help="weight the diffusion loss on the clip's last frames: the last 1 + S times the "
                          "first (ttlib.vdm.model.end_weights, session 18)")
@@ -77,6 +81,7 @@ if __name__ == "__main__":
                                       "track_weight": args.track_weight,
                                       "block_weight": args.block_weight,
                                       "block_weight_all": args.block_weight_all,
+                                      "block_contrast": args.block_contrast,
                                       "end_weight": args.end_weight},
                             unet={"locator": True} if args.locator_weight or args.track_weight else None,
                             progress=True)
