@@ -295,3 +295,25 @@ def test_the_contrast_needs_every_block_and_is_recorded(tmp_path, episodes, ae):
                             settings={"steps": 1, "block_weight": 8.0, "block_weight_all": True,
                                       "block_contrast": True})
     assert load_checkpoint(res.checkpoint)["config"]["block_contrast"] is True
+
+
+def test_faint_pick_weights_draw_the_faint_named_blocks_more_often(episodes, ae):
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True)
+    w = ds.faint_pick_weights(2.0)
+    assert w.shape == (len(episodes),) and bool((w >= 1).all()) and bool((w <= 16).all())
+    assert torch.equal(ds.faint_pick_weights(0.0), torch.ones(len(episodes)))
+    # the weights decide which episodes a batch draws: all of it from the one weighted episode
+    ds.episode_weights = torch.tensor([0.0, 1.0, 0.0])
+    batch = ds.sample(6, torch.Generator().manual_seed(0))
+    assert batch["prompts"] == [episodes[1].prompt] * 6
+    with pytest.raises(ValueError, match="points=True"):
+        ClipDataset(episodes, ae, num_frames=4, progress=False).faint_pick_weights()
+    with pytest.raises(ValueError, match=">= 0"):
+        ds.faint_pick_weights(-1.0)
+
+
+def test_train_video_stage_records_the_faint_oversampling(tmp_path, episodes, ae):
+    res = train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
+                            run_dir=tmp_path / "run", cache_dir=None,
+                            settings={"steps": 1, "faint_oversample": 2.0})
+    assert load_checkpoint(res.checkpoint)["config"]["faint_oversample"] == 2.0

@@ -18,7 +18,8 @@ RUN/checkpoint.pt` measures how well it points.
 and where it started (`ttlib.vdm.model.block_weights`, session 17); with --block-weight-all on every
 block of the scene. The shipped V+L's last two legs: --motion-weight 4 --block-weight 8 (then 16)
 --block-weight-all. --block-contrast (session 23) scales each block's weight by how faint it is
-against the table (`ttlib.vdm.model.contrast_emphasis`: a grey block about 2.6 times).
+against the table (`ttlib.vdm.model.contrast_emphasis`: a grey block about 2.6 times);
+--faint-oversample P draws the clips whose named block is faint more often (that factor to the P).
 
 `bench vdm` reads data_samples/checkpoints, so to measure it against the shipped one (session 5):
 clone the repo, `ttlib.reproduce.export_checkpoint` this run's checkpoint.pt over the clone's
@@ -57,6 +58,9 @@ if __name__ == "__main__":
     ap.add_argument("--block-contrast", action="store_true",
                     help="with --block-weight-all, scale each block's weight by how faint it is against "
                          "the table (ttlib.vdm.model.contrast_emphasis, session 23)")
+    ap.add_argument("--faint-oversample", type=float, default=0.0,
+                    help="draw each clip in proportion to its named block's contrast factor to this "
+                         "power (ttlib.vdm.clips.ClipDataset.faint_pick_weights, session 23; 0: alike)")
     ap.add_argument("--end-weight", type=float, default=0.0,
                     help="weight the diffusion loss on the clip's last frames: the last 1 + S times the "
                          "first (ttlib.vdm.model.end_weights, session 18)")
@@ -82,6 +86,7 @@ if __name__ == "__main__":
                                       "block_weight": args.block_weight,
                                       "block_weight_all": args.block_weight_all,
                                       "block_contrast": args.block_contrast,
+                                      "faint_oversample": args.faint_oversample,
                                       "end_weight": args.end_weight},
                             unet={"locator": True} if args.locator_weight or args.track_weight else None,
                             progress=True)

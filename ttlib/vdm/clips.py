@@ -107,6 +107,9 @@ class ClipDataset:
                                          the clip's frames (flipped with them), for the track
     blocks        (B, T, N, 2) float     with ``points=True``: every block's pixel in each frame
                                          (flipped), for the block weights (``video_loss``)
+
+    Episodes are drawn alike, or in proportion to ``episode_weights`` once set (e.g.
+    :meth:`faint_pick_weights`).
     """
 
     def __init__(self, episodes: list, autoencoder, num_frames: int = 8, prompt_field: str = "prompt",
@@ -125,6 +128,8 @@ class ClipDataset:
         self.points = [] if points else None    # one (2, 2) tensor per episode: pick and goal pixels
         self.tracks = [] if points else None    # one (L, 2) tensor per episode: the picked block's pixels
         self.blocks = [] if points else None    # one (L, N, 2) tensor per episode: every block's pixels
+        self.picks = [] if points else None     # the index of each episode's named block
+        self.episode_weights = None             # None: every episode as likely as the next
         ae_key = encoder_fingerprint(self.autoencoder) if cache_dir is not None else None
         for ep in tqdm(episodes, desc="encoding clips", disable=not progress, leave=False):
             frames = frames_to_tensor(np.asarray(_get(ep, "frames")))        # (L, 3, H, W) uint8
@@ -138,10 +143,30 @@ class ClipDataset:
             if points:
                 self.points.append(task_points(ep))
                 self.blocks.append(block_tracks(ep))
-                self.tracks.append(self.blocks[-1][:, _pick(ep)])
+                self.picks.append(_pick(ep))
+                self.tracks.append(self.blocks[-1][:, self.picks[-1]])
 
     def __len__(self) -> int:
         return len(self.frames)
+
+    def faint_pick_weights(self, power: float = 1.0) -> torch.Tensor:
+        """Per-episode weights (N,) that draw the clips whose named block is faint more often: its
+        contrast factor (``ttlib.vdm.model.contrast_emphasis`` on the episode's first frame; 1 for a
+        bright block, up to 4 for a faint one) to the ``power``. Why (session 23): weighting the
+        loss on a faint block's cells moves a plan too little when the clip is one in eight; drawing
+        the clip more often gives it more of the steps. Needs ``points=True``."""
+        from .model import contrast_emphasis
+
+        if self.blocks is None:
+            raise ValueError("faint_pick_weights needs the blocks' pixels: ClipDataset(points=True)")
+        if power < 0:
+            raise ValueError(f"power must be >= 0, got {power}")
+        hw = tuple(self.frames[0].shape[-2:])
+        out = []
+        for e in range(len(self)):
+            factor = contrast_emphasis(self.latents[e][:1].float(), self.blocks[e][:1], hw)[0]
+            out.append(factor[int(self.picks[e])] ** float(power))
+        return torch.stack(out)
 
     def clip(self, e: int, flip: bool = False, generator: torch.Generator | None = None,
              jitter: bool | None = None) -> dict:
@@ -156,7 +181,11 @@ class ClipDataset:
 
     @torch.no_grad()
     def sample(self, batch_size: int, generator: torch.Generator | None = None) -> dict:
-        eps = torch.randint(0, len(self), (batch_size,), generator=generator)
+        if self.episode_weights is None:
+            eps = torch.randint(0, len(self), (batch_size,), generator=generator)
+        else:
+            eps = torch.multinomial(self.episode_weights.float(), batch_size, replacement=True,
+                                    generator=generator)
         flips = torch.rand(batch_size, generator=generator) < self.flip_p
         clips = [self.clip(int(e), bool(f), generator) for e, f in zip(eps, flips)]
         first = torch.stack([c["frames"][0] for c in clips])

@@ -91,8 +91,8 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     clips' latents are kept between stages ("auto": ``latent_cache`` beside run_dir; None: none).
     settings: training settings that replace the profile's for this stage (steps, batch_size, lr,
     schedule, warmup_steps, ema_decay, ckpt_every, motion_weight, locator_weight, locator_clips,
-    locator_diffuse, track_weight, block_weight, block_weight_all, block_contrast, end_weight), e.g. a
-    longer run. unet:
+    locator_diffuse, track_weight, block_weight, block_weight_all, block_contrast, faint_oversample,
+    end_weight), e.g. a longer run. unet:
     UNetConfig fields that replace the profile's (e.g. ``{"pooled_context": True}``;
     ``{"locator": True}`` with a ``locator_weight`` or ``track_weight`` setting trains the head of
     ``ttlib.vdm.locator``; the block weights need no head).
@@ -113,12 +113,15 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     locate = float(s.get("locator_weight", 0.0))
     track = float(s.get("track_weight", 0.0))
     block = float(s.get("block_weight", 0.0))
+    faint = float(s.get("faint_oversample", 0.0))
     if (locate or track) and not model.settings["unet"].get("locator"):
         raise ValueError("locator_weight or track_weight > 0 needs the UNet's locator head: "
                          "pass unet={'locator': True}")
     data = ClipDataset(_episodes(episodes, limit), autoencoder, num_frames=v["frames"],
                        flip_p=0.45, noise_aug_strength=v["noise_aug_strength"], progress=progress,
-                       cache_dir=cache_dir, points=bool(locate or track or block))
+                       cache_dir=cache_dir, points=bool(locate or track or block or faint))
+    if faint:   # clips whose named block is faint drawn more often (ClipDataset.faint_pick_weights)
+        data.episode_weights = data.faint_pick_weights(faint)
     tcfg = TrainConfig(steps=steps or s["steps"], batch_size=s["batch_size"], lr=s["lr"],
                        warmup_steps=s.get("warmup_steps", 100), schedule=s.get("schedule", "cosine"),
                        grad_clip=1.0, ckpt_every=s.get("ckpt_every", 200), seed=seed,
@@ -145,6 +148,8 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     contrast = bool(s.get("block_contrast", False)) and block > 0
     if contrast:
         provenance["block_contrast"] = True
+    if faint:
+        provenance["faint_oversample"] = faint
     end = float(s.get("end_weight", 0.0))
     if end:
         provenance["end_weight"] = end
