@@ -27,15 +27,14 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     dropped = [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(laptop)]
     # the scratch recipe replaces phases 3-5, so their perturbed folders are never read (session 20:
     # the video model's legs read train_extra and train_more_second; session 21's last leg reads
-    # train_wide, and no leg yet the second task on its scenes; session 22: nor train_vast)
-    assert dropped == ["record_perturbed_more", "record_perturbed_extra", "record_train_wide_second",
-                       "record_train_vast"]
-    assert {"train_more", "train_extra", "train_more_second", "train_wide"} <= reproduce.folders_read(laptop)
+    # train_wide; session 23's, train_wide_second and train_vast too)
+    assert dropped == ["record_perturbed_more", "record_perturbed_extra"]
+    assert {"train_more", "train_extra", "train_more_second", "train_wide", "train_wide_second",
+            "train_vast"} <= reproduce.folders_read(laptop)
     # without scratch legs, phases 3-5 read them again
     phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
-        "record_perturbed_turn",                                       # read by the scratch legs alone
-        "record_train_wide_second", "record_train_vast"]
+        "record_perturbed_turn"]                                       # read by the scratch legs alone
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
     ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
     assert reproduce.folders_read(ci) == {"train", "motion"}

@@ -936,6 +936,64 @@ beyond what 64 scenes can tell apart, so what holds the plans back now is elsewh
 size, or its loss: the most frequent broken rule is still another block leaving its place).
 """)
 md(r"""
+Session 23 asked which scenes fail, not how many. Sorted by the colour of the named block, the
+shipped leg 15's plans on 128 validation scenes align 6 of 24 when it is **grey** and 79 of 104
+otherwise; on 64 fresh scenes (seeds 1000152-1000215) 0 of 11 and 44 of 53. Without grey the plans
+would be at 0.83, over the target. Looking at the grey plans, the block does move, to about the
+right place, but faintly: the judge finds 34-47 % of a block where it needs 50 %, or a stacked
+block's centre 4.3-5 px off where 4 are allowed.
+
+Why grey? The diffusion loss is a squared error in latent space, and a block drawn wrong costs about
+the square of how far its latent lies from the table's. Grey is the colour nearest the table:
+""")
+code(r"""
+from ttlib.vdm.clips import block_tracks
+from ttlib.vdm.frames import frames_to_tensor
+from ttlib.vdm.model import block_contrasts, contrast_emphasis
+
+rows = []
+for d in demos:
+    with torch.no_grad():
+        z0 = ae.encode(frames_to_tensor(np.asarray(d.frames[:1])))
+    starts, hw = block_tracks(d)[:1].float(), tuple(np.asarray(d.frames[0]).shape[:2])
+    for block, c, f in zip(d.scene["blocks"], block_contrasts(z0, starts, hw)[0],
+                           contrast_emphasis(z0, starts, hw)[0]):
+        rows.append({"colour": block["colour"], "contrast": float(c), "factor": float(f)})
+by_colour = pd.DataFrame(rows).groupby("colour").mean().sort_values("contrast")
+display(by_colour.round(2))
+""")
+md(r"""
+A grey block lies about half as far from the table as a blue one (on 300 training scenes, 3.3
+against 7.5; `tools/block_contrast.py`), so drawing it at half strength costs the loss about a
+quarter as much. `contrast_emphasis` gives each block a factor that evens this out,
+
+$$f_n = \mathrm{clip}\Big(\big(\tfrac{\bar c}{c_n}\big)^2,\ 1,\ 4\Big), \qquad \bar c = \tfrac{1}{N}\textstyle\sum_m c_m,$$
+
+and the block weights multiply each block's bump by it (`--block-contrast`).
+
+**Exercise 12.** Write the factors of one scene's blocks from their contrasts `c` (a (N,) tensor).
+""")
+code(r"""
+def my_contrast_factors(c, max_boost=4.0):
+    ### BEGIN SOLUTION
+    return ((c.mean() / c) ** 2).clamp(1.0, max_boost)
+    ### END SOLUTION
+""")
+code(r"""
+def ref_contrast_factors(c, max_boost=4.0):
+    # a latent of table (0) with one block per contrast, each alone in its 4 x 4 pixel cell
+    z = torch.zeros(1, 1, 16, 24)
+    starts = torch.tensor([[[4.0 * (2 * n) + 1.5, 1.5] for n in range(len(c))]])
+    for n, cn in enumerate(c):
+        z[0, 0, 0, 2 * n] = cn
+    return contrast_emphasis(z, starts, (64, 96), max_boost)[0]
+
+checks.check(my_contrast_factors, ref_contrast_factors,
+             [(torch.tensor([3.3, 7.5, 6.8, 5.4]),), (torch.tensor([5.0, 5.0]),),
+              (torch.tensor([1.0, 9.0, 9.0]), 2.0)], name="my_contrast_factors")
+""")
+SESSION23_RESULTS
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)

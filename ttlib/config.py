@@ -187,6 +187,12 @@ _PROFILES: dict[str, dict] = {
             # Session 21: 2,400 more on 2,900 scenes (+ train_wide, 1,000 new ones), aligned 0.69
             # (22 of 32; every scene leg 14 aligned, and 4 more); on 64 scenes 41 against 38 (and
             # 39 for 2,400 steps on the old scenes): the best, by no significant margin.
+            # Session 23: the plans failed on grey blocks (0 of 11 on 64 fresh validation scenes,
+            # 44 of 53 otherwise), the colour nearest the table in latent space (tools/block_contrast.py).
+            # 2,400 steps on 4,900 scenes that weigh each block by how faint it is
+            # (ttlib.vdm.model.contrast_emphasis) and draw the clips whose named block is faint more
+            # often (ClipDataset.faint_pick_weights, power 2: grey 41 % of the clips): 54 of 64, grey
+            # 8 of 11, against leg 15's 44 (p = 0.006) and the same leg without the two's 47.
             "stage1_locate": (
                 {**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False},
                 *(_LOCATE_LEG,) * 5,
@@ -199,7 +205,9 @@ _PROFILES: dict[str, dict] = {
                  "end_weight": 6.0},
                 {**_LOCATE_LEG_STRONG, "steps": 1200},
                 {**_LOCATE_LEG_STRONG, "steps": 2400, "data": _WIDER_DATA},
-                {**_LOCATE_LEG_STRONG, "steps": 2400, "data": (*_WIDER_DATA, "train_wide")}),
+                {**_LOCATE_LEG_STRONG, "steps": 2400, "data": (*_WIDER_DATA, "train_wide")},
+                {**_LOCATE_LEG_STRONG, "steps": 2400, "block_contrast": True, "faint_oversample": 2.0,
+                 "data": (*_WIDER_DATA, "train_wide", "train_wide_second", "train_vast")}),
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all"},

@@ -171,7 +171,8 @@ stage_record_train_wide_second = _record_stage(
 # the old ones (session 21), where 400 -> 1,900 (4.75x) had been the largest gain; so 2,000 more
 # scenes, seeds after train_wide's (4000:5000 of its range). A leg on them and train_wide_second
 # (6,800 clips of 4,900 scenes) aligned 45 of 64 fresh validation scenes against the shipped leg's
-# 44, so no shipped leg reads it and the default run skips it; it is here for the next try.
+# 44, so no leg read it in session 22. Session 23's leg reads both (with the faint blocks drawn
+# more often: more grey clips to draw from).
 TRAIN_VAST_EPISODES = {"ci": 4, "laptop": 2000, "gpu": 2000}
 TRAIN_VAST_SEEDS = "8000:14000"           # after train_wide's range (4000:8000)
 stage_record_train_vast = _record_stage(
