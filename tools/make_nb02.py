@@ -992,7 +992,37 @@ checks.check(my_contrast_factors, ref_contrast_factors,
              [(torch.tensor([3.3, 7.5, 6.8, 5.4]),), (torch.tensor([5.0, 5.0]),),
               (torch.tensor([1.0, 9.0, 9.0]), 2.0)], name="my_contrast_factors")
 """)
-SESSION23_RESULTS
+md(r"""
+Two legs of 2,400 steps from leg 15 on session 22's 4,900 scenes tried it: one with the contrast
+emphasis, one that also draws each clip in proportion to its named block's factor squared
+(`ClipDataset.faint_pick_weights(2)`: 41 % of the clips then name a grey block instead of 12 %).
+On 64 fresh validation scenes (seeds 1000152-1000215), against leg 15 and session 22's leg 16 (the
+same flags without either change):
+
+| leg (64 fresh validation scenes) | aligned | grey | not grey | PSNR | SSIM |
+|---|---|---|---|---|---|
+| leg 15 (shipped until session 23) | 44, 0.69 [0.57, 0.79] | 0 / 11 | 44 / 53 | 19.61 | 0.776 |
+| leg 16: the same flags | 47, 0.73 [0.62, 0.83] | 0 / 11 | 47 / 53 | 19.74 | 0.780 |
+| leg 18: + contrast emphasis | 47, 0.73 [0.62, 0.83] | 1 / 11 | 46 / 53 | 19.74 | 0.780 |
+| leg 19: + faint clips drawn more often | **54, 0.84 [0.74, 0.91]** | **8 / 11** | 46 / 53 | **19.79** | **0.781** |
+
+The emphasis alone moved one scene: reweighting the cells of a clip that comes once in eight is too
+little. Drawing the grey clips more often fixed grey and cost the other colours nothing. Those 64
+scenes shaped leg 19, so it was measured on 64 more (seeds 1000216-1000279): 50 against leg 15's 43,
+grey 7 of 8 against 3 of 8.
+""")
+code(r"""
+print(f"leg 19 against leg 15, scenes 1000152-1000215 (11 to 1): p = {paired_sign_test(1, 11):.3f}")
+print(f"leg 19 against leg 16, the same scenes (9 to 2):        p = {paired_sign_test(2, 9):.3f}")
+print(f"leg 19 against leg 15, scenes 1000216-1000279 (10 to 3): p = {paired_sign_test(3, 10):.3f}")
+print("leg 19 on the 128:", rate_with_interval(54 + 50, 128), "| leg 15:", rate_with_interval(44 + 43, 128))
+""")
+md(r"""
+Leg 19 is the shipped model since session 23. Over the 128 scenes it aligns 0.81: for the first
+time the interval lies around the 0.80 target, not below it. What is left: a block placed a few
+pixels off its goal (the most broken rule now), another block leaving its place, and OOD scenes,
+where no words can say which of four look-alike blocks is meant.
+""")
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:

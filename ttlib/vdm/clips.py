@@ -154,7 +154,9 @@ class ClipDataset:
         contrast factor (``ttlib.vdm.model.contrast_emphasis`` on the episode's first frame; 1 for a
         bright block, up to 4 for a faint one) to the ``power``. Why (session 23): weighting the
         loss on a faint block's cells moves a plan too little when the clip is one in eight; drawing
-        the clip more often gives it more of the steps. Needs ``points=True``."""
+        the clip more often gives it more of the steps. With power 2 (grey 41 % of the clips instead
+        of 12 %) the plans aligned 8 of 11 grey scenes instead of 1, the others as before (54 of 64
+        fresh validation scenes against 47). Needs ``points=True``."""
         from .model import contrast_emphasis
 
         if self.blocks is None:
