@@ -1019,7 +1019,8 @@ print("leg 19 on the 128:", rate_with_interval(54 + 50, 128), "| leg 15:", rate_
 """)
 md(r"""
 Leg 19 is the shipped model since session 23. Over the 128 scenes it aligns 0.81: for the first
-time the interval lies around the 0.80 target, not below it. What is left: a block placed a few
+time the interval lies around the 0.80 target, not below it. On the benchmark's 16 test scenes
+(below) it aligns 12, against leg 15's 9. What is left: a block placed a few
 pixels off its goal (the most broken rule now), another block leaving its place, and OOD scenes,
 where no words can say which of four look-alike blocks is meant.
 """)

@@ -192,7 +192,8 @@ _PROFILES: dict[str, dict] = {
             # 2,400 steps on 4,900 scenes that weigh each block by how faint it is
             # (ttlib.vdm.model.contrast_emphasis) and draw the clips whose named block is faint more
             # often (ClipDataset.faint_pick_weights, power 2: grey 41 % of the clips): 54 of 64, grey
-            # 8 of 11, against leg 15's 44 (p = 0.006) and the same leg without the two's 47.
+            # 8 of 11, against leg 15's 44 (p = 0.006) and the same leg without the two's 47; on 64
+            # more scenes 50 against leg 15's 43 (grey 7 of 8 against 3 of 8).
             "stage1_locate": (
                 {**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False},
                 *(_LOCATE_LEG,) * 5,
