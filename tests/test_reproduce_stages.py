@@ -189,3 +189,20 @@ def test_the_log_keeps_each_finished_stage_with_paths_from_the_repo_root(tmp_pat
     assert set(log) == {"older", "fake_first"}
     assert log["fake_first"]["dir"] == "runs/data/x" and log["fake_first"]["outside"] == "/elsewhere/y"
     assert log["fake_first"]["wall_time_s"] >= 0
+
+
+def test_the_shipped_vl_was_trained_by_the_profiles_last_leg():
+    # a leg shipped with tools/ship_vl_leg.py must also be the profile's last stage1_locate leg, or
+    # `reproduce` would make another model than data_samples holds (session 23's review)
+    legs = config.profile_dict("laptop")["vdm"]["stage1_locate"]
+    shipped = json.loads((config.DATA_SAMPLES / "checkpoints" / "vdm_VL" / "checkpoint.json").read_text())
+    last, stored, train = legs[-1], shipped["config"], shipped["train_config"]
+    assert len(shipped["metrics"]["locator_leg_wall_time_s"]) == len(legs)
+    for key in ("locator_weight", "locator_clips", "motion_weight", "block_weight", "end_weight",
+                "faint_oversample"):
+        assert stored.get(key, 0.0) == last.get(key, 0.0), key
+    for key in ("locator_diffuse", "block_weight_all", "block_contrast"):
+        assert bool(stored.get(key, False)) == bool(last.get(key, False)), key
+    for key in ("steps", "lr", "warmup_steps", "ema_decay", "schedule"):
+        assert train[key] == last[key], key
+    assert f"--data {','.join(last['data'])}" in " ".join(shipped["command"])

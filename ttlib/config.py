@@ -84,8 +84,8 @@ def seed_everything(seed: int) -> None:
 _LOCATE_LEG = {"steps": 2000, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
                "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2, "locator_diffuse": True,
                "data": ("train", "train_second"), "modes": ("VL",)}
-# the last three legs' flags (sessions 19-21): the locator at weight 1.0, the motion, block and end
-# weights; and the folders of the 1,900 scenes the last two start from
+# the last four legs' flags (sessions 19-23): the locator at weight 1.0, the motion, block and end
+# weights; and the folders of the 1,900 scenes the last three start from
 _LOCATE_LEG_STRONG = {**_LOCATE_LEG, "locator_weight": 1.0, "motion_weight": 4.0, "block_weight": 16.0,
                       "block_weight_all": True, "end_weight": 6.0}
 _WIDER_DATA = ("train", "train_second", "train_more", "train_extra", "train_more_second")
