@@ -46,7 +46,8 @@ def test_bench_vdm_json(tiny_checkpoints, monkeypatch, tmp_path):
     res = json.loads(out.read_text())
     assert set(res["variants"]) == {"copy_first_frame", "stage0", "V", "VL"}
     for row in res["variants"].values():
-        assert set(row) == {"psnr", "ssim", "fd"} and all(math.isfinite(v) for v in row.values())
+        assert set(row) == {"psnr", "ssim", "fd", "ssim_still", "ssim_moving"}
+        assert all(math.isfinite(v) for v in row.values())
     # a repeated first frame matches the real clip exactly on its first frame only: finite PSNR
     assert res["variants"]["copy_first_frame"]["psnr"] < 100
     assert res["judge"]["gt_aligned"] == 1.0 and res["judge"]["mismatched_aligned"] <= 0.05

@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from ttlib.eval.video import (VideoFeatureNet, compare_videos, frechet_distance, mean_psnr, psnr,
-                              reorder_clips, ssim, train_feature_net, ttfd)
+                              reorder_clips, moving_windows, ssim, ssim_by_region, ssim_frames, ssim_map,
+                              train_feature_net, ttfd)
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -37,6 +38,33 @@ def test_ssim_is_one_for_identical_and_falls_with_noise():
          for a in (0.02, 0.1, 0.3)]
     assert 1 > s[0] > s[1] > s[2]
     assert ssim(v[0], v[0]).shape == (1,)                     # one video (T, 3, H, W)
+
+
+def test_ssim_map_averages_to_ssim_and_splits_still_from_moving():
+    x = videos(1, 4)
+    frames = x[0]
+    torch.testing.assert_close(ssim_map(frames, frames.flip(0)).flatten(1).mean(1),
+                               ssim_frames(frames, frames.flip(0)))
+    # the target: its frame 0 held still, but for a square that changes in frames 1..3
+    target = x[:, :1].repeat(1, 4, 1, 1, 1).clone()
+    target[:, 1:, :, 4:10, 20:28] = 1 - target[:, 1:, :, 4:10, 20:28]
+    copy = target[:, :1].repeat(1, 4, 1, 1, 1)
+    split = ssim_by_region(copy, target)
+    assert split["still"] == pytest.approx(1.0)                 # copying is perfect where nothing moves
+    assert split["moving"] < 0.9
+    # of the 22 x 30 valid windows (11 x 11), those whose top-left corner lies up to 10 px above
+    # or left of the square's rows 4-9 and columns 20-27 see it: rows 0-9 (the image's edge cuts
+    # the rest) and columns 10-27
+    assert split["moving_fraction"] == pytest.approx(10 * 18 / (22 * 30))
+    noisy = (target + 0.05 * torch.randn(target.shape, generator=torch.Generator().manual_seed(1))).clamp(0, 1)
+    both = ssim_by_region(noisy, target)
+    assert both["still"] < 1.0 and both["moving"] > split["moving"]
+    f = both["moving_fraction"]                                 # the split is of the same average
+    assert float(ssim(noisy[:, 1:], target[:, 1:])[0]) == pytest.approx((1 - f) * both["still"] + f * both["moving"])
+    assert moving_windows(target).shape == (1, 3, 22, 30)
+    assert moving_windows(target)[0, 0, 0:10, 10:28].all() and moving_windows(target).sum() == 3 * 10 * 18
+    with pytest.raises(ValueError, match="T >= 2"):
+        ssim_by_region(target[:, :1], target[:, :1])
 
 
 def test_metric_inputs_are_checked():

@@ -1025,6 +1025,93 @@ pixels off its goal (the most broken rule now), another block leaving its place,
 where no words can say which of four look-alike blocks is meant.
 """)
 md(r"""
+## 10 · Where SSIM is lost
+
+One target is still missed: V+L beats copying the first frame on PSNR and TTFD, not on SSIM (0.750
+against 0.795 on the benchmark's test scenes, session 23). How can a "plan" that imagines nothing
+win? SSIM is an average over local 11 x 11 windows, and in most windows of a clip nothing moves: the
+table and the blocks not yet touched. There, the copy is *exact*, and a decoded plan is at best as
+good as the autoencoder. Split the windows of frames $1..T-1$ by whether the expert's clip changed
+any pixel in them (`ttlib.eval.video.moving_windows`), and the average splits with them:
+
+$$\mathrm{SSIM} = (1 - f)\, S_\text{still} + f\, S_\text{moving}, \qquad f = \text{the share of windows that see a change}.$$
+
+Copying gets $S_\text{still} = 1$, so a plan wins on SSIM only if what it gains where things move
+outweighs what it loses where nothing does. For the plan above:
+""")
+code(r"""
+from ttlib.eval.video import moving_windows, ssim_by_region, ssim_map
+
+as_video = lambda v: torch.as_tensor(np.asarray(v)).permute(0, 3, 1, 2)[None]
+with torch.no_grad():
+    recon = ae.decode(ae.encode(as_video(truth)[0]))
+recon = ((recon.clamp(-1, 1) + 1) * 127.5).round().to(torch.uint8)[None]
+rows = {"copy the first frame": as_video(np.repeat(truth[:1], len(truth), 0)),
+        "autoencoder of the truth": recon, "stage 0": as_video(plan_0), "V+L": as_video(plan_vl)}
+display(pd.DataFrame({k: ssim_by_region(v, as_video(truth)) for k, v in rows.items()}).T.round(3))
+
+t = len(truth) - 1                                     # the last frame: where the most has moved
+moving = moving_windows(as_video(truth))[0, t - 1]
+fig, axes = plt.subplots(1, 3, figsize=(10, 2.2))
+for ax, (name, v) in zip(axes, [("copy", rows["copy the first frame"]), ("V+L", rows["V+L"])]):
+    m = ssim_map(v[0, t:t + 1].float() / 255, as_video(truth)[0, t:t + 1].float() / 255).mean(1)[0]
+    ax.imshow(m, vmin=0, vmax=1, cmap="viridis"); ax.set_title(f"SSIM map, {name}", fontsize=9); ax.axis("off")
+axes[2].imshow(moving, cmap="gray"); axes[2].set_title("windows that see a change", fontsize=9)
+axes[2].axis("off");
+""")
+md(r"""
+**Exercise 13.** Write `my_moving_windows(video, change, size)`: from one video (T, 3, H, W) in
+[0, 1], the (T - 1, H - size + 1, W - size + 1) boolean map of the windows of frames 1..T-1 that hold
+at least one pixel whose mean absolute difference from frame 0 over the colours exceeds `change`.
+(Hint: "any pixel in the window" is a max-pool with stride 1.)
+""")
+code(r"""
+import torch.nn.functional as F
+
+def my_moving_windows(video, change=0.04, size=11):
+    ### BEGIN SOLUTION
+    changed = ((video[1:] - video[:1]).abs().mean(1) > change).float()
+    return F.max_pool2d(changed[:, None], size, 1)[:, 0] > 0
+    ### END SOLUTION
+""")
+code(r"""
+clip = as_video(truth)[0].float() / 255
+checks.check(my_moving_windows, lambda v, c=0.04, s=11: moving_windows(v[None], c, s)[0],
+             [(clip,), (clip, 0.1), (clip, 0.02, 7)], name="my_moving_windows")
+""")
+md(r"""
+On 24 validation scenes (seeds 1000344-1000367) with the shipped leg 19, `tools/detail_probe.py`
+(results/detail_probe_val24.txt) gives, for frames 1..T-1, with 35 % of the windows moving:
+
+| frames 1..T-1 | SSIM | where nothing moved | where something did | aligned |
+|---|---|---|---|---|
+| copy the first frame | 0.777 | 1.000 | 0.371 | 0 / 24 |
+| autoencoder of the expert's clip | 0.954 | 0.970 | 0.925 | 24 / 24 |
+| V+L plans | 0.757 | 0.914 | 0.472 | 19 / 24 |
+| + the live frame's lost detail, gated | 0.759 | 0.922 | 0.463 | 19 / 24 |
+| + still cells pulled onto the first frame's latent ($\kappa$ = 0.3) | 0.771 | 0.941 | 0.461 | 19 / 24 |
+| + the same, $\kappa$ = 0.6 | 0.782 | 0.955 | 0.466 | 17 / 24 |
+
+The plans beat copying where things move (0.47 against 0.37) and lose where nothing does (0.91
+against 1.00), and the still windows are two thirds of the clip. Two fixes were tried that use the
+live frame, which every plan is given anyway:
+
+* the **detail** the autoencoder lost on the live frame, $r = x_0 - \mathcal{D}(\mathcal{E}(x_0))$, is
+  exact, and can be added back wherever the plan still shows the first frame,
+  $x_t = \mathcal{D}(z_t) + m_t\, r$ with $m_t = \exp(-(|\mathcal{D}(z_t) - \mathcal{D}(\mathcal{E}(x_0))| / \tau)^2)$.
+  It wins 0.002: the still windows are not lost to blur;
+* pulling the latent cells that *nearly* show the first frame onto it wins up to 0.025, but at
+  $\kappa$ = 0.6 it also pulls faint moves back, and 2 plans of 24 lose their block.
+
+So of the 0.086 the plans lose on still windows, the decoder's blur is about 0.01: most of the
+rest is the plan's latents drifting a little off the first frame's where nothing should move (the
+pull at $\kappa$ = 0.6 brings the still windows to 0.955, near the autoencoder's 0.970). A pull
+cannot tell that drift from a faint move, which is why it costs plans. Neither fix is in `generate`:
+one buys nothing, the other buys SSIM with alignment, and even it would leave the benchmark short
+(the moving windows are where a plan must win). The benchmark prints the two halves for every
+model (`ssim_still`, `ssim_moving`).
+""")
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)

@@ -11,6 +11,9 @@ this process, and is the ground truth (a seed whose expert fails is skipped and 
 * ``variants``: PSNR, SSIM and TTFD (the course's Frechet distance, never comparable to published
   FVD) of each model's plans against the ground-truth clips, in-distribution scenes, regular
   prompts; ``copy_first_frame`` repeats the live frame T times (a model that imagines nothing).
+  ``ssim_still`` / ``ssim_moving``: the SSIM of frames 1..T-1 on the windows where the expert's
+  clip changed nothing / something (``ttlib.eval.video.ssim_by_region``): copying scores 1 on the
+  first, so they show where a plan wins or loses SSIM against it.
 * ``judge``: the alignment judge validated on the ground truth (``gt_aligned``) and on videos
   paired with another episode's intent (``mismatched_aligned``).
 * ``alignment``: the share of plans the judge calls aligned, per model, test set and prompt kind.
@@ -86,7 +89,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     from ttlib import config
     from ttlib.bench import cpu_times, steal_fraction
     from ttlib.eval.alignment import validate_judge
-    from ttlib.eval.video import compare_videos, ttfd
+    from ttlib.eval.video import compare_videos, ssim_by_region, ttfd
     from ttlib.vdm.autoencoder import reconstruction_psnr
     from ttlib.eval.alignment import subsample
     from ttlib.vdm.features import load_feature_net
@@ -135,7 +138,9 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
         videos = p.get("prompt", p.get("none"))
         cmp = compare_videos(_chw(videos), real)
         fd = ttfd(features, _chw(videos), real) if len(videos) >= 2 else None   # a covariance needs 2
-        variants[k] = {"psnr": cmp["psnr_db"], "ssim": cmp["ssim"], "fd": fd}
+        split = ssim_by_region(_chw(videos), real)   # where SSIM is won or lost (session 24)
+        variants[k] = {"psnr": cmp["psnr_db"], "ssim": cmp["ssim"], "fd": fd,
+                       "ssim_still": split["still"], "ssim_moving": split["moving"]}
     result["variants"] = variants
     result["judge"] = validate_judge(ind + ood, frames_per_video=T)
     alignment = {}
@@ -163,10 +168,12 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
 def report(res: dict) -> str:
     lines = [f"autoencoder PSNR {res['autoencoder_psnr']:.2f} dB (held-out frames)",
              f"one V+L plan: {res['seconds_per_plan']:.2f} s ({res['sampler_steps']} Heun steps, guidance)",
-             "", "| plans vs ground truth | PSNR (dB) | SSIM | TTFD |", "|---|---|---|---|"]
+             "", "| plans vs ground truth | PSNR (dB) | SSIM | TTFD | SSIM where nothing moved / where something did |",
+             "|---|---|---|---|---|"]
     for k, m in res["variants"].items():
         fd = "n/a" if m["fd"] is None else f"{m['fd']:.3f}"
-        lines.append(f"| {k} | {m['psnr']:.2f} | {m['ssim']:.3f} | {fd} |")
+        split = (f"{m['ssim_still']:.3f} / {m['ssim_moving']:.3f}" if "ssim_still" in m else "n/a")
+        lines.append(f"| {k} | {m['psnr']:.2f} | {m['ssim']:.3f} | {fd} | {split} |")
     j = res["judge"]
     lines += ["", f"judge: ground truth aligned {j['gt_aligned']:.3f} (target >= 0.98), "
                   f"mismatched aligned {j['mismatched_aligned']:.3f} (target <= 0.05)", "",

@@ -82,7 +82,14 @@ def gaussian_window(size: int = 11, sigma: float = 1.5) -> torch.Tensor:
 
 def ssim_frames(x: torch.Tensor, y: torch.Tensor, size: int = 11, sigma: float = 1.5,
                 k1: float = 0.01, k2: float = 0.03) -> torch.Tensor:
-    """SSIM of each image pair (N,), images (N, C, H, W) in [0, 1]; the map over the valid region.
+    """SSIM of each image pair (N,), images (N, C, H, W) in [0, 1]: the mean of :func:`ssim_map`."""
+    return ssim_map(x, y, size, sigma, k1, k2).flatten(1).mean(1)
+
+
+def ssim_map(x: torch.Tensor, y: torch.Tensor, size: int = 11, sigma: float = 1.5,
+             k1: float = 0.01, k2: float = 0.03) -> torch.Tensor:
+    """SSIM's local map (N, C, H - size + 1, W - size + 1) of images (N, C, H, W) in [0, 1], over
+    the valid region (each value the window centred ``size // 2`` pixels in).
 
     SSIM = (2 mu_x mu_y + C1)(2 s_xy + C2) / ((mu_x^2 + mu_y^2 + C1)(s_x^2 + s_y^2 + C2)): local
     means, variances and covariance under the Gaussian window compare luminance, contrast and
@@ -101,8 +108,7 @@ def ssim_frames(x: torch.Tensor, y: torch.Tensor, size: int = 11, sigma: float =
     var_y = blur(y * y) - mu_y**2
     cov = blur(x * y) - mu_x * mu_y
     c1, c2 = k1**2, k2**2
-    smap = ((2 * mu_x * mu_y + c1) * (2 * cov + c2)) / ((mu_x**2 + mu_y**2 + c1) * (var_x + var_y + c2))
-    return smap.flatten(1).mean(1)
+    return ((2 * mu_x * mu_y + c1) * (2 * cov + c2)) / ((mu_x**2 + mu_y**2 + c1) * (var_x + var_y + c2))
 
 
 def ssim(pred, target) -> torch.Tensor:
@@ -111,6 +117,36 @@ def ssim(pred, target) -> torch.Tensor:
     b, tt = p.shape[:2]
     per_frame = ssim_frames(p.flatten(0, 1).double(), t.flatten(0, 1).double())
     return per_frame.reshape(b, tt).mean(1).float()
+
+
+def moving_windows(target, change: float = 0.04, size: int = 11) -> torch.Tensor:
+    """Which of SSIM's windows see a change: (B, T - 1, H - size + 1, W - size + 1) bool over frames
+    1..T-1 of ``target`` videos, True where the size x size window holds a pixel whose mean absolute
+    difference from frame 0 over the colours exceeds ``change`` (in [0, 1] units)."""
+    t = _as_videos(target, "target")
+    if t.shape[1] < 2:
+        raise ValueError(f"moving windows compare frames 1..T-1 with frame 0: give T >= 2, got {t.shape[1]}")
+    changed = ((t[:, 1:] - t[:, :1]).abs().mean(2) > change).float()          # (B, T - 1, H, W)
+    b, n = changed.shape[:2]
+    windows = F.max_pool2d(changed.flatten(0, 1)[:, None], size, 1)[:, 0] > 0   # any pixel changed
+    return windows.reshape(b, n, *windows.shape[-2:])
+
+
+def ssim_by_region(pred, target, change: float = 0.04, size: int = 11) -> dict:
+    """Where a video's SSIM is won or lost: the mean of SSIM's local map over the windows of frames
+    1..T-1 that see no pixel the target changed from its frame 0 (``still``) and over those that
+    see one (``moving``, :func:`moving_windows`), and the share of moving windows.
+
+        SSIM of frames 1..T-1 = (1 - f) * still + f * moving,   f = moving_fraction
+
+    Copying the first frame scores 1 on every still window, so a plan beats it on SSIM only if
+    what it gains where things move outweighs what it loses where nothing does (session 24).
+    """
+    p, t = _pair(pred, target)
+    moving = moving_windows(t, change, size).flatten(0, 1)
+    smap = ssim_map(p[:, 1:].flatten(0, 1).double(), t[:, 1:].flatten(0, 1).double(), size).mean(1)
+    pick = lambda m: float(smap[m].mean()) if bool(m.any()) else float("nan")  # noqa: E731
+    return {"still": pick(~moving), "moving": pick(moving), "moving_fraction": float(moving.float().mean())}
 
 
 def compare_videos(pred, target) -> dict:

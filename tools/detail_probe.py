@@ -1,0 +1,150 @@
+"""Where do the plans lose SSIM against copying the first frame, and does the detail the
+autoencoder lost on the live frame win it back? (session 24)
+
+    python tools/detail_probe.py [--vl CHECKPOINT] [--split val] [--skip 344] [--episodes 24]
+                                 [--taus 0.05,0.1,0.2] [--kappas 0.3,0.6] [--guidance 1:3]
+                                 [--guidance-drop all]
+
+A plan's frames are decoded from latents, so even a perfect plan is only as sharp as the
+autoencoder, while copying the first frame keeps every pixel of it. The live frame x_0 is known
+exactly, so the autoencoder's error on it, r = x_0 - D(E(x_0)), can be added back:
+
+    plain        x_t = D(z_t)
+    detail       x_t = D(z_t) + r                        (everywhere)
+    gated tau    x_t = D(z_t) + m_t * r,   m_t = exp(-(|D(z_t) - D(E(x_0))| / tau)^2)
+    snap kappa   z_t <- z_t + g_t * (E(x_0) - z_t),   g_t = exp(-(|z_t - E(x_0)| / kappa)^2),
+                 then gated detail: latent cells that nearly show the first frame are put onto it
+
+The same plans' latents (one V+L plan per scene, regular prompt) are decoded each way. Printed per
+decoding: PSNR and SSIM against the expert's clip, SSIM on the windows where the clip changed
+nothing and where it changed something (`ttlib.eval.video.ssim_by_region`), and the judge's
+aligned count; copying the first frame and the autoencoder's reconstruction of the truth for
+reference.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+
+def add_first_frame_detail(frames: torch.Tensor, first_frame, autoencoder, tau: float | None = 0.1):
+    """Decoded frames (T, 3, H, W) in [-1, 1] + m_t * r, r = x_0 - D(E(x_0)) the detail the
+    autoencoder lost on the live frame x_0 ((H, W, 3) uint8); ``tau=None``: no gate (m_t = 1)."""
+    from ttlib.vdm.sampling import check_first_frame
+
+    first = check_first_frame(first_frame, autoencoder.cfg.image_hw)
+    x0 = first.float() / 127.5 - 1
+    rec0 = autoencoder.decode(autoencoder.encode(first))                  # (1, 3, H, W)
+    gate = torch.ones_like(frames[:, :1]) if tau is None else detail_gate(frames, rec0, tau)
+    return (frames + gate * (x0 - rec0)).clamp(-1, 1)
+
+
+def detail_gate(frames: torch.Tensor, rec0: torch.Tensor, tau: float) -> torch.Tensor:
+    """m_t = exp(-(|frames - rec0| / tau)^2) per pixel (T, 1, H, W), |.| the mean over colours:
+    1 where the plan shows what the decoder's first frame showed, about 0 a few tau away."""
+    if tau <= 0:
+        raise ValueError(f"tau must be > 0 (or None for no gate), got {tau}")
+    return torch.exp(-((frames - rec0).abs().mean(-3, keepdim=True) / tau) ** 2)
+
+
+def main() -> None:
+    from plan_quality import scene_seeds
+
+    from ttlib.bench.vdm import _chw, record_scenes
+    from ttlib.eval.alignment import intent_of, judge, subsample
+    from ttlib.eval.video import compare_videos, ssim_by_region
+    from ttlib.vdm.frames import to_uint8
+    from ttlib.vdm.sampling import default_autoencoder, default_model, generate
+    from ttlib.vdm.training import load_video_model
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--vl", help="V+L checkpoint (default: the shipped one)")
+    ap.add_argument("--split", default="val", choices=("val", "test", "train"))
+    ap.add_argument("--skip", type=int, default=344)
+    ap.add_argument("--episodes", type=int, default=24)
+    ap.add_argument("--taus", default="0.05,0.1,0.2")
+    ap.add_argument("--kappas", default="0.3,0.6")
+    ap.add_argument("--guidance", default="1:3", help="first:last frame's guidance scale")
+    ap.add_argument("--guidance-drop", default="all", choices=("all", "context"))
+    ap.add_argument("--steps", type=int, default=25)
+    args = ap.parse_args()
+    taus = [float(t) for t in args.taus.split(",") if t]
+    guidance = tuple(float(g) for g in args.guidance.split(":"))
+    kappas = [float(k) for k in args.kappas.split(",") if k]
+
+    model = load_video_model(args.vl) if args.vl else default_model()
+    ae = default_autoencoder()
+    T = model.settings["num_frames"]
+    eps, _ = record_scenes(scene_seeds(args.split, args.episodes, args.skip), False, progress=False)
+    real = np.stack([subsample(e.frames, T) for e in eps])
+    t0 = time.perf_counter()
+    latents = [generate(e.frames[0], e.prompt, steps=args.steps, seed=int(e.seed), model=model,
+                        autoencoder=ae, return_latents=True, guidance=guidance,
+                        guidance_drop=args.guidance_drop)[1][0] for e in eps]
+    print(f"# {len(eps)} scenes ({args.split}, from {args.skip}), guidance {args.guidance} without "
+          f"{args.guidance_drop}, {time.perf_counter() - t0:.0f} s of plans")
+
+    decodings = {"copy first frame": lambda i, z: np.repeat(real[i][:1], T, 0)}
+
+    def decode_with(tau):
+        def f(i, z):
+            with torch.no_grad():
+                x = add_first_frame_detail(ae.decode(z), eps[i].frames[0], ae, tau=tau)
+            out = to_uint8(x).permute(0, 2, 3, 1).numpy()
+            out[0] = eps[i].frames[0]
+            return out
+        return f
+
+    def plain(i, z):
+        with torch.no_grad():
+            out = to_uint8(ae.decode(z)).permute(0, 2, 3, 1).numpy()
+        out[0] = eps[i].frames[0]
+        return out
+
+    def reconstruction(i, z):
+        with torch.no_grad():
+            clip = torch.from_numpy(real[i]).permute(0, 3, 1, 2)
+            return to_uint8(ae.decode(ae.encode(clip))).permute(0, 2, 3, 1).numpy()
+
+    decodings["autoencoder on the truth"] = reconstruction
+    decodings["plain"] = plain
+    decodings["detail, no gate"] = decode_with(None)
+    for t in taus:
+        decodings[f"detail, gate tau {t:g}"] = decode_with(t)
+
+    def snapped(kappa, tau):
+        # the latent analogue: cells whose latent lies within about kappa of the first frame's are
+        # pulled onto it, then the pixel detail is added (tau)
+        def f(i, z):
+            with torch.no_grad():
+                z0 = ae.encode(torch.from_numpy(eps[i].frames[0]).permute(2, 0, 1)[None])
+                g = torch.exp(-((z - z0).abs().mean(1, keepdim=True) / kappa) ** 2)
+                x = add_first_frame_detail(ae.decode(z + g * (z0 - z)), eps[i].frames[0], ae, tau=tau)
+            out = to_uint8(x).permute(0, 2, 3, 1).numpy()
+            out[0] = eps[i].frames[0]
+            return out
+        return f
+
+    for k in kappas:
+        decodings[f"latent snap {k:g} + detail {taus[-1]:g}"] = snapped(k, taus[-1])
+
+    # where SSIM is lost: windows that see a pixel the expert's clip changed (moving) or none (still)
+    print(f"# windows of frames 1..T-1 that see a change: "
+          f"{ssim_by_region(_chw(real), _chw(real))['moving_fraction']:.2f}")
+    for name, f in decodings.items():
+        videos = np.stack([f(i, z) for i, z in enumerate(latents)])
+        cmp = compare_videos(_chw(videos), _chw(real))
+        gen = compare_videos(_chw(videos[:, 1:]), _chw(real[:, 1:]))
+        split = ssim_by_region(_chw(videos), _chw(real))
+        still, move = split['still'], split['moving']
+        aligned = sum(judge(v, intent_of(e)).aligned for v, e in zip(videos, eps))
+        print(f"{name:28s} PSNR {cmp['psnr_db']:.2f}  SSIM {cmp['ssim']:.3f}  "
+              f"(frames 1..T-1: {gen['psnr_db']:.2f} / {gen['ssim']:.3f}; still {still:.3f}, "
+              f"moving {move:.3f})  aligned {aligned} / {len(eps)}")
+
+
+if __name__ == "__main__":
+    main()
