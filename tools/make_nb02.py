@@ -1018,10 +1018,29 @@ print(f"leg 19 against leg 15, scenes 1000216-1000279 (10 to 3): p = {paired_sig
 print("leg 19 on the 128:", rate_with_interval(54 + 50, 128), "| leg 15:", rate_with_interval(44 + 43, 128))
 """)
 md(r"""
-Leg 19 is the shipped model since session 23. Over the 128 scenes it aligns 0.81: for the first
-time the interval lies around the 0.80 target, not below it. On the benchmark's 16 test scenes
-(below) it aligns 12, against leg 15's 9. What is left: a block placed a few
-pixels off its goal (the most broken rule now), another block leaving its place, and OOD scenes,
+Leg 19 was shipped in session 23. Over the 128 scenes it aligns 0.81: for the first time the
+interval lies around the 0.80 target, not below it. On the benchmark's 16 test scenes it aligned 12,
+against leg 15's 9.
+
+Session 24 ran leg 19's recipe twice more, each leg from the last (legs 20 and 21, 1,639 s and
+1,307 s), and measured each on scenes no leg had been chosen on:
+
+| 64 fresh validation scenes | leg 19 | the new leg | scenes only leg 19 / only the new leg aligns |
+|---|---|---|---|
+| seeds 1000280-1000343, leg 20 | 47, 0.73 [0.62, 0.83], 19.56 / 0.760 | 50, 0.78 [0.67, 0.86], 19.68 / 0.765 | 1 / 4 |
+| seeds 1000368-1000431, leg 21 | 53, 0.83 [0.72, 0.90], 19.86 / 0.783 | **58, 0.91 [0.81, 0.96]**, 19.89 / 0.785 | 0 / 5 |
+""")
+code(r"""
+print(f"leg 20 against leg 19 (4 to 1): p = {paired_sign_test(1, 4):.3f}")
+print(f"leg 21 against leg 19 (5 to 0): p = {paired_sign_test(0, 5):.3f}")
+print("leg 19 on all 192 validation scenes since session 23:", rate_with_interval(54 + 50 + 47, 192))
+""")
+md(r"""
+Neither test is at 5 %, but every figure moved the same way, and leg 21 is shipped: the profile's
+`stage1_locate` now ends with leg 19's leg three times. Leg 19 itself aligned 0.73 on the first of
+those sets and 0.83 on the second: 64 scenes still move a rate by ten points, which is why the
+course compares two models on the *same* scenes, scene by scene. What is left: another block leaving
+its place (the most broken rule now), a block placed a few pixels off its goal, and OOD scenes,
 where no words can say which of four look-alike blocks is meant.
 """)
 md(r"""

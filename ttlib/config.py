@@ -84,8 +84,8 @@ def seed_everything(seed: int) -> None:
 _LOCATE_LEG = {"steps": 2000, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
                "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2, "locator_diffuse": True,
                "data": ("train", "train_second"), "modes": ("VL",)}
-# the last four legs' flags (sessions 19-23): the locator at weight 1.0, the motion, block and end
-# weights; and the folders of the 1,900 scenes the last three start from
+# the last six legs' flags (sessions 19-24): the locator at weight 1.0, the motion, block and end
+# weights; and the folders of the 1,900 scenes the last five start from
 _LOCATE_LEG_STRONG = {**_LOCATE_LEG, "locator_weight": 1.0, "motion_weight": 4.0, "block_weight": 16.0,
                       "block_weight_all": True, "end_weight": 6.0}
 _WIDER_DATA = ("train", "train_second", "train_more", "train_extra", "train_more_second")
@@ -194,6 +194,9 @@ _PROFILES: dict[str, dict] = {
             # often (ClipDataset.faint_pick_weights, power 2: grey 41 % of the clips): 54 of 64, grey
             # 8 of 11, against leg 15's 44 (p = 0.006) and the same leg without the two's 47; on 64
             # more scenes 50 against leg 15's 43 (grey 7 of 8 against 3 of 8).
+            # Session 24: that leg twice more (legs 20 and 21, each from the last): on 64 fresh
+            # scenes (1000280-1000343) leg 20 aligns 50 against 47 (4 to 1); on 64 more
+            # (1000368-1000431) leg 21 aligns 58 against leg 19's 53 (5 to 0, p = 0.062).
             "stage1_locate": (
                 {**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False},
                 *(_LOCATE_LEG,) * 5,
@@ -207,8 +210,8 @@ _PROFILES: dict[str, dict] = {
                 {**_LOCATE_LEG_STRONG, "steps": 1200},
                 {**_LOCATE_LEG_STRONG, "steps": 2400, "data": _WIDER_DATA},
                 {**_LOCATE_LEG_STRONG, "steps": 2400, "data": (*_WIDER_DATA, "train_wide")},
-                {**_LOCATE_LEG_STRONG, "steps": 2400, "block_contrast": True, "faint_oversample": 2.0,
-                 "data": (*_WIDER_DATA, "train_wide", "train_wide_second", "train_vast")}),
+                *({**_LOCATE_LEG_STRONG, "steps": 2400, "block_contrast": True, "faint_oversample": 2.0,
+                   "data": (*_WIDER_DATA, "train_wide", "train_wide_second", "train_vast")},) * 3),
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all"},
