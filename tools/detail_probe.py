@@ -89,20 +89,21 @@ def main() -> None:
 
     decodings = {"copy first frame": lambda i, z: np.repeat(real[i][:1], T, 0)}
 
+    def as_plan(x, i):
+        """Frames in [-1, 1] -> (T, H, W, 3) uint8 with frame 0 the live frame, as `generate` does."""
+        out = to_uint8(x).permute(0, 2, 3, 1).numpy()
+        out[0] = eps[i].frames[0]
+        return out
+
     def decode_with(tau):
         def f(i, z):
             with torch.no_grad():
-                x = add_first_frame_detail(ae.decode(z), eps[i].frames[0], ae, tau=tau)
-            out = to_uint8(x).permute(0, 2, 3, 1).numpy()
-            out[0] = eps[i].frames[0]
-            return out
+                return as_plan(add_first_frame_detail(ae.decode(z), eps[i].frames[0], ae, tau=tau), i)
         return f
 
     def plain(i, z):
         with torch.no_grad():
-            out = to_uint8(ae.decode(z)).permute(0, 2, 3, 1).numpy()
-        out[0] = eps[i].frames[0]
-        return out
+            return as_plan(ae.decode(z), i)
 
     def reconstruction(i, z):
         with torch.no_grad():
@@ -122,10 +123,8 @@ def main() -> None:
             with torch.no_grad():
                 z0 = ae.encode(torch.from_numpy(eps[i].frames[0]).permute(2, 0, 1)[None])
                 g = torch.exp(-((z - z0).abs().mean(1, keepdim=True) / kappa) ** 2)
-                x = add_first_frame_detail(ae.decode(z + g * (z0 - z)), eps[i].frames[0], ae, tau=tau)
-            out = to_uint8(x).permute(0, 2, 3, 1).numpy()
-            out[0] = eps[i].frames[0]
-            return out
+                return as_plan(add_first_frame_detail(ae.decode(z + g * (z0 - z)), eps[i].frames[0], ae,
+                                                      tau=tau), i)
         return f
 
     for k in kappas:
