@@ -1099,7 +1099,7 @@ checks.check(my_moving_windows, lambda v, c=0.04, s=11: moving_windows(v[None], 
              [(clip,), (clip, 0.1), (clip, 0.02, 7)], name="my_moving_windows")
 """)
 md(r"""
-On 24 validation scenes (seeds 1000344-1000367) with the shipped leg 19, `tools/detail_probe.py`
+On 24 validation scenes (seeds 1000344-1000367) with leg 19 (shipped when it ran), `tools/detail_probe.py`
 (results/detail_probe_val24.txt) gives, for frames 1..T-1, with 35 % of the windows moving:
 
 | frames 1..T-1 | SSIM | where nothing moved | where something did | aligned |
@@ -1129,6 +1129,13 @@ cannot tell that drift from a faint move, which is why it costs plans. Neither f
 one buys nothing, the other buys SSIM with alignment, and even it would leave the benchmark short
 (the moving windows are where a plan must win). The benchmark prints the two halves for every
 model (`ssim_still`, `ssim_moving`).
+
+Where does the drift come from? The motion weights of section 9 weigh the cells that change more
+than the table, so the loss cares less about keeping the table still. A leg without them (leg 22:
+1,200 steps from leg 21 with `--motion-weight 0`) raised both halves by 0.014 on 24 scenes, and
+aligned 51 of 64 fresh scenes against leg 21's 55: the weights buy alignment with the
+background's SSIM. **Exercise 14 (open).** Design a weight that keeps the moved block's share of the
+loss and still gives the table a floor. What would you measure to tell it worked?
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
