@@ -1060,11 +1060,11 @@ outweighs what it loses where nothing does. For the plan above:
 """)
 code(r"""
 from ttlib.eval.video import moving_windows, ssim_by_region, ssim_map
+from ttlib.vdm.frames import to_uint8
 
 as_video = lambda v: torch.as_tensor(np.asarray(v)).permute(0, 3, 1, 2)[None]
 with torch.no_grad():
-    recon = ae.decode(ae.encode(as_video(truth)[0]))
-recon = ((recon.clamp(-1, 1) + 1) * 127.5).round().to(torch.uint8)[None]
+    recon = to_uint8(ae.decode(ae.encode(as_video(truth)[0])))[None]
 rows = {"copy the first frame": as_video(np.repeat(truth[:1], len(truth), 0)),
         "autoencoder of the truth": recon, "stage 0": as_video(plan_0), "V+L": as_video(plan_vl)}
 display(pd.DataFrame({k: ssim_by_region(v, as_video(truth)) for k, v in rows.items()}).T.round(3))

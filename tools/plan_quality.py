@@ -77,7 +77,7 @@ def main() -> None:
     ap.add_argument("--skip", type=int, default=0,
                     help="leave out the split's first K seeds (session 22: validation seeds 1000000-1000063 "
                          "have chosen legs 12-15, so a fresh choice starts at --skip 64; after "
-                         "session 23, at --skip 280)")
+                         "session 24, at --skip 520)")
     args = ap.parse_args()
     if args.skip < 0 or args.episodes < 1:
         ap.error("--skip must be at least 0 and --episodes at least 1")
