@@ -5,6 +5,7 @@ import torch
 from _tools import load_tool
 from ttlib.data.episodes import load_folder, sample_episodes_dir
 from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder
+from ttlib.vdm.still import detail_gate
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -30,4 +31,21 @@ def test_detail_makes_a_still_plan_exact_and_spares_what_moved():
         everywhere = probe.add_first_frame_detail(moved, frame, ae, tau=None)   # no gate
         assert not torch.allclose(everywhere[1][:, far], moved[1][:, far], atol=1e-3)
     with pytest.raises(ValueError, match="tau"):
-        probe.detail_gate(still, rec0, 0.0)
+        detail_gate(still, rec0, 0.0)
+
+
+def test_snap_puts_still_cells_on_the_first_frame_and_leaves_moved_ones():
+    from ttlib.vdm.still import snap_still_cells
+
+    torch.manual_seed(0)
+    z0 = torch.randn(1, 4, 6, 8)
+    z = z0.repeat(3, 1, 1, 1) + 0.1 * torch.randn(3, 4, 6, 8)     # drift everywhere
+    z[1, :, :2, :3] += 2.0                                        # a block moved through frame 1
+    out = snap_still_cells(z, z0, kappa=0.5)
+    moved = torch.zeros(3, 1, 6, 8, dtype=torch.bool)
+    moved[1, :, :2, :3] = True
+    still = ~moved.expand_as(z)
+    assert (out - z0)[still].abs().max() < 0.02                   # drift gone: the first frame's latent
+    torch.testing.assert_close(out[moved.expand_as(z)], z[moved.expand_as(z)], atol=1e-4, rtol=0)
+    with pytest.raises(ValueError, match="kappa"):
+        snap_still_cells(z, z0, kappa=0)

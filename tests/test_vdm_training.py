@@ -256,3 +256,31 @@ def test_a_residual_plan_keeps_a_static_scene_where_the_model_predicts_no_change
     z0 = ae.encode(torch.from_numpy(frame).permute(2, 0, 1)[None])
     for t in range(latents.shape[1]):
         torch.testing.assert_close(latents[0, t], z0[0], atol=1e-4, rtol=0)
+
+
+def test_keep_still_decodes_the_same_latents_with_the_first_frame_where_nothing_moved(episodes, ae):
+    from ttlib.vdm.sampling import still_settings
+    from ttlib.vdm.still import keep_still
+
+    model = tiny_model("VL").eval()
+    ep = episodes[0]
+    run = lambda k: generate(ep.frames[0], ep.prompt, steps=2, seed=1, model=model,  # noqa: E731
+                             autoencoder=ae, keep_still=k, return_latents=True)
+    plain, z = run(False)
+    kept, z_kept = run({"kappa": 1e5, "tau": 0.1})   # a huge kappa calls every cell still
+    assert torch.equal(z, z_kept)                     # the sampler's latents are the same
+    assert not np.array_equal(plain[1:], kept[1:])
+    first = check_first_frame(ep.frames[0], (64, 96))
+    with torch.no_grad():
+        z0 = ae.encode(first)
+        drifted = z0.repeat(4, 1, 1, 1) + 0.05 * torch.randn(4, *z0.shape[1:])   # a still plan
+        x = keep_still(drifted, first, ae, kappa=0.5, tau=0.1)
+        x0 = first.float() / 127.5 - 1
+        assert (ae.decode(drifted) - x0).abs().max() > 0.1   # decoded plainly: not the live frame
+    # every cell snapped: each frame decodes as the first frame, whose lost detail comes back
+    assert (x - x0).abs().max() < 0.02
+    assert still_settings(0.4) == {"kappa": 0.4, "tau": 0.1}
+    assert still_settings(False) is None
+    for bad in (True, -1.0, {"tau": 0.1}, {"kappa": 0.5, "sigma": 1}, "yes"):
+        with pytest.raises(ValueError, match="keep_still"):
+            still_settings(bad)

@@ -14,6 +14,9 @@ exactly, so the autoencoder's error on it, r = x_0 - D(E(x_0)), can be added bac
     gated tau    x_t = D(z_t) + m_t * r,   m_t = exp(-(|D(z_t) - D(E(x_0))| / tau)^2)
     snap kappa   z_t <- z_t + g_t * (E(x_0) - z_t),   g_t = exp(-(|z_t - E(x_0)| / kappa)^2),
                  then gated detail: latent cells that nearly show the first frame are put onto it
+    hard kappa   the same with g_t = sigmoid((kappa - |z_t - E(x_0)|) / (kappa / 10)), nearly a step
+                 (session 25; what generate's keep_still does, ttlib.vdm.still)
+    still cells  one soft gate per cell for the whole clip, from max_t |z_t - E(x_0)| (session 25)
 
 The same plans' latents (one V+L plan per scene, regular prompt) are decoded each way. Printed per
 decoding: PSNR and SSIM against the expert's clip, SSIM on the windows where the clip changed
@@ -31,23 +34,23 @@ import torch
 
 
 def add_first_frame_detail(frames: torch.Tensor, first_frame, autoencoder, tau: float | None = 0.1):
-    """Decoded frames (T, 3, H, W) in [-1, 1] + m_t * r, r = x_0 - D(E(x_0)) the detail the
-    autoencoder lost on the live frame x_0 ((H, W, 3) uint8); ``tau=None``: no gate (m_t = 1)."""
+    """``ttlib.vdm.still.add_first_frame_detail`` for a live frame given as the camera gives it,
+    (H, W, 3) uint8."""
     from ttlib.vdm.sampling import check_first_frame
+    from ttlib.vdm.still import add_first_frame_detail as add
 
-    first = check_first_frame(first_frame, autoencoder.cfg.image_hw)
-    x0 = first.float() / 127.5 - 1
-    rec0 = autoencoder.decode(autoencoder.encode(first))                  # (1, 3, H, W)
-    gate = torch.ones_like(frames[:, :1]) if tau is None else detail_gate(frames, rec0, tau)
-    return (frames + gate * (x0 - rec0)).clamp(-1, 1)
+    return add(frames, check_first_frame(first_frame, autoencoder.cfg.image_hw), autoencoder, tau=tau)
 
 
-def detail_gate(frames: torch.Tensor, rec0: torch.Tensor, tau: float) -> torch.Tensor:
-    """m_t = exp(-(|frames - rec0| / tau)^2) per pixel (T, 1, H, W), |.| the mean over colours:
-    1 where the plan shows what the decoder's first frame showed, about 0 a few tau away."""
-    if tau <= 0:
-        raise ValueError(f"tau must be > 0 (or None for no gate), got {tau}")
-    return torch.exp(-((frames - rec0).abs().mean(-3, keepdim=True) / tau) ** 2)
+def keep_still_cells(z: torch.Tensor, z0: torch.Tensor, kappa: float, grow: int = 0) -> torch.Tensor:
+    """Latents (T, C, h, w) with the cells the plan never moves far from the first frame's latent
+    z0 (1, C, h, w) put onto z0: g = exp(-(max_t |z_t - z0| / kappa)^2), one gate per cell for the
+    whole clip; ``grow`` cells of max-pooling first widen what counts as visited."""
+    change = (z - z0).abs().mean(1, keepdim=True).amax(0, keepdim=True)      # (1, 1, h, w)
+    if grow:
+        change = torch.nn.functional.max_pool2d(change, 2 * grow + 1, stride=1, padding=grow)
+    g = torch.exp(-(change / kappa) ** 2)
+    return z + g * (z0 - z)
 
 
 def main() -> None:
@@ -58,6 +61,7 @@ def main() -> None:
     from ttlib.eval.video import compare_videos, ssim_by_region
     from ttlib.vdm.frames import to_uint8
     from ttlib.vdm.sampling import default_autoencoder, default_model, generate
+    from ttlib.vdm.still import snap_still_cells
     from ttlib.vdm.training import load_video_model
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -67,6 +71,10 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=24)
     ap.add_argument("--taus", default="0.05,0.1,0.2")
     ap.add_argument("--kappas", default="0.3,0.6")
+    ap.add_argument("--only", default="", help="decode only these (comma-separated names) besides "
+                    "copying and the plain plans, e.g. 'hard snap 0.5 + detail 0.1'")
+    ap.add_argument("--hard-kappas", default="", help="near-hard per-frame gates, e.g. 0.3,0.4")
+    ap.add_argument("--still-kappas", default="", help="gates from each cell's largest change, e.g. 0.3,0.6,1")
     ap.add_argument("--guidance", default="1:3", help="first:last frame's guidance scale")
     ap.add_argument("--guidance-drop", default="all", choices=("all", "context"))
     ap.add_argument("--steps", type=int, default=25)
@@ -129,6 +137,45 @@ def main() -> None:
 
     for k in kappas:
         decodings[f"latent snap {k:g} + detail {taus[-1]:g}"] = snapped(k, taus[-1])
+
+    def still_snapped(kappa, grow, tau):
+        # session 25: one gate per latent cell for the whole clip, from the most the plan ever moves
+        # that cell away from the first frame; cells the arm or a block ever visits keep the plan
+        def f(i, z):
+            with torch.no_grad():
+                z0 = ae.encode(torch.from_numpy(eps[i].frames[0]).permute(2, 0, 1)[None])
+                z_new = keep_still_cells(z, z0, kappa, grow)
+                x = ae.decode(z_new)
+                if tau is not None:
+                    x = add_first_frame_detail(x, eps[i].frames[0], ae, tau=tau)
+                return as_plan(x, i)
+        return f
+
+    def hard_snapped(kappa, tau):
+        # session 25: a near-hard gate per frame, g = sigmoid((kappa - c_t) / (kappa / 10)), the
+        # one generate's keep_still uses
+        def f(i, z):
+            with torch.no_grad():
+                z0 = ae.encode(torch.from_numpy(eps[i].frames[0]).permute(2, 0, 1)[None])
+                x = ae.decode(snap_still_cells(z, z0, kappa))
+                if tau is not None:
+                    x = add_first_frame_detail(x, eps[i].frames[0], ae, tau=tau)
+                return as_plan(x, i)
+        return f
+
+    for k in [float(v) for v in args.hard_kappas.split(",") if v]:
+        decodings[f"hard snap {k:g}"] = hard_snapped(k, None)
+        for t in taus:
+            decodings[f"hard snap {k:g} + detail {t:g}"] = hard_snapped(k, t)
+
+    for k in [float(v) for v in args.still_kappas.split(",") if v]:
+        for grow in (0, 1):
+            decodings[f"still cells {k:g} grow {grow}"] = still_snapped(k, grow, None)
+            decodings[f"still cells {k:g} grow {grow} + detail {taus[-1]:g}"] = still_snapped(k, grow, taus[-1])
+
+    if args.only:
+        keep = {"copy first frame", "plain", *(n.strip() for n in args.only.split(","))}
+        decodings = {k: f for k, f in decodings.items() if k in keep}
 
     # where SSIM is lost: windows that see a pixel the expert's clip changed (moving) or none (still)
     print(f"# windows of frames 1..T-1 that see a change: "

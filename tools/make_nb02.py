@@ -28,6 +28,8 @@ the same machine small and trains it:
    an **alignment judge** that decides whether a plan does what was asked;
 8. asking the prompt directly: does the block that moves change when only the prompt does?
 9. a second task that only the prompt can answer: pointing at the named block and at its goal.
+10. where SSIM is lost against copying the first frame;
+11. the static camera's prior, which wins it back in the decoding.
 
 In the `ci` profile everything trains for a few steps (the pictures show the mechanics, not a good
 model); in the `laptop` profile the notebook loads the checkpoints `python -m ttlib reproduce` ships.
@@ -1125,10 +1127,10 @@ live frame, which every plan is given anyway:
 So of the 0.086 the plans lose on still windows, the decoder's blur is about 0.01: most of the
 rest is the plan's latents drifting a little off the first frame's where nothing should move (the
 pull at $\kappa$ = 0.6 brings the still windows to 0.955, near the autoencoder's 0.970). A pull
-cannot tell that drift from a faint move, which is why it costs plans. Neither fix is in `generate`:
-one buys nothing, the other buys SSIM with alignment, and even it would leave the benchmark short
-(the moving windows are where a plan must win). The benchmark prints the two halves for every
-model (`ssim_still`, `ssim_moving`).
+cannot tell that drift from a faint move, which is why it costs plans: one fix buys nothing, the
+other buys SSIM with alignment. (Section 11 finds that a *near-hard* pull can tell them apart, and
+`generate` now uses it.) The benchmark prints the two halves for every model (`ssim_still`,
+`ssim_moving`).
 
 Where does the drift come from? The motion weights of section 9 weigh the cells that change more
 than the table, so the loss cares less about keeping the table still. A leg without them (leg 22:
@@ -1136,6 +1138,103 @@ than the table, so the loss cares less about keeping the table still. A leg with
 aligned 51 of 64 fresh scenes against leg 21's 55: the weights buy alignment with the
 background's SSIM. **Exercise 14 (open).** Design a weight that keeps the moved block's share of the
 loss and still gives the table a floor. What would you measure to tell it worked?
+""")
+md(r"""
+## 11 · The static camera: what nothing moved shows the first frame
+
+The camera never moves, so wherever a plan leaves the scene alone it should show the live frame
+*exactly*. Section 10 found two reasons it does not: the decoder's blur (small) and the latents'
+drift (most of it). Is the drift separable from motion? `tools/still_separation.py` measures, per
+latent cell and frame, how far a plan's latent is from the first frame's,
+$c_t = \overline{|z_t - z_0|}$ (the mean over the 4 channels), grouped by how much the expert's clip
+changed that cell (24 validation scenes, results/still_separation_val24.txt):
+
+| the expert's clip changed the cell by | share of cells | the plan's $c_t$: median | 90 % below |
+|---|---|---|---|
+| less than 0.05 | 0.24 | 0.13 | 0.27 |
+| 0.05 to 0.3 | 0.50 | 0.15 | 0.39 |
+| 0.3 to 1 | 0.09 | 0.70 | 1.64 |
+| more than 1 | 0.17 | 1.61 | 2.67 (10 % below 0.70) |
+
+So a threshold near 0.5 splits them. Section 10's pull, $g = \exp(-(c/\kappa)^2)$, is soft: it pulls
+a cell that changed by $\kappa$ 63 % of the way back, and a grey block arriving on the grey table is
+such a cell. A **near-hard gate** leaves it alone:
+
+$$z_t \leftarrow z_t + g_t\,(z_0 - z_t), \qquad g_t = \sigma\!\left(\frac{\kappa - c_t}{\kappa / 10}\right),$$
+
+then the decoder's lost detail is restored where the decoded plan shows the decoded first frame,
+$x_t = \mathcal{D}(z_t) + m_t\,(x_0 - \mathcal{D}(z_0))$ as in section 10. This is
+`ttlib.vdm.still.keep_still`, and `generate(..., keep_still=...)` applies it (the profile's
+`vdm.sampler.keep_still`, $\kappa = 0.5$, $\tau = 0.1$; `keep_still=False` decodes plainly). It uses
+only the live frame, which every plan is given; it never sees the expert's video.
+""")
+code(r"""
+from ttlib.vdm.still import keep_still, snap_still_cells
+
+plain, z = generate(ep.frames[0], ep.prompt, steps=steps, seed=0, model=vl_model, autoencoder=ae,
+                    keep_still=False, return_latents=True)
+first_t = torch.as_tensor(ep.frames[0]).permute(2, 0, 1)[None]
+with torch.no_grad():
+    z0 = ae.encode(first_t)
+    change = (z[0] - z0).abs().mean(1)                    # c_t, (T, h, w)
+    kept = to_uint8(keep_still(z[0], first_t, ae, kappa=0.5, tau=0.1)).permute(0, 2, 3, 1).numpy()
+kept[0] = ep.frames[0]
+t = len(truth) - 1
+fig, axes = plt.subplots(1, 5, figsize=(13, 2.2))
+panels = [(plain[t], "plain plan"), (change[t].numpy(), "c_t (latent change)"),
+          ((change[t] < 0.5).numpy(), "cells put onto z_0"), (kept[t], "keep_still"), (truth[t], "expert")]
+for ax, (im, title) in zip(axes, panels):
+    ax.imshow(im, **({"cmap": "magma"} if im.ndim == 2 else {})); ax.set_title(title, fontsize=9); ax.axis("off")
+display(pd.DataFrame({name: ssim_by_region(as_video(v), as_video(truth))
+                      for name, v in [("plain", plain), ("keep_still", kept)]}).T.round(3))
+""")
+md(r"""
+**Exercise 15.** Write `my_snap_still_cells(latents, first_latent, kappa)`: latents (T, C, h, w), the
+first frame's latent (1, C, h, w); return the latents with the near-hard gate above applied, frame by
+frame.
+""")
+code(r"""
+def my_snap_still_cells(latents, first_latent, kappa):
+    ### BEGIN SOLUTION
+    change = (latents - first_latent).abs().mean(-3, keepdim=True)
+    gate = torch.sigmoid((kappa - change) / (kappa / 10))
+    return latents + gate * (first_latent - latents)
+    ### END SOLUTION
+""")
+code(r"""
+checks.check(my_snap_still_cells, snap_still_cells,
+             [(z[0], z0, 0.5), (z[0], z0, 0.2), (z0 + 0.1 * torch.randn(3, *z0.shape[1:]), z0, 0.5)],
+             name="my_snap_still_cells")
+""")
+md(r"""
+$\kappa$ was chosen on 24 validation scenes (seeds 1000344-1000367, shipped V+L = leg 21,
+results/detail_probe_val24_session25.txt), frames 1..T-1:
+
+| decoding | SSIM | still | moving | aligned |
+|---|---|---|---|---|
+| copy the first frame | 0.777 | 1.000 | 0.371 | 0 / 24 |
+| plain | 0.760 | 0.916 | 0.477 | 21 / 24 |
+| soft pull, one gate per cell from $\max_t c_t$, $\kappa$ = 1.5 | 0.770 | 0.937 | 0.467 | 16 / 24 |
+| near-hard, $\kappa$ = 0.35, + detail | 0.777 | 0.945 | 0.472 | 21 / 24 |
+| near-hard, $\kappa$ = 0.5, + detail | 0.784 | 0.954 | 0.475 | 21 / 24 |
+| near-hard, $\kappa$ = 0.7 | 0.775 | 0.939 | 0.479 | 18 / 24 |
+
+and then checked once on 64 fresh validation scenes (seeds 1000520-1000583,
+results/detail_probe_val64_session25.txt), with the rule fixed before: keep it if it aligns no fewer
+plans than the plain decoding. All frames:
+
+| decoding | PSNR | SSIM | still | moving | aligned |
+|---|---|---|---|---|---|
+| copy the first frame | 17.78 | 0.793 | 1.000 | 0.371 | 0 / 64 |
+| plain | 19.88 | 0.776 | 0.913 | 0.465 | 58 / 64 |
+| near-hard $\kappa$ = 0.5 + detail | 20.07 | **0.796** | 0.952 | 0.460 | 58 / 64 |
+
+The still windows come to 0.952, near the autoencoder's own 0.970, and the plans lose no
+alignment. Note what this is and is not: the model is the same, only its decoding changed, and the
+moving windows (where a plan must win) did not improve. **Exercise 16 (open).** A cell the arm passes
+over changes a lot at some frames and not at others; the gate is per frame, so it snaps the cell
+back once the arm has left. When is that right, and when would it erase something the plan did
+(think of a block pushed by accident)?
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and

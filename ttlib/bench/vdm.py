@@ -18,6 +18,10 @@ this process, and is the ground truth (a seed whose expert fails is skipped and 
   paired with another episode's intent (``mismatched_aligned``).
 * ``alignment``: the share of plans the judge calls aligned, per model, test set and prompt kind.
   Models without a prompt (stage 0, V) make one plan per scene, reported under both prompt keys.
+* ``keep_still``: the static-camera prior every plan above was decoded with (``generate``'s
+  ``keep_still``, the profile's ``vdm.sampler.keep_still``; None: off), and
+  ``VL_without_keep_still``: the V+L plans of ``variants`` and of the in-distribution regular
+  alignment decoded without it, from the same seeds, so that what the prior adds is on record.
 * ``seconds_per_plan``: one V+L plan (``--steps`` Heun steps with guidance), the mean over the
   in-distribution scenes' regular-prompt plans, on this machine.
 """
@@ -57,8 +61,10 @@ def record_scenes(seeds: list[int], ood: bool, progress: bool = True):
     return eps, failed
 
 
-def plans_for(model, ae, episodes, prompt_field: str | None, steps: int, progress: bool = True):
-    """One plan per episode (T, H, W, 3) uint8, stacked (N, T, H, W, 3)."""
+def plans_for(model, ae, episodes, prompt_field: str | None, steps: int, progress: bool = True,
+              keep_still=None):
+    """One plan per episode (T, H, W, 3) uint8, stacked (N, T, H, W, 3); ``keep_still`` as
+    ``generate``'s (None: the profile's)."""
     from tqdm.auto import tqdm
 
     from ttlib.vdm.sampling import generate
@@ -68,7 +74,7 @@ def plans_for(model, ae, episodes, prompt_field: str | None, steps: int, progres
                    leave=False):
         prompt = getattr(ep, prompt_field) if prompt_field else None
         out.append(generate(ep.frames[0], prompt, steps=steps, seed=int(ep.seed), model=model,
-                            autoencoder=ae))
+                            autoencoder=ae, keep_still=keep_still))
     return np.stack(out)
 
 
@@ -152,6 +158,18 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
             dei = aligned_rate(p.get("deictic_prompt", p.get("none")), eps)
             alignment[k][name] = {"regular": reg, "deictic": dei}
     result["alignment"] = alignment
+    from ttlib.vdm.sampling import still_settings
+
+    result["keep_still"] = still_settings(None)
+    if result["keep_still"] is not None:   # the same V+L plans, decoded without the prior
+        videos = plans_for(models["VL"], ae, ind, "prompt", steps, progress, keep_still=False)
+        cmp = compare_videos(_chw(videos), real)
+        split = ssim_by_region(_chw(videos), real)
+        result["VL_without_keep_still"] = {
+            "psnr": cmp["psnr_db"], "ssim": cmp["ssim"],
+            "fd": ttfd(features, _chw(videos), real) if len(videos) >= 2 else None,
+            "ssim_still": split["still"], "ssim_moving": split["moving"],
+            "aligned_in_distribution_regular": aligned_rate(videos, ind)}
     try:
         load = os.getloadavg()[0]
     except OSError:
@@ -174,6 +192,13 @@ def report(res: dict) -> str:
         fd = "n/a" if m["fd"] is None else f"{m['fd']:.3f}"
         split = (f"{m['ssim_still']:.3f} / {m['ssim_moving']:.3f}" if "ssim_still" in m else "n/a")
         lines.append(f"| {k} | {m['psnr']:.2f} | {m['ssim']:.3f} | {fd} | {split} |")
+    if res.get("VL_without_keep_still"):
+        m, k = res["VL_without_keep_still"], res["keep_still"]
+        fd = "n/a" if m["fd"] is None else f"{m['fd']:.3f}"
+        lines.append(f"| VL without keep_still | {m['psnr']:.2f} | {m['ssim']:.3f} | {fd} | "
+                     f"{m['ssim_still']:.3f} / {m['ssim_moving']:.3f} |")
+        lines.append(f"\nplans decoded with keep_still kappa {k['kappa']:g}, tau {k['tau']}; without it "
+                     f"V+L aligns {m['aligned_in_distribution_regular']:.2f} in-dist regular")
     j = res["judge"]
     lines += ["", f"judge: ground truth aligned {j['gt_aligned']:.3f} (target >= 0.98), "
                   f"mismatched aligned {j['mismatched_aligned']:.3f} (target <= 0.05)", "",

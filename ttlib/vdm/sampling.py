@@ -4,6 +4,8 @@
     EDM Heun from sigma_max to 0       every evaluation guided:
         D = D_uncond + w_t (D_cond - D_uncond),   w_t rising from 1 (first frame) to 3 (last frame)
     frames = decode(x_0)               (+ z_0, the first frame's latent, for a "residual" model)
+    keep_still (where the profile names it): cells that still show the first frame are put onto it,
+                                       and the detail the decoder lost there is restored (ttlib.vdm.still)
 
 The conditional branch sees the context (text tokens ; image token) and the first frame's latent;
 the unconditional one sees the null context and a zero latent, the same inputs the conditioning
@@ -43,7 +45,7 @@ def check_first_frame(first_frame, image_hw) -> torch.Tensor:
 def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int = 0,
              guidance: tuple[float, float] = (1.0, 3.0), model=None, autoencoder=None,
              gesture=None, return_latents: bool = False, progress: bool = False,
-             guidance_drop: str | None = None):
+             guidance_drop: str | None = None, keep_still=None):
     """A video plan: uint8 frames (T, H, W, 3), frame 0 the given one.
 
     first_frame: (H, W, 3) uint8. prompt: the instruction (required by a V+L model, ignored by V).
@@ -56,6 +58,10 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
         that guidance amplifies what the prompt and the image token add, not the first frame.
         Training drops the context alone for 10 % of clips, so both branches are ones it has seen.
         None: the profile's ``vdm.sampler.guidance_drop`` ("all" where it names none).
+    keep_still: the static-camera prior (``ttlib.vdm.still.keep_still``): a dict
+        {"kappa": k, "tau": t}, a number (kappa, tau 0.1), or False for the plain decoding.
+        None: the profile's ``vdm.sampler.keep_still`` (off where it names none).
+    return_latents: also return the latents the sampler drew, (1, T, C, h, w), before keep_still.
     """
     model = model or default_model()
     autoencoder = autoencoder or default_autoencoder()
@@ -74,6 +80,7 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
         guidance_drop = config.profile_dict()["vdm"]["sampler"].get("guidance_drop", "all")
     if guidance_drop not in ("all", "context"):
         raise ValueError(f"guidance_drop must be 'all' or 'context', got {guidance_drop!r}")
+    still = still_settings(keep_still)
     dev = next(model.parameters()).device
     T = s["num_frames"]
     g = torch.Generator().manual_seed(int(seed))
@@ -95,10 +102,37 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     latents = heun_sample(denoiser, x, sigmas, progress=progress)
     if model.target == "residual":   # add the first frame's (clean) latent back
         latents = model.from_target(latents, autoencoder.encode(first).to(dev))
-    frames = to_uint8(autoencoder.decode(latents[0]))            # (T, 3, H, W)
+    if still is None:
+        frames = to_uint8(autoencoder.decode(latents[0]))        # (T, 3, H, W)
+    else:
+        from .still import keep_still as apply_keep_still
+
+        frames = to_uint8(apply_keep_still(latents[0], first.to(dev), autoencoder, **still))
     frames[0] = first[0]
     out = frames.permute(0, 2, 3, 1).cpu().numpy()
     return (out, latents) if return_latents else out
+
+
+def still_settings(keep_still) -> dict | None:
+    """generate's ``keep_still`` -> {"kappa": k, "tau": t} or None (off); None asks the profile."""
+    if keep_still is None:
+        from ttlib import config
+
+        keep_still = config.profile_dict()["vdm"]["sampler"].get("keep_still") or False
+    if keep_still is False or keep_still == 0:
+        return None
+    if isinstance(keep_still, bool):
+        raise ValueError("keep_still=True names no kappa: give {'kappa': 0.5, 'tau': 0.1}, a number "
+                         "(kappa), or False")
+    if isinstance(keep_still, (int, float)):
+        keep_still = {"kappa": float(keep_still)}
+    if not isinstance(keep_still, dict) or set(keep_still) - {"kappa", "tau"} or "kappa" not in keep_still:
+        raise ValueError(f"keep_still must be False, a number (kappa) or a dict with 'kappa' and "
+                         f"optionally 'tau', got {keep_still!r}")
+    out = {"kappa": float(keep_still["kappa"]), "tau": keep_still.get("tau", 0.1)}
+    if out["kappa"] <= 0 or (out["tau"] is not None and out["tau"] <= 0):
+        raise ValueError(f"keep_still's kappa and tau must be > 0, got {out}")
+    return out
 
 
 # -- the shipped checkpoints --------------------------------------------------------------------
