@@ -66,6 +66,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=25)
     ap.add_argument("--guidance-drop", default="all,context",
                     help="what guidance's unconditional branch lacks, one or more (ttlib.vdm.generate)")
+    ap.add_argument("--plain", action="store_true",
+                    help="decode without the static-camera prior (generate's keep_still=False), as "
+                         "every run before session 25 did")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--split", default="val", choices=("val", "test", "train"),
                     help="which scenes: validation (default since session 18: choose models here), the "
@@ -111,8 +114,9 @@ def main() -> None:
             lo, hi = (float(x) for x in g.split(":"))
             t0 = time.perf_counter()
             plans = np.stack([generate(e.frames[0], e.prompt, steps=args.steps, seed=int(e.seed), model=model,
-                                       autoencoder=ae, guidance=(lo, hi), guidance_drop=drop) for e in eps])
-            name = f"V+L plans, guidance {lo:g} -> {hi:g} without {drop}"
+                                       autoencoder=ae, guidance=(lo, hi), guidance_drop=drop,
+                                       keep_still=False if args.plain else None) for e in eps])
+            name = f"V+L plans, guidance {lo:g} -> {hi:g} without {drop}" + (", plain" if args.plain else "")
             verdicts = row(f"{name} ({(time.perf_counter() - t0) / len(eps):.1f} s a plan)", plans)
             reasons[name] = Counter(rule_of(f) for v in verdicts for f in v.failures)
             scenes[name] = [(int(e.seed), e.prompt, v) for e, v in zip(eps, verdicts)]
