@@ -1234,7 +1234,9 @@ alignment. Two more sets, all frames, with `keep_still` (`tools/plan_quality.py`
 validation scenes (1000584-1000647) give 0.803 against copying's 0.798, and 64 test scenes
 (2000000-2000063, which hold the benchmark's 16) give **0.801 against 0.802**, with 52 of 64
 aligned. So on held-out test scenes the plans now tie copying on SSIM; they do not yet beat it
-(the benchmark's 16 scenes: 0.789 against 0.795). Note what this is and is not: the model is the same, only its decoding changed, and the
+(the benchmark's 16 scenes: 0.789 against 0.795). Nor is what is left a matter of timing: read the expert's episode
+at stretched times and uniform time fits 18 of 24 plans best, and each plan at its best stretch
+gains 0.003 (`tools/timing_probe.py`, results/timing_probe_val24.txt). Note what this is and is not: the model is the same, only its decoding changed, and the
 moving windows (where a plan must win) did not improve. **Exercise 16 (open).** A cell the arm passes
 over changes a lot at some frames and not at others; the gate is per frame, so it snaps the cell
 back once the arm has left. When is that right, and when would it erase something the plan did
