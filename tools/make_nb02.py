@@ -1165,7 +1165,7 @@ $$z_t \leftarrow z_t + g_t\,(z_0 - z_t), \qquad g_t = \sigma\!\left(\frac{\kappa
 then the decoder's lost detail is restored where the decoded plan shows the decoded first frame,
 $x_t = \mathcal{D}(z_t) + m_t\,(x_0 - \mathcal{D}(z_0))$ as in section 10. This is
 `ttlib.vdm.still.keep_still`, and `generate(..., keep_still=...)` applies it (the profile's
-`vdm.sampler.keep_still`, $\kappa = 0.5$, $\tau = 0.1$; `keep_still=False` decodes plainly). It uses
+`vdm.sampler.keep_still`, $\kappa = 0.6$, $\tau = 0.1$; `keep_still=False` decodes plainly). It uses
 only the live frame, which every plan is given; it never sees the expert's video.
 """)
 code(r"""
@@ -1177,12 +1177,12 @@ first_t = torch.as_tensor(ep.frames[0]).permute(2, 0, 1)[None]
 with torch.no_grad():
     z0 = ae.encode(first_t)
     change = (z[0] - z0).abs().mean(1)                    # c_t, (T, h, w)
-    kept = to_uint8(keep_still(z[0], first_t, ae, kappa=0.5, tau=0.1)).permute(0, 2, 3, 1).numpy()
+    kept = to_uint8(keep_still(z[0], first_t, ae, kappa=0.6, tau=0.1)).permute(0, 2, 3, 1).numpy()
 kept[0] = ep.frames[0]
 t = len(truth) - 1
 fig, axes = plt.subplots(1, 5, figsize=(13, 2.2))
 panels = [(plain[t], "plain plan"), (change[t].numpy(), "c_t (latent change)"),
-          ((change[t] < 0.5).numpy(), "cells put onto z_0"), (kept[t], "keep_still"), (truth[t], "expert")]
+          ((change[t] < 0.6).numpy(), "cells put onto z_0"), (kept[t], "keep_still"), (truth[t], "expert")]
 for ax, (im, title) in zip(axes, panels):
     ax.imshow(im, **({"cmap": "magma"} if im.ndim == 2 else {})); ax.set_title(title, fontsize=9); ax.axis("off")
 display(pd.DataFrame({name: ssim_by_region(as_video(v), as_video(truth))
@@ -1217,11 +1217,12 @@ results/detail_probe_val24_session25.txt), frames 1..T-1:
 | soft pull, one gate per cell from $\max_t c_t$, $\kappa$ = 1.5 | 0.770 | 0.937 | 0.467 | 16 / 24 |
 | near-hard, $\kappa$ = 0.35, + detail | 0.777 | 0.945 | 0.472 | 21 / 24 |
 | near-hard, $\kappa$ = 0.5, + detail | 0.784 | 0.954 | 0.475 | 21 / 24 |
+| near-hard, $\kappa$ = 0.6, + detail (run after the check below) | 0.786 | 0.957 | 0.475 | 21 / 24 |
 | near-hard, $\kappa$ = 0.7 | 0.775 | 0.939 | 0.479 | 18 / 24 |
 
 and then checked once on 64 fresh validation scenes (seeds 1000520-1000583,
-results/detail_probe_val64_session25.txt), with the rule fixed before: keep it if it aligns no fewer
-plans than the plain decoding. All frames:
+results/detail_probe_val64_session25.txt), with the rule fixed before: keep $\kappa$ = 0.5 if it aligns no
+fewer plans than the plain decoding. All frames:
 
 | decoding | PSNR | SSIM | still | moving | aligned |
 |---|---|---|---|---|---|
@@ -1230,11 +1231,23 @@ plans than the plain decoding. All frames:
 | near-hard $\kappa$ = 0.5 + detail | 20.07 | **0.796** | 0.952 | 0.460 | 58 / 64 |
 
 The still windows come to 0.952, near the autoencoder's own 0.970, and the plans lose no
-alignment. Two more sets, all frames, with `keep_still` (`tools/plan_quality.py`): 64 further
-validation scenes (1000584-1000647) give 0.803 against copying's 0.798, and 64 test scenes
-(2000000-2000063, which hold the benchmark's 16) give **0.801 against 0.802**, with 52 of 64
-aligned. So on held-out test scenes the plans now tie copying on SSIM; they do not yet beat it
-(the benchmark's 16 scenes: 0.789 against 0.795). Nor is what is left a matter of timing: read the expert's episode
+alignment. With $\kappa$ = 0.5, 64 further validation scenes (1000584-1000647,
+`tools/plan_quality.py`) gave 0.803 against copying's 0.798. Then $\kappa$ = 0.6 was checked against
+0.5 on 64 more fresh scenes (1000648-1000711, results/detail_probe_val64b_session25.txt), with the
+rule: no fewer aligned, and more SSIM:
+
+| decoding | PSNR | SSIM | still | moving | aligned |
+|---|---|---|---|---|---|
+| copy the first frame | 17.80 | 0.796 | 1.000 | 0.373 | 0 / 64 |
+| plain | 19.71 | 0.772 | 0.906 | 0.458 | 48 / 64 |
+| near-hard $\kappa$ = 0.5 + detail | 19.92 | 0.793 | 0.946 | 0.455 | 48 / 64 |
+| near-hard $\kappa$ = 0.6 + detail | 19.95 | **0.795** | 0.949 | 0.455 | **49** / 64 |
+
+so the profile's $\kappa$ is 0.6; on this set the plans still trail copying. On 64 test scenes
+(2000000-2000063, which hold the benchmark's 16) they give **0.803 against copying's 0.802**, with
+52 of 64 aligned (the benchmark's 16 scenes: 0.791 against 0.795). So on held-out scenes the
+plans now stand level with copying on SSIM, a little ahead on some sets and a little behind on
+others; they do not beat it. Nor is what is left a matter of timing: read the expert's episode
 at stretched times and uniform time fits 18 of 24 plans best, and each plan at its best stretch
 gains 0.003 (`tools/timing_probe.py`, results/timing_probe_val24.txt). Note what this is and is not: the model is the same, only its decoding changed, and the
 moving windows (where a plan must win) did not improve. **Exercise 16 (open).** A cell the arm passes

@@ -115,7 +115,7 @@ _PROFILES: dict[str, dict] = {
             "image_encoder_width": (16, 32, 64),
             "stage0": {"steps": 20, "batch_size": 2, "lr": 1e-3},
             "stage1": {"steps": 20, "batch_size": 2, "lr": 5e-4},
-            "sampler": {"steps": 8, "guidance": (1.0, 3.0), "keep_still": {"kappa": 0.5, "tau": 0.1}},
+            "sampler": {"steps": 8, "guidance": (1.0, 3.0), "keep_still": {"kappa": 0.6, "tau": 0.1}},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 30, "batch_size": 8},
             "bench_episodes": 2,
@@ -215,10 +215,11 @@ _PROFILES: dict[str, dict] = {
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             # keep_still: the static-camera prior (ttlib.vdm.still): latent cells that changed less
-            # than kappa show the first frame; 0.5 kept every aligned plan on 64 fresh validation
-            # scenes and lifted SSIM 0.776 -> 0.796, 0.7 cost 3 plans of 24 (session 25)
+            # than kappa show the first frame. 0.5 kept every aligned plan on 64 fresh validation
+            # scenes and lifted SSIM 0.776 -> 0.796; 0.6 then beat it on 64 more (0.795 against
+            # 0.793, 49 aligned against 48); 0.7 cost 3 plans of 24 (session 25)
             "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all",
-                        "keep_still": {"kappa": 0.5, "tau": 0.1}},
+                        "keep_still": {"kappa": 0.6, "tau": 0.1}},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 1000, "batch_size": 16},
             "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models (STATUS, session 5)
