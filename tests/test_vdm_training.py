@@ -271,6 +271,9 @@ def test_keep_still_decodes_the_same_latents_with_the_first_frame_where_nothing_
     assert torch.equal(z, z_kept)                     # the sampler's latents are the same
     assert not np.array_equal(plain[1:], kept[1:])
     first = check_first_frame(ep.frames[0], (64, 96))
+    from ttlib.vdm.sampling import decode_plan   # what bench vdm decodes the plain plans with
+    assert np.array_equal(decode_plan(z, first, ae, None), plain)
+    assert np.array_equal(decode_plan(z, first, ae, {"kappa": 1e5, "tau": 0.1}), kept)
     with torch.no_grad():
         z0 = ae.encode(first)
         drifted = z0.repeat(4, 1, 1, 1) + 0.05 * torch.randn(4, *z0.shape[1:])   # a still plan

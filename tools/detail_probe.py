@@ -124,54 +124,39 @@ def main() -> None:
     for t in taus:
         decodings[f"detail, gate tau {t:g}"] = decode_with(t)
 
-    def snapped(kappa, tau):
-        # the latent analogue: cells whose latent lies within about kappa of the first frame's are
-        # pulled onto it, then the pixel detail is added (tau)
+    def latent_gated(move, tau):
+        # latents moved by ``move(z, z0)`` (z0 the first frame's latent), decoded, then the pixel
+        # detail added (tau; None: none)
         def f(i, z):
             with torch.no_grad():
                 z0 = ae.encode(torch.from_numpy(eps[i].frames[0]).permute(2, 0, 1)[None])
-                g = torch.exp(-((z - z0).abs().mean(1, keepdim=True) / kappa) ** 2)
-                return as_plan(add_first_frame_detail(ae.decode(z + g * (z0 - z)), eps[i].frames[0], ae,
-                                                      tau=tau), i)
+                x = ae.decode(move(z, z0))
+                if tau is not None:
+                    x = add_first_frame_detail(x, eps[i].frames[0], ae, tau=tau)
+                return as_plan(x, i)
         return f
+
+    def soft_pull(kappa):
+        # cells whose latent lies within about kappa of the first frame's are pulled onto it
+        return lambda z, z0: z + torch.exp(-((z - z0).abs().mean(1, keepdim=True) / kappa) ** 2) * (z0 - z)
 
     for k in kappas:
-        decodings[f"latent snap {k:g} + detail {taus[-1]:g}"] = snapped(k, taus[-1])
+        decodings[f"latent snap {k:g} + detail {taus[-1]:g}"] = latent_gated(soft_pull(k), taus[-1])
 
-    def still_snapped(kappa, grow, tau):
-        # session 25: one gate per latent cell for the whole clip, from the most the plan ever moves
-        # that cell away from the first frame; cells the arm or a block ever visits keep the plan
-        def f(i, z):
-            with torch.no_grad():
-                z0 = ae.encode(torch.from_numpy(eps[i].frames[0]).permute(2, 0, 1)[None])
-                z_new = keep_still_cells(z, z0, kappa, grow)
-                x = ae.decode(z_new)
-                if tau is not None:
-                    x = add_first_frame_detail(x, eps[i].frames[0], ae, tau=tau)
-                return as_plan(x, i)
-        return f
-
-    def hard_snapped(kappa, tau):
-        # session 25: a near-hard gate per frame, g = sigmoid((kappa - c_t) / (kappa / 10)), the
-        # one generate's keep_still uses
-        def f(i, z):
-            with torch.no_grad():
-                z0 = ae.encode(torch.from_numpy(eps[i].frames[0]).permute(2, 0, 1)[None])
-                x = ae.decode(snap_still_cells(z, z0, kappa))
-                if tau is not None:
-                    x = add_first_frame_detail(x, eps[i].frames[0], ae, tau=tau)
-                return as_plan(x, i)
-        return f
-
+    # session 25: "hard", the near-hard gate per frame that generate's keep_still uses; "still
+    # cells", one gate per cell for the whole clip from the most the plan ever moves that cell
+    hard = lambda kappa: lambda z, z0: snap_still_cells(z, z0, kappa)                      # noqa: E731
+    whole_clip = lambda kappa, grow: lambda z, z0: keep_still_cells(z, z0, kappa, grow)    # noqa: E731
     for k in [float(v) for v in args.hard_kappas.split(",") if v]:
-        decodings[f"hard snap {k:g}"] = hard_snapped(k, None)
+        decodings[f"hard snap {k:g}"] = latent_gated(hard(k), None)
         for t in taus:
-            decodings[f"hard snap {k:g} + detail {t:g}"] = hard_snapped(k, t)
+            decodings[f"hard snap {k:g} + detail {t:g}"] = latent_gated(hard(k), t)
 
     for k in [float(v) for v in args.still_kappas.split(",") if v]:
         for grow in (0, 1):
-            decodings[f"still cells {k:g} grow {grow}"] = still_snapped(k, grow, None)
-            decodings[f"still cells {k:g} grow {grow} + detail {taus[-1]:g}"] = still_snapped(k, grow, taus[-1])
+            decodings[f"still cells {k:g} grow {grow}"] = latent_gated(whole_clip(k, grow), None)
+            decodings[f"still cells {k:g} grow {grow} + detail {taus[-1]:g}"] = latent_gated(
+                whole_clip(k, grow), taus[-1])
 
     if args.only:
         keep = {"copy first frame", "plain", *(n.strip() for n in args.only.split(","))}

@@ -62,9 +62,9 @@ def record_scenes(seeds: list[int], ood: bool, progress: bool = True):
 
 
 def plans_for(model, ae, episodes, prompt_field: str | None, steps: int, progress: bool = True,
-              keep_still=None):
-    """One plan per episode (T, H, W, 3) uint8, stacked (N, T, H, W, 3); ``keep_still`` as
-    ``generate``'s (None: the profile's)."""
+              latents: list | None = None):
+    """One plan per episode (T, H, W, 3) uint8, stacked (N, T, H, W, 3); each plan's sampled
+    latents are appended to ``latents`` where one is given (to decode them another way)."""
     from tqdm.auto import tqdm
 
     from ttlib.vdm.sampling import generate
@@ -73,8 +73,11 @@ def plans_for(model, ae, episodes, prompt_field: str | None, steps: int, progres
     for ep in tqdm(episodes, desc=f"plans {model.mode} {prompt_field or ''}", disable=not progress,
                    leave=False):
         prompt = getattr(ep, prompt_field) if prompt_field else None
-        out.append(generate(ep.frames[0], prompt, steps=steps, seed=int(ep.seed), model=model,
-                            autoencoder=ae, keep_still=keep_still))
+        plan, z = generate(ep.frames[0], prompt, steps=steps, seed=int(ep.seed), model=model,
+                           autoencoder=ae, return_latents=True)
+        out.append(plan)
+        if latents is not None:
+            latents.append(z)
     return np.stack(out)
 
 
@@ -124,6 +127,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     plans = {"copy_first_frame": {"in_distribution": {"none": np.repeat(gt["in_distribution"][:, :1], T, 1)},
                                   "ood": {"none": np.repeat(gt["ood"][:, :1], T, 1)}}}
     n_plans = 0
+    vl_latents = []   # the in-distribution regular V+L plans' latents, decoded plainly below
     for k in VARIANTS:
         plans[k] = {}
         for name, eps in (("in_distribution", ind), ("ood", ood)):
@@ -131,8 +135,10 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
             plans[k][name] = {}
             for kind in kinds:
                 t1 = time.perf_counter()
-                plans[k][name][kind or "none"] = plans_for(models[k], ae, eps, kind, steps, progress)
-                if (k, name, kind) == ("VL", "in_distribution", "prompt"):   # the V+L plans' mean
+                main = (k, name, kind) == ("VL", "in_distribution", "prompt")
+                plans[k][name][kind or "none"] = plans_for(models[k], ae, eps, kind, steps, progress,
+                                                           vl_latents if main else None)
+                if main:   # the V+L plans' mean
                     result["seconds_per_plan"] = (time.perf_counter() - t1) / len(eps)
             n_plans += len(kinds) * len(eps)
     gen_seconds = time.perf_counter() - t0
@@ -158,11 +164,13 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
             dei = aligned_rate(p.get("deictic_prompt", p.get("none")), eps)
             alignment[k][name] = {"regular": reg, "deictic": dei}
     result["alignment"] = alignment
-    from ttlib.vdm.sampling import still_settings
+    from ttlib.vdm.sampling import check_first_frame, decode_plan, still_settings
 
     result["keep_still"] = still_settings(None)
     if result["keep_still"] is not None:   # the same V+L plans, decoded without the prior
-        videos = plans_for(models["VL"], ae, ind, "prompt", steps, progress, keep_still=False)
+        hw = ae.cfg.image_hw
+        videos = np.stack([decode_plan(z, check_first_frame(ep.frames[0], hw), ae, None)
+                           for z, ep in zip(vl_latents, ind)])
         cmp = compare_videos(_chw(videos), real)
         split = ssim_by_region(_chw(videos), real)
         result["VL_without_keep_still"] = {

@@ -102,15 +102,22 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     latents = heun_sample(denoiser, x, sigmas, progress=progress)
     if model.target == "residual":   # add the first frame's (clean) latent back
         latents = model.from_target(latents, autoencoder.encode(first).to(dev))
+    out = decode_plan(latents, first, autoencoder, still)
+    return (out, latents) if return_latents else out
+
+
+@torch.no_grad()
+def decode_plan(latents: torch.Tensor, first: torch.Tensor, autoencoder, still: dict | None) -> np.ndarray:
+    """The sampler's latents (1, T, C, h, w) -> the plan (T, H, W, 3) uint8, frame 0 the live frame
+    ``first`` ((1, 3, H, W) uint8); ``still``: keep_still's settings (``still_settings``) or None."""
     if still is None:
         frames = to_uint8(autoencoder.decode(latents[0]))        # (T, 3, H, W)
     else:
-        from .still import keep_still as apply_keep_still
+        from .still import keep_still
 
-        frames = to_uint8(apply_keep_still(latents[0], first.to(dev), autoencoder, **still))
+        frames = to_uint8(keep_still(latents[0], first.to(latents.device), autoencoder, **still))
     frames[0] = first[0]
-    out = frames.permute(0, 2, 3, 1).cpu().numpy()
-    return (out, latents) if return_latents else out
+    return frames.permute(0, 2, 3, 1).cpu().numpy()
 
 
 def still_settings(keep_still) -> dict | None:
