@@ -58,6 +58,11 @@ def test_bench_vdm_json(tiny_checkpoints, monkeypatch, tmp_path):
     # models without a prompt report one figure under both keys
     assert res["alignment"]["V"]["ood"]["regular"] == res["alignment"]["V"]["ood"]["deictic"]
     assert res["autoencoder_psnr"] > 0 and res["seconds_per_plan"] > 0 and res["episodes"] == 2
+    # V+L against copying scene by scene: the bench's own means, differenced, inside the interval
+    d = res["VL_minus_copy"]["ssim"]
+    want = res["variants"]["VL"]["ssim"] - res["variants"]["copy_first_frame"]["ssim"]
+    assert d["difference"] == pytest.approx(want, abs=1e-6) and d["low"] <= d["difference"] <= d["high"]
+    assert d["scenes"] == 2 and 0 <= d["scenes_ahead"] <= 2 and set(res["VL_minus_copy"]) == {"ssim", "psnr_db"}
 
 
 def test_bench_vdm_names_the_missing_stage(monkeypatch, tmp_path, capsys):

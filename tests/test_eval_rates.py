@@ -1,6 +1,7 @@
 """The Wilson score interval of a rate measured on a few scenes (ttlib.eval.rates, session 19)."""
 import math
 
+import numpy as np
 import pytest
 
 from ttlib.eval.rates import difference_interval, paired_sign_test, rate_with_interval, wilson_interval
@@ -72,3 +73,21 @@ def test_paired_sign_test_counts_only_the_disagreements():
     assert paired_sign_test(10, 0) < 0.01 < paired_sign_test(3, 1)
     with pytest.raises(ValueError, match="count"):
         paired_sign_test(-1, 2)
+
+
+def test_paired_mean_difference_tells_level_from_ahead():
+    from ttlib.eval.rates import paired_mean_difference
+
+    rng = np.random.default_rng(1)
+    base = rng.uniform(0.6, 0.9, 64)
+    ahead = paired_mean_difference(base + 0.02 + rng.normal(0, 0.005, 64), base)
+    assert ahead["low"] > 0 and ahead["difference"] == pytest.approx(0.02, abs=0.003)
+    assert ahead["scenes_ahead"] > 60 and ahead["scenes"] == 64
+    level = paired_mean_difference(base + rng.normal(0, 0.02, 64), base)
+    assert level["low"] < 0 < level["high"]
+    again = paired_mean_difference([0.8, 0.7, 0.9], [0.75, 0.72, 0.85])
+    assert again == paired_mean_difference([0.8, 0.7, 0.9], [0.75, 0.72, 0.85])   # seeded
+    assert again["low"] <= again["difference"] <= again["high"]
+    for a, b in (([1.0], [1.0]), ([1, 2], [1, 2, 3]), ([1, float("nan")], [1, 2])):
+        with pytest.raises(ValueError):
+            paired_mean_difference(a, b)

@@ -287,3 +287,22 @@ def test_keep_still_decodes_the_same_latents_with_the_first_frame_where_nothing_
     for bad in (True, -1.0, {"tau": 0.1}, {"kappa": 0.5, "sigma": 1}, "yes"):
         with pytest.raises(ValueError, match="keep_still"):
             still_settings(bad)
+
+
+def test_churn_adds_fresh_noise_only_when_asked(episodes, ae):
+    from ttlib.vdm.sampling import churn_settings
+
+    model = tiny_model("VL").eval()
+    ep = episodes[0]
+    run = lambda c, seed=1: generate(ep.frames[0], ep.prompt, steps=3, seed=seed, model=model,  # noqa: E731
+                                     autoencoder=ae, keep_still=False, churn=c, return_latents=True)[1]
+    plain = run(0)
+    assert torch.equal(plain, run(False))            # 0 and False: the deterministic sampler
+    churned = run({"s_churn": 10.0, "s_tmin": 0.0, "s_tmax": 1e3})
+    assert not torch.equal(plain, churned)           # fresh noise at every step
+    assert torch.equal(churned, run({"s_churn": 10.0, "s_tmin": 0.0, "s_tmax": 1e3}))   # seeded
+    assert churn_settings(3) == {"s_churn": 3.0, "s_tmin": 0.05, "s_tmax": 50.0, "s_noise": 1.0}
+    assert churn_settings(False) == {}
+    for bad in (True, -1.0, {"s_tmin": 0.1}, {"s_churn": 1, "rho": 7}, "lots", {"s_churn": 1, "s_tmin": 9, "s_tmax": 1}):
+        with pytest.raises(ValueError, match="churn"):
+            churn_settings(bad)

@@ -52,9 +52,9 @@ def main() -> None:
     from collections import Counter
 
     from ttlib.eval.alignment import intent_of, judge, subsample
-    from ttlib.eval.rates import rate_with_interval
+    from ttlib.eval.rates import paired_mean_difference, rate_with_interval
     from plan_verdicts import rule_of
-    from ttlib.eval.video import compare_videos
+    from ttlib.eval.video import PSNR_CAP_DB, compare_videos
     from ttlib.vdm.frames import to_uint8
     from ttlib.vdm.sampling import default_autoencoder, default_model, generate
     from ttlib.vdm.training import load_video_model
@@ -69,6 +69,8 @@ def main() -> None:
     ap.add_argument("--plain", action="store_true",
                     help="decode without the static-camera prior (generate's keep_still=False), as "
                          "every run before session 25 did")
+    ap.add_argument("--churn", default="0",
+                    help="EDM's S_churn, one or more (session 26; generate's churn): 0 is deterministic Heun")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--split", default="val", choices=("val", "test", "train"),
                     help="which scenes: validation (default since session 18: choose models here), the "
@@ -95,9 +97,12 @@ def main() -> None:
     reasons = {}
     scenes = {}     # each plan's verdict, to read which scenes fail and by how much
 
+    per_scene = {}   # each row's per-scene SSIM and PSNR, for the paired comparison with copying
+
     def row(name, videos):
         """One table row; returns the judge's verdict on each video."""
         a = compare_videos(_chw(videos), _chw(real))
+        per_scene[name] = a
         later = compare_videos(_chw(videos[:, 1:]), _chw(real[:, 1:]))
         verdicts = [judge(v, intent_of(e)) for v, e in zip(videos, eps)]
         aligned = float(np.mean([v.aligned for v in verdicts]))
@@ -110,13 +115,15 @@ def main() -> None:
                           .permute(0, 2, 3, 1).numpy() for v in real])
     row("autoencoder of the expert's clip", recon)
     for drop in args.guidance_drop.split(","):
-        for g in args.guidance.split(","):
+        for g, churn in [(g, c) for g in args.guidance.split(",") for c in args.churn.split(",")]:
             lo, hi = (float(x) for x in g.split(":"))
+            churn = float(churn)
             t0 = time.perf_counter()
             plans = np.stack([generate(e.frames[0], e.prompt, steps=args.steps, seed=int(e.seed), model=model,
                                        autoencoder=ae, guidance=(lo, hi), guidance_drop=drop,
-                                       keep_still=False if args.plain else None) for e in eps])
-            name = f"V+L plans, guidance {lo:g} -> {hi:g} without {drop}" + (", plain" if args.plain else "")
+                                       keep_still=False if args.plain else None, churn=churn) for e in eps])
+            name = (f"V+L plans, guidance {lo:g} -> {hi:g} without {drop}" + (", plain" if args.plain else "")
+                    + (f", churn {churn:g}" if churn else ""))
             verdicts = row(f"{name} ({(time.perf_counter() - t0) / len(eps):.1f} s a plan)", plans)
             reasons[name] = Counter(rule_of(f) for v in verdicts for f in v.failures)
             scenes[name] = [(int(e.seed), e.prompt, v) for e, v in zip(eps, verdicts)]
@@ -128,6 +135,15 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for name, p, s, pl, sl, al in rows:
         print(f"| {name} | {p:.2f} | {s:.3f} | {pl:.2f} | {sl:.3f} | {al:.2f} |")
+    copy = per_scene["copy the first frame"]
+    for name, a in per_scene.items():   # each plan row minus copying, scene by scene (session 26)
+        if name.startswith("V+L") and len(eps) >= 2:
+            for m in ("ssim", "psnr_db"):
+                d = paired_mean_difference(np.minimum(a[f"{m}_per_video"], PSNR_CAP_DB),
+                                           np.minimum(copy[f"{m}_per_video"], PSNR_CAP_DB))
+                print(f"{name} minus copying, {m.split('_')[0].upper()}: {d['difference']:+.4f} "
+                      f"[{d['low']:+.4f}, {d['high']:+.4f}] (95 % bootstrap over scenes), ahead on "
+                      f"{d['scenes_ahead']} / {d['scenes']}")
     for name, verdicts in scenes.items():   # how sure each aligned rate is on this many scenes (session 19)
         k = sum(v.aligned for _, _, v in verdicts)
         print(f"{name}: aligned {rate_with_interval(k, len(verdicts))}, 95 % Wilson interval")

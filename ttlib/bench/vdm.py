@@ -144,7 +144,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     gen_seconds = time.perf_counter() - t0
 
     real = _chw(gt["in_distribution"])
-    variants = {}
+    variants, per_scene = {}, {}
     for k in ("copy_first_frame", *VARIANTS):
         p = plans[k]["in_distribution"]
         videos = p.get("prompt", p.get("none"))
@@ -153,7 +153,15 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
         split = ssim_by_region(_chw(videos), real)   # where SSIM is won or lost (session 24)
         variants[k] = {"psnr": cmp["psnr_db"], "ssim": cmp["ssim"], "fd": fd,
                        "ssim_still": split["still"], "ssim_moving": split["moving"]}
+        per_scene[k] = cmp
     result["variants"] = variants
+    if len(ind) >= 2:   # V+L against copying, scene by scene (session 26): level, ahead or behind?
+        from ttlib.eval.rates import paired_mean_difference
+        from ttlib.eval.video import PSNR_CAP_DB
+
+        scores = lambda k, m: np.minimum(per_scene[k][f"{m}_per_video"], PSNR_CAP_DB)  # noqa: E731 (inf if identical)
+        result["VL_minus_copy"] = {m: paired_mean_difference(scores("VL", m), scores("copy_first_frame", m))
+                                   for m in ("ssim", "psnr_db")}
     result["judge"] = validate_judge(ind + ood, frames_per_video=T)
     alignment = {}
     for k in ("copy_first_frame", *VARIANTS):
@@ -207,6 +215,11 @@ def report(res: dict) -> str:
                      f"{m['ssim_still']:.3f} / {m['ssim_moving']:.3f} |")
         lines.append(f"\nplans decoded with keep_still kappa {k['kappa']:g}, tau {k['tau']}; without it "
                      f"V+L aligns {m['aligned_in_distribution_regular']:.2f} in-dist regular")
+    if res.get("VL_minus_copy"):
+        for m, d in res["VL_minus_copy"].items():
+            lines.append(f"VL minus copy_first_frame, {m.split('_')[0].upper()} per scene: {d['difference']:+.4f} "
+                         f"[{d['low']:+.4f}, {d['high']:+.4f}] (95 % bootstrap), ahead on "
+                         f"{d['scenes_ahead']} of {d['scenes']} scenes")
     j = res["judge"]
     lines += ["", f"judge: ground truth aligned {j['gt_aligned']:.3f} (target >= 0.98), "
                   f"mismatched aligned {j['mismatched_aligned']:.3f} (target <= 0.05)", "",

@@ -14,10 +14,16 @@ k = 0 or k = n, which on a handful of scenes is where rates often are.
 Session 20 added the two comparisons a choice needs: ``difference_interval`` for two rates on two
 sets of scenes (a model's training scenes against validation scenes), ``paired_sign_test`` for two
 models on the same scenes (only the scenes where they disagree count).
+
+Session 26 added ``paired_mean_difference`` for a score, not a rate: SSIM or PSNR of two kinds of
+plan on the same scenes, per scene. Its interval is a bootstrap over the scenes' differences, so a
+"level" on 16 scenes can be told from a "behind".
 """
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 
 def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -68,3 +74,30 @@ def paired_sign_test(wins: int, losses: int) -> float:
     n, k = int(wins + losses), int(min(wins, losses))
     tail = sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n
     return min(1.0, 2 * tail)
+
+
+def paired_mean_difference(a, b, level: float = 0.95, resamples: int = 10_000, seed: int = 0) -> dict:
+    """The mean of a - b over paired scores (one per scene, e.g. V+L's SSIM and copying's on the
+    same scenes) and its percentile bootstrap interval: resample the scenes' differences with
+    replacement ``resamples`` times (seeded, so the same scores give the same interval).
+
+        d_i = a_i - b_i,   mean = (1/n) sum_i d_i,   interval: the (1 - level)/2 and (1 + level)/2
+        quantiles of the mean of n draws from {d_i}
+
+    Returns {"difference", "low", "high", "scenes_ahead", "scenes"}: ``scenes_ahead`` counts d_i > 0.
+    An interval that holds 0 says the two cannot be told apart on these scenes.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.ndim != 1 or a.shape != b.shape or len(a) < 2:
+        raise ValueError(f"give two 1-d sequences of the same length >= 2 (one score a scene), got "
+                         f"shapes {a.shape} and {b.shape}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must lie in (0, 1), got {level}")
+    if not np.isfinite(a).all() or not np.isfinite(b).all():
+        raise ValueError("scores must be finite")
+    d = a - b
+    draws = np.random.default_rng(seed).integers(0, len(d), size=(int(resamples), len(d)))
+    means = d[draws].mean(1)
+    low, high = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return {"difference": float(d.mean()), "low": float(low), "high": float(high),
+            "scenes_ahead": int((d > 0).sum()), "scenes": len(d)}

@@ -45,7 +45,7 @@ def check_first_frame(first_frame, image_hw) -> torch.Tensor:
 def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int = 0,
              guidance: tuple[float, float] = (1.0, 3.0), model=None, autoencoder=None,
              gesture=None, return_latents: bool = False, progress: bool = False,
-             guidance_drop: str | None = None, keep_still=None):
+             guidance_drop: str | None = None, keep_still=None, churn=None):
     """A video plan: uint8 frames (T, H, W, 3), frame 0 the given one.
 
     first_frame: (H, W, 3) uint8. prompt: the instruction (required by a V+L model, ignored by V).
@@ -61,6 +61,9 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     keep_still: the static-camera prior (``ttlib.vdm.still.keep_still``): a dict
         {"kappa": k, "tau": t}, a number (kappa, tau 0.1), or False for the plain decoding.
         None: the profile's ``vdm.sampler.keep_still`` (off where it names none).
+    churn: EDM's stochastic Heun (Algorithm 2): a number (S_churn, in EDM's window sigma 0.05..50,
+        S_noise 1) or a dict of heun_sample's s_churn, s_tmin, s_tmax, s_noise; 0 or False: the
+        deterministic sampler. None: the profile's ``vdm.sampler.churn`` (0 where it names none).
     return_latents: also return the latents the sampler drew, (1, T, C, h, w), before keep_still.
     """
     model = model or default_model()
@@ -81,6 +84,7 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     if guidance_drop not in ("all", "context"):
         raise ValueError(f"guidance_drop must be 'all' or 'context', got {guidance_drop!r}")
     still = still_settings(keep_still)
+    stochastic = churn_settings(churn)
     dev = next(model.parameters()).device
     T = s["num_frames"]
     g = torch.Generator().manual_seed(int(seed))
@@ -99,7 +103,7 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     c, (h, w) = autoencoder.cfg.latent_channels, autoencoder.cfg.latent_hw
     sigmas = karras_sigmas(steps, SIGMA_MIN, SIGMA_MAX)
     x = torch.randn(1, T, c, h, w, generator=g).to(dev) * sigmas[0]
-    latents = heun_sample(denoiser, x, sigmas, progress=progress)
+    latents = heun_sample(denoiser, x, sigmas, progress=progress, generator=g, **stochastic)
     if model.target == "residual":   # add the first frame's (clean) latent back
         latents = model.from_target(latents, autoencoder.encode(first).to(dev))
     out = decode_plan(latents, first, autoencoder, still)
@@ -118,6 +122,30 @@ def decode_plan(latents: torch.Tensor, first: torch.Tensor, autoencoder, still: 
         frames = to_uint8(keep_still(latents[0], first.to(latents.device), autoencoder, **still))
     frames[0] = first[0]
     return frames.permute(0, 2, 3, 1).cpu().numpy()
+
+
+CHURN_WINDOW = {"s_tmin": 0.05, "s_tmax": 50.0, "s_noise": 1.0}   # EDM's window (ttlib.bench.edm)
+
+
+def churn_settings(churn) -> dict:
+    """generate's ``churn`` -> heun_sample's keyword arguments ({} for the deterministic sampler)."""
+    if churn is None:
+        from ttlib import config
+
+        churn = config.profile_dict()["vdm"]["sampler"].get("churn") or 0
+    if churn is False or (isinstance(churn, (int, float)) and not isinstance(churn, bool) and churn == 0):
+        return {}
+    if isinstance(churn, bool):
+        raise ValueError("churn=True names no amount: give S_churn as a number, e.g. churn=3, or False")
+    if isinstance(churn, (int, float)):
+        churn = {"s_churn": float(churn)}
+    if not isinstance(churn, dict) or "s_churn" not in churn or set(churn) - {"s_churn", *CHURN_WINDOW}:
+        raise ValueError(f"churn must be False, a number (S_churn) or a dict with 's_churn' and optionally "
+                         f"'s_tmin', 's_tmax', 's_noise', got {churn!r}")
+    out = {**CHURN_WINDOW, **{k: float(v) for k, v in churn.items()}}
+    if out["s_churn"] < 0 or out["s_noise"] < 0 or out["s_tmin"] > out["s_tmax"]:
+        raise ValueError(f"churn needs s_churn >= 0, s_noise >= 0 and s_tmin <= s_tmax, got {out}")
+    return out
 
 
 def still_settings(keep_still) -> dict | None:
