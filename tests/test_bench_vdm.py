@@ -2,6 +2,7 @@
 import json
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -63,6 +64,9 @@ def test_bench_vdm_json(tiny_checkpoints, monkeypatch, tmp_path):
     want = res["variants"]["VL"]["ssim"] - res["variants"]["copy_first_frame"]["ssim"]
     assert d["difference"] == pytest.approx(want, abs=1e-6) and d["low"] <= d["difference"] <= d["high"]
     assert d["scenes"] == 2 and 0 <= d["scenes_ahead"] <= 2 and set(res["VL_minus_copy"]) == {"ssim", "psnr_db"}
+    scenes = res["per_scene"]
+    assert len(scenes["seeds"]) == 2 and set(scenes) == {"seeds", "copy_first_frame", "stage0", "V", "VL"}
+    assert np.mean(scenes["VL"]["ssim"]) == pytest.approx(res["variants"]["VL"]["ssim"], abs=1e-6)
 
 
 def test_bench_vdm_names_the_missing_stage(monkeypatch, tmp_path, capsys):

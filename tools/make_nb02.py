@@ -286,6 +286,22 @@ filmstrip(plan_0, n=V.frames); plt.suptitle("stage 0 (no text)")
 filmstrip(plan_vl, n=V.frames); plt.suptitle("stage 1, V+L");
 """)
 md(r"""
+**Measured: does stochastic sampling help?** EDM's Algorithm 2 ("churn") adds fresh noise before each
+step in its window $\sigma \in [0.05, 50]$, raising $\sigma$ by $\gamma = \min(S_\text{churn}/N, \sqrt2 - 1)$;
+on notebook 01's toy it helped. Here it does not (`generate(..., churn=S)`, `tools/plan_quality.py
+--churn 0,2,5,10`, 24 validation scenes, results/plan_quality_val24_churn_session26.txt), all frames:
+
+| $S_\text{churn}$ | PSNR | SSIM | aligned |
+|---|---|---|---|
+| 0 (deterministic Heun, the default) | 20.67 | 0.813 | **21 / 24** |
+| 2 | 20.84 | 0.814 | 19 / 24 |
+| 5 | 20.72 | 0.811 | 19 / 24 |
+| 10 | 20.57 | 0.808 | 20 / 24 |
+
+The fresh noise costs a plan or two its alignment for no clear gain in SSIM, so the default stays
+deterministic.
+""")
+md(r"""
 ## 7 · Measuring the plans
 
 **PSNR and SSIM** against the ground-truth clip say how close a plan is to what the expert did.
@@ -1254,6 +1270,72 @@ moving windows (where a plan must win) did not improve. **Exercise 16 (open).** 
 over changes a lot at some frames and not at others; the gate is per frame, so it snaps the cell
 back once the arm has left. When is that right, and when would it erase something the plan did
 (think of a block pushed by accident)?
+""")
+md(r"""
+## 12 · Level, ahead or behind? A paired interval
+
+On the benchmark's 16 test scenes V+L's SSIM and copying's differ by a few thousandths. Is that a
+gap? Both are scored on the *same* scenes, so compare them scene by scene: the differences
+$d_i = a_i - b_i$ (V+L's SSIM on scene $i$ minus copying's) carry the evidence, and what varies from
+scene to scene (a hard scene is hard for both) cancels. The **percentile bootstrap** asks how much
+their mean would move on another draw of scenes: draw $n$ of the $d_i$ with replacement, take the
+mean, repeat $R$ times, and read the 2.5 % and 97.5 % quantiles of those means:
+
+$$\bar d = \frac{1}{n}\sum_i d_i, \qquad \bar d^{*(r)} = \frac{1}{n}\sum_{j=1}^n d_{I_{rj}},\ I_{rj} \sim U\{1..n\},
+\qquad [\,q_{0.025}(\bar d^{*}),\ q_{0.975}(\bar d^{*})\,]$$
+
+An interval that holds 0 says these scenes cannot tell the two apart. (A rate, such as aligned or
+not, has its own tools: the Wilson interval and the paired sign test of section 9.)
+
+**Exercise 17.** Write it. Use `rng = np.random.default_rng(seed)` and draw all the indices at once,
+`rng.integers(0, n, size=(resamples, n))`, so that your interval matches the library's draw for draw.
+Return a dict with `difference`, `low`, `high`, `scenes_ahead` (how many $d_i > 0$) and `scenes`.
+""")
+code(r"""
+def my_paired_mean_difference(a, b, level=0.95, resamples=10_000, seed=0):
+    ### BEGIN SOLUTION
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    draws = np.random.default_rng(seed).integers(0, len(d), size=(resamples, len(d)))
+    means = d[draws].mean(1)
+    low, high = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return {"difference": float(d.mean()), "low": float(low), "high": float(high),
+            "scenes_ahead": int((d > 0).sum()), "scenes": len(d)}
+    ### END SOLUTION
+""")
+code(r"""
+from ttlib.eval.rates import paired_mean_difference
+rng = np.random.default_rng(3)
+_a = rng.uniform(0.6, 0.9, 16)
+checks.check(my_paired_mean_difference, paired_mean_difference,
+             [(_a + 0.01, _a), (_a + rng.normal(0, 0.02, 16), _a), (_a[:5], _a[5:10], 0.9, 500, 1)],
+             name="my_paired_mean_difference")
+""")
+md(r"""
+`bench vdm` stores each scene's SSIM and PSNR (`per_scene`) and this comparison (`VL_minus_copy`).
+Below: the 16 differences, and the bootstrap's means with the interval.
+""")
+code(r"""
+import json
+res_path = config.REPO_ROOT / "results" / "vdm.json"
+scores = json.loads(res_path.read_text()).get("per_scene") if res_path.exists() else None
+if scores is None:
+    print("no per-scene scores in results/vdm.json yet: run `python -m ttlib bench vdm --json results/vdm.json`")
+else:
+    a, b = np.array(scores["VL"]["ssim"]), np.array(scores["copy_first_frame"]["ssim"])
+    d = paired_mean_difference(a, b)
+    draws = np.random.default_rng(0).integers(0, len(a), size=(10_000, len(a)))
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3))
+    ax[0].bar(range(len(a)), a - b, color=["tab:green" if x > 0 else "tab:red" for x in a - b])
+    ax[0].axhline(0, color="k", lw=0.8)
+    ax[0].set(xlabel="scene", ylabel="SSIM: V+L minus copying", title="per scene")
+    ax[1].hist((a - b)[draws].mean(1), bins=60, color="tab:blue")
+    for x in (d["low"], d["high"]):
+        ax[1].axvline(x, color="k", ls="--")
+    ax[1].axvline(0, color="tab:red")
+    ax[1].set(xlabel="mean difference", title="bootstrap means, 95 % interval dashed")
+    plt.tight_layout()
+    print(f"V+L minus copying, SSIM: {d['difference']:+.4f} [{d['low']:+.4f}, {d['high']:+.4f}], "
+          f"ahead on {d['scenes_ahead']} of {d['scenes']} scenes")
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and

@@ -22,6 +22,9 @@ this process, and is the ground truth (a seed whose expert fails is skipped and 
   ``keep_still``, the profile's ``vdm.sampler.keep_still``; None: off), and
   ``VL_without_keep_still``: the V+L plans of ``variants`` and of the in-distribution regular
   alignment decoded without it, from the same seeds, so that what the prior adds is on record.
+* ``VL_minus_copy`` (session 26): V+L's SSIM and PSNR minus copying's, scene by scene, with a 95 %
+  bootstrap interval over the scenes (``ttlib.eval.rates.paired_mean_difference``): is a small gap
+  a gap? ``per_scene``: each variant's SSIM and PSNR on each in-distribution scene, by seed.
 * ``seconds_per_plan``: one V+L plan (``--steps`` Heun steps with guidance), the mean over the
   in-distribution scenes' regular-prompt plans, on this machine.
 """
@@ -162,6 +165,8 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
         scores = lambda k, m: np.minimum(per_scene[k][f"{m}_per_video"], PSNR_CAP_DB)  # noqa: E731 (inf if identical)
         result["VL_minus_copy"] = {m: paired_mean_difference(scores("VL", m), scores("copy_first_frame", m))
                                    for m in ("ssim", "psnr_db")}
+        result["per_scene"] = {"seeds": [int(e.seed) for e in ind],
+                               **{k: {m: scores(k, m).tolist() for m in ("ssim", "psnr_db")} for k in per_scene}}
     result["judge"] = validate_judge(ind + ood, frames_per_video=T)
     alignment = {}
     for k in ("copy_first_frame", *VARIANTS):
