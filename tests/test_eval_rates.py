@@ -82,9 +82,14 @@ def test_paired_mean_difference_tells_level_from_ahead():
     base = rng.uniform(0.6, 0.9, 64)
     ahead = paired_mean_difference(base + 0.02 + rng.normal(0, 0.005, 64), base)
     assert ahead["low"] > 0 and ahead["difference"] == pytest.approx(0.02, abs=0.003)
-    assert ahead["scenes_ahead"] > 60 and ahead["scenes"] == 64
+    assert ahead["scenes_ahead"] > 60 and ahead["scenes"] == 64 and ahead["sign_test_p"] < 1e-10
+    assert ahead["scenes_ahead"] + ahead["scenes_behind"] == 64
     level = paired_mean_difference(base + rng.normal(0, 0.02, 64), base)
     assert level["low"] < 0 < level["high"]
+    # many small wins and a few large losses: level on average, ahead scene by scene
+    skew = paired_mean_difference(np.r_[np.full(42, 0.01), np.full(22, -0.019)], np.zeros(64))
+    assert skew["low"] < 0 < skew["high"] and skew["sign_test_p"] == pytest.approx(paired_sign_test(42, 22))
+    assert skew["sign_test_p"] < 0.05
     again = paired_mean_difference([0.8, 0.7, 0.9], [0.75, 0.72, 0.85])
     assert again == paired_mean_difference([0.8, 0.7, 0.9], [0.75, 0.72, 0.85])   # seeded
     assert again["low"] <= again["difference"] <= again["high"]

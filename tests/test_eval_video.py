@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from ttlib.eval.video import (VideoFeatureNet, compare_videos, frechet_distance, mean_psnr, psnr,
-                              reorder_clips, moving_windows, ssim, ssim_by_region, ssim_frames, ssim_map,
+                              reorder_clips, moving_windows, ssim, ssim_by_frame, ssim_by_region, ssim_frames, ssim_map,
                               train_feature_net, ttfd)
 
 
@@ -65,6 +65,23 @@ def test_ssim_map_averages_to_ssim_and_splits_still_from_moving():
     assert moving_windows(target)[0, 0, 0:10, 10:28].all() and moving_windows(target).sum() == 3 * 10 * 18
     with pytest.raises(ValueError, match="T >= 2"):
         ssim_by_region(target[:, :1], target[:, :1])
+
+
+def test_ssim_by_frame_splits_each_frame_as_ssim_by_region_splits_the_clip():
+    x = videos(2, 4, seed=5)
+    target = x[:, :1].repeat(1, 4, 1, 1, 1).clone()
+    target[:, 3, :, 4:10, 20:28] = 1 - target[:, 3, :, 4:10, 20:28]     # only frame 3 changes
+    copy = target[:, :1].repeat(1, 4, 1, 1, 1)
+    rows = ssim_by_frame(copy, target)
+    assert [r["frame"] for r in rows] == [1, 2, 3]
+    assert rows[0]["ssim"] == pytest.approx(1.0) and math.isnan(rows[0]["moving"]) and rows[0]["moving_fraction"] == 0
+    assert rows[2]["still"] == pytest.approx(1.0) and rows[2]["moving"] < 0.9
+    noisy = (target + 0.05 * torch.randn(target.shape, generator=torch.Generator().manual_seed(2))).clamp(0, 1)
+    per = ssim_by_frame(noisy, target)
+    whole = ssim_by_region(noisy, target)
+    assert np.mean([r["ssim"] for r in per]) == pytest.approx(float(ssim(noisy[:, 1:], target[:, 1:]).mean()))
+    # frame 3 holds every moving window of the clip
+    assert per[2]["moving"] == pytest.approx(whole["moving"])
 
 
 def test_metric_inputs_are_checked():

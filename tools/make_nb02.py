@@ -1289,7 +1289,10 @@ not, has its own tools: the Wilson interval and the paired sign test of section 
 
 **Exercise 17.** Write it. Use `rng = np.random.default_rng(seed)` and draw all the indices at once,
 `rng.integers(0, n, size=(resamples, n))`, so that your interval matches the library's draw for draw.
-Return a dict with `difference`, `low`, `high`, `scenes_ahead` (how many $d_i > 0$) and `scenes`.
+Return a dict with `difference`, `low`, `high`, `scenes_ahead` (how many $d_i > 0$),
+`scenes_behind` (how many $d_i < 0$), `scenes`, and `sign_test_p`: section 9's `paired_sign_test` on
+those two counts, which asks another question: is a scene more often won than lost, however large
+the wins?
 """)
 code(r"""
 def my_paired_mean_difference(a, b, level=0.95, resamples=10_000, seed=0):
@@ -1298,8 +1301,10 @@ def my_paired_mean_difference(a, b, level=0.95, resamples=10_000, seed=0):
     draws = np.random.default_rng(seed).integers(0, len(d), size=(resamples, len(d)))
     means = d[draws].mean(1)
     low, high = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    ahead, behind = int((d > 0).sum()), int((d < 0).sum())
     return {"difference": float(d.mean()), "low": float(low), "high": float(high),
-            "scenes_ahead": int((d > 0).sum()), "scenes": len(d)}
+            "scenes_ahead": ahead, "scenes_behind": behind, "scenes": len(d),
+            "sign_test_p": paired_sign_test(ahead, behind)}
     ### END SOLUTION
 """)
 code(r"""
@@ -1335,7 +1340,25 @@ else:
     ax[1].set(xlabel="mean difference", title="bootstrap means, 95 % interval dashed")
     plt.tight_layout()
     print(f"V+L minus copying, SSIM: {d['difference']:+.4f} [{d['low']:+.4f}, {d['high']:+.4f}], "
-          f"ahead on {d['scenes_ahead']} of {d['scenes']} scenes")
+          f"ahead on {d['scenes_ahead']} of {d['scenes']} scenes, sign test p = {d['sign_test_p']:.3f}")
+""")
+md(r"""
+**What it says here** (session 26; the model and its decoding as in section 11):
+
+| scenes | SSIM, V+L minus copying | ahead / behind | sign test | PSNR, V+L minus copying |
+|---|---|---|---|---|
+| the benchmark's 16 test scenes (`bench vdm`) | -0.004 [-0.026, +0.011] | 9 / 7 | p = 0.80 | +2.08 [+1.43, +2.68] dB |
+| 64 test scenes, 2000000-2000063 (`tools/plan_quality.py --split test --episodes 64`) | +0.001 [-0.008, +0.010] | 42 / 22 | p = 0.017 | +2.28 [+1.97, +2.59] dB |
+
+On PSNR V+L is ahead beyond doubt. On SSIM the mean cannot be told from copying's on either set:
+the 0.004 the benchmark's 16 scenes fall short by is well inside their interval. Scene by scene, on
+64 scenes, V+L wins about two scenes in three, and that is unlikely to be luck (p = 0.017); the
+scenes it loses, it loses by more (an arm drawn in the wrong place costs much more SSIM than a
+well-placed one gains). The two tests answer different questions, and a report should say which one
+it quotes. Nothing was chosen on these scenes.
+
+**Exercise 18 (open).** Split the 64 scenes' SSIM differences by whether the judge calls the plan
+aligned. Which group holds the large losses, and what does that say about where the next gain is?
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and

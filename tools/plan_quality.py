@@ -143,7 +143,7 @@ def main() -> None:
                                            np.minimum(copy[f"{m}_per_video"], PSNR_CAP_DB))
                 print(f"{name} minus copying, {m.split('_')[0].upper()}: {d['difference']:+.4f} "
                       f"[{d['low']:+.4f}, {d['high']:+.4f}] (95 % bootstrap over scenes), ahead on "
-                      f"{d['scenes_ahead']} / {d['scenes']}")
+                      f"{d['scenes_ahead']} / {d['scenes']} (sign test p = {d['sign_test_p']:.3f})")
     for name, verdicts in scenes.items():   # how sure each aligned rate is on this many scenes (session 19)
         k = sum(v.aligned for _, _, v in verdicts)
         print(f"{name}: aligned {rate_with_interval(k, len(verdicts))}, 95 % Wilson interval")
@@ -154,9 +154,17 @@ def main() -> None:
         print(f"\n{name}: aligned by the named block's colour")
         for colour, (k, n) in sorted(by_colour(eps, [v for _, _, v in scenes[name]]).items()):
             print(f"  {colour:8s} {k:3d} / {n}")
-        print(f"\n{name}: each scene")
-        for seed, prompt, v in scenes[name]:
-            print(f"  seed {seed} {prompt!r}: " + ("aligned" if v.aligned else "; ".join(v.failures)))
+        print(f"\n{name}: each scene (SSIM minus copying's)")
+        ssim = next(a["ssim_per_video"] for n, a in per_scene.items() if n.startswith(name))
+        for (seed, prompt, v), sv, sc in zip(scenes[name], ssim, copy["ssim_per_video"]):
+            print(f"  seed {seed} {prompt!r} ({sv - sc:+.3f}): " + ("aligned" if v.aligned else "; ".join(v.failures)))
+        by = {True: [], False: []}   # where the SSIM lost against copying lies (session 26)
+        for (_, _, v), sv, sc in zip(scenes[name], ssim, copy["ssim_per_video"]):
+            by[bool(v.aligned)].append(sv - sc)
+        for ok, ds in by.items():
+            if ds:
+                print(f"  {'aligned' if ok else 'not aligned'}: {len(ds)} plans, SSIM minus copying's "
+                      f"mean {np.mean(ds):+.4f}, ahead on {sum(d > 0 for d in ds)}")
 
 
 if __name__ == "__main__":

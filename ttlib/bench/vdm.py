@@ -224,7 +224,7 @@ def report(res: dict) -> str:
         for m, d in res["VL_minus_copy"].items():
             lines.append(f"VL minus copy_first_frame, {m.split('_')[0].upper()} per scene: {d['difference']:+.4f} "
                          f"[{d['low']:+.4f}, {d['high']:+.4f}] (95 % bootstrap), ahead on "
-                         f"{d['scenes_ahead']} of {d['scenes']} scenes")
+                         f"{d['scenes_ahead']} of {d['scenes']} scenes (sign test p = {d['sign_test_p']:.3f})")
     j = res["judge"]
     lines += ["", f"judge: ground truth aligned {j['gt_aligned']:.3f} (target >= 0.98), "
                   f"mismatched aligned {j['mismatched_aligned']:.3f} (target <= 0.05)", "",

@@ -84,8 +84,12 @@ def paired_mean_difference(a, b, level: float = 0.95, resamples: int = 10_000, s
         d_i = a_i - b_i,   mean = (1/n) sum_i d_i,   interval: the (1 - level)/2 and (1 + level)/2
         quantiles of the mean of n draws from {d_i}
 
-    Returns {"difference", "low", "high", "scenes_ahead", "scenes"}: ``scenes_ahead`` counts d_i > 0.
-    An interval that holds 0 says the two cannot be told apart on these scenes.
+    Returns {"difference", "low", "high", "scenes_ahead", "scenes_behind", "scenes", "sign_test_p"}:
+    ``scenes_ahead`` counts d_i > 0, ``scenes_behind`` d_i < 0, and ``sign_test_p`` is
+    :func:`paired_sign_test` on those two counts, which asks a different question: is a scene more
+    often won than lost, however large the wins? (Session 26: on 64 test scenes V+L's SSIM was
+    above copying's on 42 and below on 22, p = 0.017, while the mean was +0.001 [-0.008, +0.010].)
+    An interval that holds 0 says the means cannot be told apart on these scenes.
     """
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.ndim != 1 or a.shape != b.shape or len(a) < 2:
@@ -99,5 +103,7 @@ def paired_mean_difference(a, b, level: float = 0.95, resamples: int = 10_000, s
     draws = np.random.default_rng(seed).integers(0, len(d), size=(int(resamples), len(d)))
     means = d[draws].mean(1)
     low, high = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    ahead, behind = int((d > 0).sum()), int((d < 0).sum())
     return {"difference": float(d.mean()), "low": float(low), "high": float(high),
-            "scenes_ahead": int((d > 0).sum()), "scenes": len(d)}
+            "scenes_ahead": ahead, "scenes_behind": behind, "scenes": len(d),
+            "sign_test_p": paired_sign_test(ahead, behind)}

@@ -149,6 +149,21 @@ def ssim_by_region(pred, target, change: float = 0.04, size: int = 11) -> dict:
     return {"still": pick(~moving), "moving": pick(moving), "moving_fraction": float(moving.float().mean())}
 
 
+def ssim_by_frame(pred, target, change: float = 0.04, size: int = 11) -> list[dict]:
+    """:func:`ssim_by_region` frame by frame: for each of frames 1..T-1 the mean SSIM map over all
+    its windows (``ssim``), over the still and the moving ones, and the moving share, pooled over
+    the videos (session 26: a plan loses to copying at frame 1 and wins at the last ones). A frame
+    with no moving (or no still) window reports nan there."""
+    p, t = _pair(pred, target)
+    moving = moving_windows(t, change, size)                                  # (B, T - 1, h', w')
+    smap = ssim_map(p[:, 1:].flatten(0, 1).double(), t[:, 1:].flatten(0, 1).double(), size).mean(1)
+    smap = smap.reshape(moving.shape)
+    pick = lambda v, m: float(v[m].mean()) if bool(m.any()) else float("nan")  # noqa: E731
+    return [{"frame": k + 1, "ssim": float(smap[:, k].mean()), "still": pick(smap[:, k], ~moving[:, k]),
+             "moving": pick(smap[:, k], moving[:, k]), "moving_fraction": float(moving[:, k].float().mean())}
+            for k in range(moving.shape[1])]
+
+
 def compare_videos(pred, target) -> dict:
     """Per-video and average PSNR (capped, see :func:`mean_psnr`) and SSIM, as plain numbers."""
     p, s = psnr(pred, target), ssim(pred, target)
