@@ -1357,8 +1357,13 @@ scenes it loses, it loses by more (an arm drawn in the wrong place costs much mo
 well-placed one gains). The two tests answer different questions, and a report should say which one
 it quotes. Nothing was chosen on these scenes.
 
-**Exercise 18 (open).** Split the 64 scenes' SSIM differences by whether the judge calls the plan
-aligned. Which group holds the large losses, and what does that say about where the next gain is?
+Split by the judge's verdict (the same 64 scenes, results/plan_quality_test64_session26.txt), the
+52 aligned plans beat copying by **+0.014** SSIM on average (ahead on 40 of them), and the 12 that
+are not aligned lose by **-0.053** (ahead on 2).
+
+**Exercise 18 (open).** Why does a plan that moves the wrong block, or none, cost so much more SSIM
+than a right one gains? What does that say about where the next gain in SSIM is: a sharper arm, or
+more plans that do what was asked?
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
