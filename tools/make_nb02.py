@@ -1357,7 +1357,10 @@ scenes it loses, it loses by more (an arm drawn in the wrong place costs much mo
 well-placed one gains). The two tests answer different questions, and a report should say which one
 it quotes. Nothing was chosen on these scenes.
 
-Split by the judge's verdict (the same 64 scenes, results/plan_quality_test64_session26.txt), the
+The plot above shows how: on the benchmark's 16 scenes one plan, seed 2000009 ("stack the blue
+cylinder on top of the blue cube"), moved the wrong block and loses 0.140 by itself; the other 15
+are ahead by +0.005 on average. Split by the judge's verdict (the same 64 scenes,
+results/plan_quality_test64_session26.txt), the
 52 aligned plans beat copying by **+0.014** SSIM on average (ahead on 40 of them), and the 12 that
 are not aligned lose by **-0.053** (ahead on 2).
 
