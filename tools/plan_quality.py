@@ -48,13 +48,13 @@ def by_colour(episodes, verdicts) -> dict[str, tuple[int, int]]:
 
 
 def main() -> None:
-    from ttlib.bench.vdm import _chw, record_scenes
+    from ttlib.bench.vdm import _chw, difference_line, minus_copy, record_scenes
     from collections import Counter
 
     from ttlib.eval.alignment import intent_of, judge, subsample
-    from ttlib.eval.rates import paired_mean_difference, rate_with_interval
+    from ttlib.eval.rates import rate_with_interval
     from plan_verdicts import rule_of
-    from ttlib.eval.video import PSNR_CAP_DB, compare_videos
+    from ttlib.eval.video import compare_videos
     from ttlib.vdm.frames import to_uint8
     from ttlib.vdm.sampling import default_autoencoder, default_model, generate
     from ttlib.vdm.training import load_video_model
@@ -96,20 +96,18 @@ def main() -> None:
     rows = []
     reasons = {}
     scenes = {}     # each plan's verdict, to read which scenes fail and by how much
-
-    per_scene = {}   # each row's per-scene SSIM and PSNR, for the paired comparison with copying
+    scores = {}     # each V+L setting's compare_videos, for the paired comparison with copying
 
     def row(name, videos):
-        """One table row; returns the judge's verdict on each video."""
+        """One table row; returns the judge's verdict on each video and compare_videos' result."""
         a = compare_videos(_chw(videos), _chw(real))
-        per_scene[name] = a
         later = compare_videos(_chw(videos[:, 1:]), _chw(real[:, 1:]))
         verdicts = [judge(v, intent_of(e)) for v, e in zip(videos, eps)]
         aligned = float(np.mean([v.aligned for v in verdicts]))
         rows.append((name, a["psnr_db"], a["ssim"], later["psnr_db"], later["ssim"], aligned))
-        return verdicts
+        return verdicts, a
 
-    row("copy the first frame", np.repeat(real[:, :1], T, 1))
+    _, copy = row("copy the first frame", np.repeat(real[:, :1], T, 1))
     with torch.no_grad():
         recon = np.stack([to_uint8(ae.decode(ae.encode(torch.from_numpy(v).permute(0, 3, 1, 2).contiguous())))
                           .permute(0, 2, 3, 1).numpy() for v in real])
@@ -124,7 +122,7 @@ def main() -> None:
                                        keep_still=False if args.plain else None, churn=churn) for e in eps])
             name = (f"V+L plans, guidance {lo:g} -> {hi:g} without {drop}" + (", plain" if args.plain else "")
                     + (f", churn {churn:g}" if churn else ""))
-            verdicts = row(f"{name} ({(time.perf_counter() - t0) / len(eps):.1f} s a plan)", plans)
+            verdicts, scores[name] = row(f"{name} ({(time.perf_counter() - t0) / len(eps):.1f} s a plan)", plans)
             reasons[name] = Counter(rule_of(f) for v in verdicts for f in v.failures)
             scenes[name] = [(int(e.seed), e.prompt, v) for e, v in zip(eps, verdicts)]
     split = {"val": "validation", "test": "test", "train": "training"}[args.split]
@@ -135,15 +133,10 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for name, p, s, pl, sl, al in rows:
         print(f"| {name} | {p:.2f} | {s:.3f} | {pl:.2f} | {sl:.3f} | {al:.2f} |")
-    copy = per_scene["copy the first frame"]
-    for name, a in per_scene.items():   # each plan row minus copying, scene by scene (session 26)
-        if name.startswith("V+L") and len(eps) >= 2:
-            for m in ("ssim", "psnr_db"):
-                d = paired_mean_difference(np.minimum(a[f"{m}_per_video"], PSNR_CAP_DB),
-                                           np.minimum(copy[f"{m}_per_video"], PSNR_CAP_DB))
-                print(f"{name} minus copying, {m.split('_')[0].upper()}: {d['difference']:+.4f} "
-                      f"[{d['low']:+.4f}, {d['high']:+.4f}] (95 % bootstrap over scenes), ahead on "
-                      f"{d['scenes_ahead']} / {d['scenes']} (sign test p = {d['sign_test_p']:.3f})")
+    if len(eps) >= 2:   # each V+L setting minus copying, scene by scene (session 26)
+        for name, a in scores.items():
+            for m, d in minus_copy(a, copy).items():
+                print(difference_line(f"{name} minus copying", m, d))
     for name, verdicts in scenes.items():   # how sure each aligned rate is on this many scenes (session 19)
         k = sum(v.aligned for _, _, v in verdicts)
         print(f"{name}: aligned {rate_with_interval(k, len(verdicts))}, 95 % Wilson interval")
@@ -155,11 +148,9 @@ def main() -> None:
         for colour, (k, n) in sorted(by_colour(eps, [v for _, _, v in scenes[name]]).items()):
             print(f"  {colour:8s} {k:3d} / {n}")
         print(f"\n{name}: each scene (SSIM minus copying's)")
-        ssim = next(a["ssim_per_video"] for n, a in per_scene.items() if n.startswith(name))
-        for (seed, prompt, v), sv, sc in zip(scenes[name], ssim, copy["ssim_per_video"]):
-            print(f"  seed {seed} {prompt!r} ({sv - sc:+.3f}): " + ("aligned" if v.aligned else "; ".join(v.failures)))
         by = {True: [], False: []}   # where the SSIM lost against copying lies (session 26)
-        for (_, _, v), sv, sc in zip(scenes[name], ssim, copy["ssim_per_video"]):
+        for (seed, prompt, v), sv, sc in zip(scenes[name], scores[name]["ssim_per_video"], copy["ssim_per_video"]):
+            print(f"  seed {seed} {prompt!r} ({sv - sc:+.3f}): " + ("aligned" if v.aligned else "; ".join(v.failures)))
             by[bool(v.aligned)].append(sv - sc)
         for ok, ds in by.items():
             if ds:

@@ -23,9 +23,10 @@ from ttlib import config
 from ttlib.bench import write_json
 from ttlib.diffusion import (EDMLoss, Precond, SlicedWasserstein, ToyMLP, euler_sample, heun_sample,
                              karras_sigmas, moment_errors, ring_mixture)
+from ttlib.diffusion.samplers import EDM_CHURN_WINDOW
 
 # name -> (sampler, steps, extra arguments). Churn: EDM's window [0.05, 50] with a mild S_churn.
-CHURN = {"s_churn": 3.0, "s_tmin": 0.05, "s_tmax": 50.0, "s_noise": 1.0}
+CHURN = {"s_churn": 3.0, **EDM_CHURN_WINDOW}
 SAMPLERS = {
     "euler_18": (euler_sample, 18, {}),
     "heun_18": (heun_sample, 18, {}),

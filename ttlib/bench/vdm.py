@@ -159,14 +159,12 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
         per_scene[k] = cmp
     result["variants"] = variants
     if len(ind) >= 2:   # V+L against copying, scene by scene (session 26): level, ahead or behind?
-        from ttlib.eval.rates import paired_mean_difference
         from ttlib.eval.video import PSNR_CAP_DB
 
-        scores = lambda k, m: np.minimum(per_scene[k][f"{m}_per_video"], PSNR_CAP_DB)  # noqa: E731 (inf if identical)
-        result["VL_minus_copy"] = {m: paired_mean_difference(scores("VL", m), scores("copy_first_frame", m))
-                                   for m in ("ssim", "psnr_db")}
+        result["VL_minus_copy"] = minus_copy(per_scene["VL"], per_scene["copy_first_frame"])
         result["per_scene"] = {"seeds": [int(e.seed) for e in ind],
-                               **{k: {m: scores(k, m).tolist() for m in ("ssim", "psnr_db")} for k in per_scene}}
+                               **{k: {m: np.minimum(c[f"{m}_per_video"], PSNR_CAP_DB).tolist()
+                                      for m in ("ssim", "psnr_db")} for k, c in per_scene.items()}}
     result["judge"] = validate_judge(ind + ood, frames_per_video=T)
     alignment = {}
     for k in ("copy_first_frame", *VARIANTS):
@@ -204,6 +202,23 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     return result
 
 
+def minus_copy(plans: dict, copy: dict) -> dict:
+    """{"ssim": ..., "psnr_db": ...}: ``paired_mean_difference`` of two ``compare_videos`` results on
+    the same scenes, plans minus copying (session 26); PSNR capped as in its mean (inf if identical)."""
+    from ttlib.eval.rates import paired_mean_difference
+    from ttlib.eval.video import PSNR_CAP_DB
+
+    cap = lambda cmp, m: np.minimum(cmp[f"{m}_per_video"], PSNR_CAP_DB)  # noqa: E731
+    return {m: paired_mean_difference(cap(plans, m), cap(copy, m)) for m in ("ssim", "psnr_db")}
+
+
+def difference_line(label: str, metric: str, d: dict) -> str:
+    """One printed line for a ``paired_mean_difference`` result."""
+    return (f"{label}, {metric.split('_')[0].upper()} per scene: {d['difference']:+.4f} "
+            f"[{d['low']:+.4f}, {d['high']:+.4f}] (95 % bootstrap), ahead on "
+            f"{d['scenes_ahead']} of {d['scenes']} scenes (sign test p = {d['sign_test_p']:.3f})")
+
+
 def report(res: dict) -> str:
     lines = [f"autoencoder PSNR {res['autoencoder_psnr']:.2f} dB (held-out frames)",
              f"one V+L plan: {res['seconds_per_plan']:.2f} s ({res['sampler_steps']} Heun steps, guidance)",
@@ -222,9 +237,7 @@ def report(res: dict) -> str:
                      f"V+L aligns {m['aligned_in_distribution_regular']:.2f} in-dist regular")
     if res.get("VL_minus_copy"):
         for m, d in res["VL_minus_copy"].items():
-            lines.append(f"VL minus copy_first_frame, {m.split('_')[0].upper()} per scene: {d['difference']:+.4f} "
-                         f"[{d['low']:+.4f}, {d['high']:+.4f}] (95 % bootstrap), ahead on "
-                         f"{d['scenes_ahead']} of {d['scenes']} scenes (sign test p = {d['sign_test_p']:.3f})")
+            lines.append(difference_line("VL minus copy_first_frame", m, d))
     j = res["judge"]
     lines += ["", f"judge: ground truth aligned {j['gt_aligned']:.3f} (target >= 0.98), "
                   f"mismatched aligned {j['mismatched_aligned']:.3f} (target <= 0.05)", "",

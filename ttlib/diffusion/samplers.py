@@ -18,6 +18,9 @@ import math
 import torch
 from tqdm.auto import tqdm
 
+# EDM's churn window (Karras et al. 2022, table 5): fresh noise only for sigma in [0.05, 50], S_noise 1
+EDM_CHURN_WINDOW = {"s_tmin": 0.05, "s_tmax": 50.0, "s_noise": 1.0}
+
 from ._validate import check_output, check_schedule
 
 

@@ -142,11 +142,18 @@ def ssim_by_region(pred, target, change: float = 0.04, size: int = 11) -> dict:
     Copying the first frame scores 1 on every still window, so a plan beats it on SSIM only if
     what it gains where things move outweighs what it loses where nothing does (session 24).
     """
-    p, t = _pair(pred, target)
-    moving = moving_windows(t, change, size).flatten(0, 1)
-    smap = ssim_map(p[:, 1:].flatten(0, 1).double(), t[:, 1:].flatten(0, 1).double(), size).mean(1)
+    smap, moving = _local_ssim_and_moving(pred, target, change, size)
     pick = lambda m: float(smap[m].mean()) if bool(m.any()) else float("nan")  # noqa: E731
     return {"still": pick(~moving), "moving": pick(moving), "moving_fraction": float(moving.float().mean())}
+
+
+def _local_ssim_and_moving(pred, target, change: float, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """SSIM's local map of frames 1..T-1 (mean over colours) and :func:`moving_windows`, both
+    (B, T - 1, h', w')."""
+    p, t = _pair(pred, target)
+    moving = moving_windows(t, change, size)
+    smap = ssim_map(p[:, 1:].flatten(0, 1).double(), t[:, 1:].flatten(0, 1).double(), size).mean(1)
+    return smap.reshape(moving.shape), moving
 
 
 def ssim_by_frame(pred, target, change: float = 0.04, size: int = 11) -> list[dict]:
@@ -154,10 +161,7 @@ def ssim_by_frame(pred, target, change: float = 0.04, size: int = 11) -> list[di
     its windows (``ssim``), over the still and the moving ones, and the moving share, pooled over
     the videos (session 26: a plan loses to copying at frame 1 and wins at the last ones). A frame
     with no moving (or no still) window reports nan there."""
-    p, t = _pair(pred, target)
-    moving = moving_windows(t, change, size)                                  # (B, T - 1, h', w')
-    smap = ssim_map(p[:, 1:].flatten(0, 1).double(), t[:, 1:].flatten(0, 1).double(), size).mean(1)
-    smap = smap.reshape(moving.shape)
+    smap, moving = _local_ssim_and_moving(pred, target, change, size)
     pick = lambda v, m: float(v[m].mean()) if bool(m.any()) else float("nan")  # noqa: E731
     return [{"frame": k + 1, "ssim": float(smap[:, k].mean()), "still": pick(smap[:, k], ~moving[:, k]),
              "moving": pick(smap[:, k], moving[:, k]), "moving_fraction": float(moving[:, k].float().mean())}

@@ -21,7 +21,7 @@ import torch
 
 from ttlib.diffusion.guidance import guidance_ramp, guided
 from ttlib.diffusion.noise import karras_sigmas
-from ttlib.diffusion.samplers import heun_sample
+from ttlib.diffusion.samplers import EDM_CHURN_WINDOW, heun_sample
 
 from .frames import to_uint8
 
@@ -124,25 +124,24 @@ def decode_plan(latents: torch.Tensor, first: torch.Tensor, autoencoder, still: 
     return frames.permute(0, 2, 3, 1).cpu().numpy()
 
 
-CHURN_WINDOW = {"s_tmin": 0.05, "s_tmax": 50.0, "s_noise": 1.0}   # EDM's window (ttlib.bench.edm)
-
-
 def churn_settings(churn) -> dict:
     """generate's ``churn`` -> heun_sample's keyword arguments ({} for the deterministic sampler)."""
     if churn is None:
         from ttlib import config
 
         churn = config.profile_dict()["vdm"]["sampler"].get("churn") or 0
-    if churn is False or (isinstance(churn, (int, float)) and not isinstance(churn, bool) and churn == 0):
+    if churn is False:
         return {}
-    if isinstance(churn, bool):
+    if churn is True:
         raise ValueError("churn=True names no amount: give S_churn as a number, e.g. churn=3, or False")
     if isinstance(churn, (int, float)):
+        if churn == 0:
+            return {}
         churn = {"s_churn": float(churn)}
-    if not isinstance(churn, dict) or "s_churn" not in churn or set(churn) - {"s_churn", *CHURN_WINDOW}:
+    if not isinstance(churn, dict) or "s_churn" not in churn or set(churn) - {"s_churn", *EDM_CHURN_WINDOW}:
         raise ValueError(f"churn must be False, a number (S_churn) or a dict with 's_churn' and optionally "
                          f"'s_tmin', 's_tmax', 's_noise', got {churn!r}")
-    out = {**CHURN_WINDOW, **{k: float(v) for k, v in churn.items()}}
+    out = {**EDM_CHURN_WINDOW, **{k: float(v) for k, v in churn.items()}}
     if out["s_churn"] < 0 or out["s_noise"] < 0 or out["s_tmin"] > out["s_tmax"]:
         raise ValueError(f"churn needs s_churn >= 0, s_noise >= 0 and s_tmin <= s_tmax, got {out}")
     return out
