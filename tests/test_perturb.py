@@ -118,3 +118,21 @@ def test_recorder_second_task_folder_pairs_each_first_frame_with_another_prompt(
         assert a.seed == b.seed
         np.testing.assert_array_equal(a.frames[0], b.frames[0])     # the same first frame
         assert a.task["pick"] != b.task["pick"] and a.prompt != b.prompt
+
+
+def test_recorder_twin_task_folder_moves_the_picks_colour_twin(tmp_path):
+    """kind twin_task: only seeds whose pick has a colour twin are recorded, each with the first
+    frame of the seed's own demonstration and a prompt that names the twin."""
+    from ttlib.sim.tasks import sample_episode_spec, twin_task_spec
+
+    seeds = [s for s in range(SEED, SEED + 60) if twin_task_spec(s)[1] is not None][:1]
+    assert seeds, "no twin scene among 60 seeds"
+    args = ["--episodes", "1", "--seeds", f"{seeds[0]}:{seeds[0] + 1}", "--image-hw", "16x24"]
+    assert recorder.main_record(args + ["--out", str(tmp_path / "demo")]) == 0
+    assert recorder.main_record(args + ["--kind", "twin_task", "--out", str(tmp_path / "twin")]) == 0
+    assert json.loads((tmp_path / "twin" / E.MANIFEST).read_text())["config"]["kind"] == "twin_task"
+    (a,), (b,) = E.load_folder(tmp_path / "demo"), E.load_folder(tmp_path / "twin")
+    np.testing.assert_array_equal(a.frames[0], b.frames[0])         # the same first frame
+    scene, first = sample_episode_spec(seeds[0])
+    picked, twin = scene.blocks[a.task["pick"]], scene.blocks[b.task["pick"]]
+    assert picked.colour == twin.colour and picked.shape != twin.shape and a.prompt != b.prompt

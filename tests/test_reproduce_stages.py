@@ -28,13 +28,14 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     # the scratch recipe replaces phases 3-5, so their perturbed folders are never read (session 20:
     # the video model's legs read train_extra and train_more_second; session 21's last leg reads
     # train_wide; session 23's, train_wide_second and train_vast too)
-    assert dropped == ["record_perturbed_more", "record_perturbed_extra"]
+    # (session 27's twin tasks are read by no leg of the profile yet)
+    assert dropped == ["record_perturbed_more", "record_perturbed_extra", "record_train_twin"]
     assert {"train_more", "train_extra", "train_more_second", "train_wide", "train_wide_second",
             "train_vast"} <= reproduce.folders_read(laptop)
     # without scratch legs, phases 3-5 read them again
     phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
-        "record_perturbed_turn"]                                       # read by the scratch legs alone
+        "record_perturbed_turn", "record_train_twin"]                  # read by the scratch legs alone
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
     ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
     assert reproduce.folders_read(ci) == {"train", "motion"}
@@ -167,6 +168,22 @@ def test_the_second_task_stage_records_the_folders_scenes_again(tmp_path, monkey
     monkeypatch.setattr(recorder, "main_record", lambda argv: 1)   # a failed recording stops the run
     with pytest.raises(RuntimeError, match=f"second tasks on {folder}"):
         reproduce.STAGES[f"record_{folder}_second"](type("A", (), {"workers": 2})())
+
+
+def test_the_twin_stage_records_twin_tasks_on_the_training_seeds(tmp_path, monkeypatch):
+    from ttlib.sim import recorder
+
+    monkeypatch.setattr(config, "RUNS", tmp_path)
+    monkeypatch.setenv("TT_PROFILE", "laptop")
+    calls = []
+    monkeypatch.setattr(recorder, "main_record", lambda argv: calls.append(argv) or 0)
+    out = reproduce.STAGES["record_train_twin"](type("A", (), {"workers": 2})())
+    argv = dict(zip(calls[0][::2], calls[0][1::2]))
+    assert argv["--kind"] == "twin_task" and argv["--seeds"] == reproduce.TRAIN_TWIN_SEEDS
+    assert argv["--episodes"] == "1000" == str(out["episodes"])
+    assert argv["--out"] == str(tmp_path / "data" / "train_twin")
+    lo, hi = (int(v) for v in reproduce.TRAIN_TWIN_SEEDS.split(":"))
+    assert (lo, hi) == (int(reproduce.TRAIN_SEEDS.split(":")[0]), int(reproduce.TRAIN_VAST_SEEDS.split(":")[1]))
 
 
 def test_the_log_keeps_each_finished_stage_with_paths_from_the_repo_root(tmp_path, monkeypatch):

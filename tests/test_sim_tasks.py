@@ -141,6 +141,36 @@ def test_scene_round_trips_through_plain_data():
     assert S.Scene.from_dict(sc.to_dict()) == sc
 
 
+def test_twin_task_picks_the_block_of_the_picks_colour_and_the_other_shape():
+    """Session 27's counterfactual: the same scene, the pick's colour twin picked, as close to the
+    seed's own task as is feasible (the same relation and reference, or the roles swapped)."""
+    cam = Camera((64, 96))
+    found = swapped = none = 0
+    for seed in range(100, 300):
+        scene, first = T.sample_episode_spec(seed, camera=cam)
+        scene2, twin = T.twin_task_spec(seed, camera=cam)
+        assert scene2.to_dict() == scene.to_dict()
+        mate = T.colour_twin(scene, first.pick)
+        if twin is None:
+            none += 1
+            continue
+        found += 1
+        a, b = scene.blocks[first.pick], scene.blocks[twin.pick]
+        assert twin.pick == mate and a.colour == b.colour and a.shape != b.shape
+        assert T.task_problem(scene, twin, cam) is None                      # feasible
+        p1, p2 = T.regular_prompt(scene, first, cam), T.regular_prompt(scene, twin, cam)
+        assert p1 != p2
+        if mate == first.place_ref and twin.place_ref == first.pick and twin.relation == first.relation:
+            swapped += 1
+        elif twin.relation == first.relation and twin.place_ref == first.place_ref:
+            w1, w2 = p1.split(), p2.split()                                # only the shape word differs
+            diffs = [i for i in range(len(w1)) if w1[i] != w2[i]]
+            assert len(w1) == len(w2) and len(diffs) == 1 and {w1[diffs[0]], w2[diffs[0]]} == {a.shape, b.shape}
+    assert found > 20 and none > found and swapped >= 1
+    ood, _ = T.sample_episode_spec(100, ood=True, camera=cam)
+    assert T.colour_twin(ood, 0) is None                      # four identical blocks: no twin to name
+
+
 def test_second_task_keeps_the_scene_and_picks_another_block():
     """The video model's counterfactual data: same scene as the seed's demo, another block picked."""
     cam = Camera((64, 96))

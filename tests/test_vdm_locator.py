@@ -317,3 +317,34 @@ def test_train_video_stage_records_the_faint_oversampling(tmp_path, episodes, ae
                             run_dir=tmp_path / "run", cache_dir=None,
                             settings={"steps": 1, "faint_oversample": 2.0})
     assert load_checkpoint(res.checkpoint)["config"]["faint_oversample"] == 2.0
+
+
+def test_twin_pick_weights_draw_the_clips_only_the_shape_word_grounds(episodes, ae):
+    """A clip whose named block shares its colour with another block of the scene gets the factor."""
+    from ttlib.sim.scene import Scene
+    from ttlib.sim.tasks import colour_twin
+
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True)
+    has_twin = [colour_twin(Scene.from_dict(ep.scene), ep.task["pick"]) is not None for ep in episodes]
+    assert torch.equal(ds.twin_pick_weights(3.0), torch.tensor([3.0 if t else 1.0 for t in has_twin]))
+    with pytest.raises(ValueError, match="points=True"):
+        ClipDataset(episodes, ae, num_frames=4, progress=False).twin_pick_weights()
+    with pytest.raises(ValueError, match="> 0"):
+        ds.twin_pick_weights(0.0)
+
+
+def test_train_video_stage_multiplies_the_twin_and_faint_weights(tmp_path, episodes, ae, monkeypatch):
+    seen = {}
+    real = ClipDataset.sample
+
+    def spy(self, n, g=None):
+        seen["weights"] = self.episode_weights
+        return real(self, n, g)
+
+    monkeypatch.setattr(ClipDataset, "sample", spy)
+    res = train_video_stage("stage1", episodes, ae, mode="VL", profile_name="ci", progress=False,
+                            run_dir=tmp_path / "run", cache_dir=None,
+                            settings={"steps": 1, "faint_oversample": 2.0, "twin_oversample": 3.0})
+    assert load_checkpoint(res.checkpoint)["config"]["twin_oversample"] == 3.0
+    ds = ClipDataset(episodes, ae, num_frames=4, progress=False, points=True)
+    assert torch.allclose(seen["weights"], ds.faint_pick_weights(2.0) * ds.twin_pick_weights(3.0))

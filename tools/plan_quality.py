@@ -10,7 +10,8 @@ Printed per setting: PSNR and SSIM of the plans against the expert's clip (all f
 generated frames 1..T-1 alone), the copy-the-first-frame baseline's, the autoencoder's own
 reconstruction of the expert's clip (the ceiling a plan cannot pass), and the judge's aligned rate;
 then the judge's broken rules, counted, the aligned plans by the named block's colour (session 23),
-and (session 18) each scene's verdict with its numbers.
+(session 18) each scene's verdict with its numbers, and (session 27) the plans split by whether the
+named block has a colour twin (the same colour, the other shape).
 """
 from __future__ import annotations
 
@@ -45,6 +46,15 @@ def by_colour(episodes, verdicts) -> dict[str, tuple[int, int]]:
         out[colour][0] += int(v.aligned)
         out[colour][1] += 1
     return {c: (k, n) for c, (k, n) in out.items()}
+
+
+def has_twin(episode) -> bool:
+    """Whether the episode's named block has a colour twin in its scene (the same colour, the other
+    shape: ``ttlib.sim.tasks.colour_twin``), so that only the shape word names it (session 27)."""
+    from ttlib.sim.scene import Scene
+    from ttlib.sim.tasks import Task, colour_twin
+
+    return colour_twin(Scene.from_dict(episode.scene), Task.from_dict(episode.task).pick) is not None
 
 
 def main() -> None:
@@ -156,6 +166,14 @@ def main() -> None:
             if ds:
                 print(f"  {'aligned' if ok else 'not aligned'}: {len(ds)} plans, SSIM minus copying's "
                       f"mean {np.mean(ds):+.4f}, ahead on {sum(d > 0 for d in ds)}")
+        print(f"\n{name}: by whether the named block has a colour twin (session 27)")
+        twins = {True: [], False: []}
+        for e, (_, _, v), sv, sc in zip(eps, scenes[name], scores[name]["ssim_per_video"], copy["ssim_per_video"]):
+            twins[has_twin(e)].append((bool(v.aligned), sv - sc))
+        for twin, rows in twins.items():
+            if rows:
+                print(f"  {'colour twin' if twin else 'no twin':11s} aligned {sum(a for a, _ in rows):3d} / "
+                      f"{len(rows)}, SSIM minus copying's mean {np.mean([d for _, d in rows]):+.4f}")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,8 @@ block of the scene. The shipped V+L's last two legs: --motion-weight 4 --block-w
 --block-weight-all. --block-contrast (session 23) scales each block's weight by how faint it is
 against the table (`ttlib.vdm.model.contrast_emphasis`: a grey block about 2.6 times);
 --faint-oversample P draws the clips whose named block is faint more often (that factor to the P).
+--twin-oversample F draws the clips whose named block has a colour twin F times as often (session 27;
+with --data ...,train_twin, the twin tasks of `ttlib.sim.tasks.twin_task_spec`).
 
 `bench vdm` reads data_samples/checkpoints, so to measure it against the shipped one (session 5):
 clone the repo, `ttlib.reproduce.export_checkpoint` this run's checkpoint.pt over the clone's
@@ -61,6 +63,10 @@ if __name__ == "__main__":
     ap.add_argument("--faint-oversample", type=float, default=0.0,
                     help="draw each clip in proportion to its named block's contrast factor to this "
                          "power (ttlib.vdm.clips.ClipDataset.faint_pick_weights, session 23; 0: alike)")
+    ap.add_argument("--twin-oversample", type=float, default=0.0,
+                    help="draw the clips whose named block has a colour twin (same colour, other shape) "
+                         "this many times as often (ttlib.vdm.clips.ClipDataset.twin_pick_weights, "
+                         "session 27; 0: alike)")
     ap.add_argument("--end-weight", type=float, default=0.0,
                     help="weight the diffusion loss on the clip's last frames: the last 1 + S times the "
                          "first (ttlib.vdm.model.end_weights, session 18)")
@@ -87,6 +93,7 @@ if __name__ == "__main__":
                                       "block_weight_all": args.block_weight_all,
                                       "block_contrast": args.block_contrast,
                                       "faint_oversample": args.faint_oversample,
+                                      "twin_oversample": args.twin_oversample,
                                       "end_weight": args.end_weight},
                             unet={"locator": True} if args.locator_weight or args.track_weight else None,
                             progress=True)

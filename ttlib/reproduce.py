@@ -180,6 +180,19 @@ stage_record_train_vast = _record_stage(
     doc="Record runs/data/train_vast: 2,000 demonstrations on new scenes for the video model's last leg.")
 
 
+# Session 27: of the shipped V+L's 64 test plans, those whose named block has a colour twin (the same
+# colour, the other shape) aligned 5 of 14, the others 47 of 50; most misaligned plans moved the twin.
+# So a twin task on the training scenes (ttlib.sim.tasks.twin_task_spec): the same first frame as the
+# scene's own demonstration, a prompt that differs in the shape word. About 1 scene in 5 has one, so
+# 1,000 twin tasks span the seeds of train, train_more, train_extra and train_wide.
+TRAIN_TWIN_EPISODES = {"ci": 2, "laptop": 1000, "gpu": 1000}
+TRAIN_TWIN_SEEDS = "100:14000"            # the demonstration folders' seeds: their scenes again
+stage_record_train_twin = _record_stage("train_twin", TRAIN_TWIN_EPISODES, TRAIN_TWIN_SEEDS,
+                                        "twin tasks on the training scenes", kind="twin_task",
+                                        doc="Record runs/data/train_twin: on training scenes whose pick has a "
+                                            "colour twin, a task that picks the twin.")
+
+
 # For DiVA's recipe from scratch (profile key policy.scratch, session 14): 2,000 demonstrations whose
 # turn to the cube is executed 0-20 steps late (ttlib.sim.perturb, NoiseSettings.turn_delay_max);
 # seeds after the session-12 folders.
@@ -419,6 +432,7 @@ STAGES = {
     "record_train_wide": stage_record_train_wide,
     "record_train_wide_second": stage_record_train_wide_second,
     "record_train_vast": stage_record_train_vast,
+    "record_train_twin": stage_record_train_twin,
     "record_perturbed_turn": stage_record_perturbed_turn,
     "train_vdm_autoencoder": stage_train_vdm_autoencoder,
     "train_vdm_decoder": stage_train_vdm_decoder,
@@ -438,7 +452,7 @@ DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "
                   "record_train_more", "record_perturbed_more", "record_train_extra",
                   "record_perturbed_extra", "record_perturbed_turn", "record_train_second",
                   "record_train_more_second", "record_train_wide", "record_train_wide_second", "record_train_vast",
-                  "record_motion",
+                  "record_train_twin", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]

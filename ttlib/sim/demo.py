@@ -12,7 +12,7 @@ from ttlib.sim import metrics
 from ttlib.sim.expert import ScriptedExpert
 from ttlib.sim.scene import Scene
 from ttlib.sim.tasks import (Task, check_task, deictic_prompt, goal_position, regular_prompt,
-                             sample_episode_spec, second_task_spec)
+                             sample_episode_spec, second_task_spec, twin_task_spec)
 from ttlib.sim.world import World
 
 SIM_VERSION = 1   # bump when the world, the expert or the episode contents change
@@ -20,12 +20,13 @@ IK_TOLERANCE = 0.005   # metres: an IK solution further than this from its targe
 
 
 def recording_config(camera, control_hz: int, physics_hz: int, ood: bool | None, noise=None,
-                     second_task: bool = False) -> dict:
+                     second_task: bool = False, twin_task: bool = False) -> dict:
     """What makes two recordings comparable: a folder holds episodes of one configuration only.
 
     ``ood`` is the recording's OOD mode (None: by seed range; True / False: forced). ``noise`` (a
     :class:`ttlib.sim.perturb.NoiseSettings`) marks perturbed demonstrations and their noise;
-    ``second_task`` marks demonstrations of each seed's second task (``tasks.second_task_spec``).
+    ``second_task`` marks demonstrations of each seed's second task (``tasks.second_task_spec``),
+    ``twin_task`` those of its twin task (``tasks.twin_task_spec``).
     """
     out = {"sim_version": SIM_VERSION, "image_hw": [camera.height, camera.width],
            "control_hz": int(control_hz), "physics_hz": int(physics_hz),
@@ -36,6 +37,8 @@ def recording_config(camera, control_hz: int, physics_hz: int, ood: bool | None,
         out.update(kind="perturbed_turn" if noise.turn_delay_max else "perturbed", noise=noise.to_dict())
     if second_task:
         out.update(kind="second_task")
+    if twin_task:
+        out.update(kind="twin_task")
     return out
 
 
@@ -69,7 +72,7 @@ class StepFilm:
 def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: Scene | None = None,
                        task: Task | None = None, render: bool = True,
                        config_ood: bool | None = None, noise=None,
-                       second_task: bool = False) -> tuple[Episode, str | None]:
+                       second_task: bool = False, twin_task: bool = False) -> tuple[Episode, str | None]:
     """Run the expert on one scene; returns the episode and None, or the episode and why it failed.
 
     ``ood=None``: the scene is OOD iff the seed lies in the ood_test range. A given ``scene`` and
@@ -79,12 +82,18 @@ def run_expert_episode(world: World, seed: int, ood: bool | None = None, scene: 
     ``noise`` (a :class:`ttlib.sim.perturb.NoiseSettings`): execute the expert's actions with
     seeded noise while recording its clean ones (a perturbed, DART-style demonstration).
     ``second_task``: run the seed's second task (same scene, another block picked; see
-    ``tasks.second_task_spec``), a failure if the scene has none.
+    ``tasks.second_task_spec``), a failure if the scene has none. ``twin_task``: run the seed's twin
+    task (same scene, the block of the pick's colour and the other shape; ``tasks.twin_task_spec``),
+    a failure if the scene has none.
     """
     if second_task:
         scene, task = second_task_spec(seed, ood, world.camera)
         if task is None:
             return None, "the scene has no feasible task that picks another block"
+    if twin_task:
+        scene, task = twin_task_spec(seed, ood, world.camera)
+        if task is None:
+            return None, "the pick has no colour twin, or no feasible task picks it"
     if scene is None or task is None:
         s_scene, s_task = sample_episode_spec(seed, ood, world.camera)
         scene, task = scene or s_scene, task or s_task

@@ -37,6 +37,9 @@ failed and why). The CLI is ``python -m ttlib data record --episodes N --seeds A
   scene that picks another block (``ttlib.sim.tasks.second_task_spec``): with the training seeds,
   every training first frame then comes with two prompts, so the video model must read the prompt
   to know which block moves (one prompt per first frame lets it memorise the frame instead).
+  ``kind="twin_task"`` records, for a seed whose pick has a colour twin (the same colour, the other
+  shape), a task that picks the twin (``ttlib.sim.tasks.twin_task_spec``); other seeds are skipped.
+  Beside the seed's own demonstration, two prompts that differ in the shape word move two blocks.
 """
 from __future__ import annotations
 
@@ -50,7 +53,7 @@ from ttlib.data.episodes import (FORMAT, MANIFEST, episode_filename, file_sha256
                                  read_manifest, save_episode, write_manifest)
 
 _WORLD = None   # one simulator per worker process
-KINDS = ("demo", "motion", "perturbed", "perturbed_turn", "second_task")
+KINDS = ("demo", "motion", "perturbed", "perturbed_turn", "second_task", "twin_task")
 
 
 def _worker_world(image_hw, control_hz: int = 10, physics_hz: int = 240):
@@ -88,7 +91,8 @@ def _record_one(job):
 
             noise = NoiseSettings(**cfg["noise"])
         ep, failure = run_expert_episode(world, seed, ood=ood, config_ood=ood, noise=noise,
-                                         second_task=cfg.get("kind") == "second_task")
+                                         second_task=cfg.get("kind") == "second_task",
+                                         twin_task=cfg.get("kind") == "twin_task")
         if ep is None:                       # a second task the scene does not have
             return {"seed": seed, "failure": failure, "length": 0,
                     "seconds": time.perf_counter() - t0, "render_seconds": 0.0, "frames": 0,
@@ -135,7 +139,7 @@ def default_config(image_hw=None, ood: bool | None = None, kind: str = "demo") -
 
             noise = NoiseSettings(turn_delay_max=TURN_DELAY_MAX if kind == "perturbed_turn" else 0)
         made = recording_config(cam, sim.control_hz, sim.physics_hz, ood, noise,
-                                second_task=kind == "second_task")
+                                second_task=kind == "second_task", twin_task=kind == "twin_task")
     return {"format": FORMAT, **made}
 
 

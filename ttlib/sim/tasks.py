@@ -233,6 +233,45 @@ def second_task_spec(seed: int, ood: bool | None = None,
     return scene, sample_task(scene, np.random.default_rng([int(seed), 2]), camera, avoid_pick=first.pick)
 
 
+def colour_twin(scene: Scene, i: int) -> int | None:
+    """The other block of block i's colour (the other shape: a scene never repeats a look), or None.
+    In an in-distribution scene this block is the one only the shape word tells apart from i."""
+    if scene.ood:
+        return None
+    twins = [j for j, b in enumerate(scene.blocks) if j != i and b.colour == scene.blocks[i].colour]
+    return twins[0] if twins else None
+
+
+def twin_task_spec(seed: int, ood: bool | None = None,
+                   camera: Camera | None = None) -> tuple[Scene, Task | None]:
+    """The scene of ``seed`` and a task that picks the *colour twin* of the seed's own pick (same
+    colour, other shape), or None when the pick has no twin or no such task is feasible.
+
+    Session 27: the video model's misaligned plans moved the pick's twin (4 of the 6 that moved a
+    wrong block, 64 test scenes): it tells blocks apart by colour more than by shape. With the first
+    task's episode this gives one first frame and two prompts that differ in the shape word, so only
+    that word says which block moves. Kept as close to the first task as is feasible: the same
+    relation and reference; when the twin *is* the reference, the two swap roles ("stack the blue
+    cube on the blue cylinder" beside "... the blue cylinder on the blue cube"); else another
+    relation or reference, drawn from ``default_rng([seed, 3])``.
+    """
+    scene, first = sample_episode_spec(seed, ood, camera)
+    twin = colour_twin(scene, first.pick)
+    if twin is None:
+        return scene, None
+    ref = first.pick if twin == first.place_ref else first.place_ref
+    candidates = [Task(first.relation, twin, ref)]
+    rng = np.random.default_rng([int(seed), 3])
+    others = [j for j in range(len(scene.blocks)) if j != twin]
+    for r in rng.permutation(len(RELATIONS)):
+        for k in rng.permutation(len(others)):
+            candidates.append(Task(RELATIONS[r], twin, int(others[k])))
+    for task in candidates:
+        if task_problem(scene, task, camera) is None:
+            return scene, task
+    return scene, None
+
+
 def is_ood_seed(seed: int) -> bool:
     """The default OOD rule: a seed in ``config.seed_range("ood_test")`` makes an OOD scene."""
     from ttlib import config

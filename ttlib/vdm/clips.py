@@ -129,6 +129,7 @@ class ClipDataset:
         self.tracks = [] if points else None    # one (L, 2) tensor per episode: the picked block's pixels
         self.blocks = [] if points else None    # one (L, N, 2) tensor per episode: every block's pixels
         self.picks = [] if points else None     # the index of each episode's named block
+        self.scenes = [] if points else None    # each episode's scene (a dict), for the twin weights
         self.episode_weights = None             # None: every episode as likely as the next
         ae_key = encoder_fingerprint(self.autoencoder) if cache_dir is not None else None
         for ep in tqdm(episodes, desc="encoding clips", disable=not progress, leave=False):
@@ -144,6 +145,7 @@ class ClipDataset:
                 self.points.append(task_points(ep))
                 self.blocks.append(block_tracks(ep))
                 self.picks.append(_pick(ep))
+                self.scenes.append(_get(ep, "scene"))
                 self.tracks.append(self.blocks[-1][:, self.picks[-1]])
 
     def __len__(self) -> int:
@@ -169,6 +171,23 @@ class ClipDataset:
             factor = contrast_emphasis(self.latents[e][:1].float(), self.blocks[e][:1], hw)[0]
             out.append(factor[int(self.picks[e])] ** float(power))
         return torch.stack(out)
+
+    def twin_pick_weights(self, factor: float = 2.0) -> torch.Tensor:
+        """Per-episode weights (N,): ``factor`` for a clip whose named block has a colour twin in its
+        scene (the same colour, the other shape: ``ttlib.sim.tasks.colour_twin``), 1 for the others.
+        Why (session 27): those are the prompts only the shape word can ground, and the shipped V+L
+        aligned 5 of 14 of them on 64 test scenes against 47 of 50 for the rest. Needs
+        ``points=True`` (it reads the episodes' picks)."""
+        from ttlib.sim.scene import Scene
+        from ttlib.sim.tasks import colour_twin
+
+        if self.picks is None:
+            raise ValueError("twin_pick_weights needs the episodes' picks: ClipDataset(points=True)")
+        if factor <= 0:
+            raise ValueError(f"factor must be > 0, got {factor}")
+        twin = [colour_twin(Scene.from_dict(scene), int(pick)) is not None
+                for scene, pick in zip(self.scenes, self.picks)]
+        return torch.tensor([float(factor) if t else 1.0 for t in twin])
 
     def clip(self, e: int, flip: bool = False, generator: torch.Generator | None = None,
              jitter: bool | None = None) -> dict:

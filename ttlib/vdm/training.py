@@ -92,7 +92,7 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     settings: training settings that replace the profile's for this stage (steps, batch_size, lr,
     schedule, warmup_steps, ema_decay, ckpt_every, motion_weight, locator_weight, locator_clips,
     locator_diffuse, track_weight, block_weight, block_weight_all, block_contrast, faint_oversample,
-    end_weight), e.g. a longer run. unet:
+    twin_oversample, end_weight), e.g. a longer run. unet:
     UNetConfig fields that replace the profile's (e.g. ``{"pooled_context": True}``;
     ``{"locator": True}`` with a ``locator_weight`` or ``track_weight`` setting trains the head of
     ``ttlib.vdm.locator``; the block weights need no head).
@@ -114,14 +114,18 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     track = float(s.get("track_weight", 0.0))
     block = float(s.get("block_weight", 0.0))
     faint = float(s.get("faint_oversample", 0.0))
+    twin = float(s.get("twin_oversample", 0.0))
     if (locate or track) and not model.settings["unet"].get("locator"):
         raise ValueError("locator_weight or track_weight > 0 needs the UNet's locator head: "
                          "pass unet={'locator': True}")
     data = ClipDataset(_episodes(episodes, limit), autoencoder, num_frames=v["frames"],
                        flip_p=0.45, noise_aug_strength=v["noise_aug_strength"], progress=progress,
-                       cache_dir=cache_dir, points=bool(locate or track or block or faint))
+                       cache_dir=cache_dir, points=bool(locate or track or block or faint or twin))
     if faint:   # clips whose named block is faint drawn more often (ClipDataset.faint_pick_weights)
         data.episode_weights = data.faint_pick_weights(faint)
+    if twin:    # and those whose named block has a colour twin (ClipDataset.twin_pick_weights)
+        weights = data.twin_pick_weights(twin)
+        data.episode_weights = weights if data.episode_weights is None else data.episode_weights * weights
     tcfg = TrainConfig(steps=steps or s["steps"], batch_size=s["batch_size"], lr=s["lr"],
                        warmup_steps=s.get("warmup_steps", 100), schedule=s.get("schedule", "cosine"),
                        grad_clip=1.0, ckpt_every=s.get("ckpt_every", 200), seed=seed,
@@ -150,6 +154,8 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
         provenance["block_contrast"] = True
     if faint:
         provenance["faint_oversample"] = faint
+    if twin:
+        provenance["twin_oversample"] = twin
     end = float(s.get("end_weight", 0.0))
     if end:
         provenance["end_weight"] = end
