@@ -67,6 +67,15 @@ def test_bench_vdm_json(tiny_checkpoints, monkeypatch, tmp_path):
     scenes = res["per_scene"]
     assert len(scenes["seeds"]) == 2 and set(scenes) == {"seeds", "copy_first_frame", "stage0", "V", "VL"}
     assert np.mean(scenes["VL"]["ssim"]) == pytest.approx(res["variants"]["VL"]["ssim"], abs=1e-6)
+    # the twin split covers the same plans as the in-distribution regular rate
+    from ttlib.eval.alignment import names_a_colour_twin
+    from ttlib.bench.vdm import record_scenes
+
+    twins = sum(names_a_colour_twin(e) for e in record_scenes(scenes["seeds"], False, progress=False)[0])
+    for name in ("stage0", "V", "VL"):
+        t, n = res["alignment_by_twin"][name]["twin"], res["alignment_by_twin"][name]["no_twin"]
+        assert (t["plans"], n["plans"]) == (twins, 2 - twins)
+        assert (t["aligned"] + n["aligned"]) / 2 == pytest.approx(res["alignment"][name]["in_distribution"]["regular"])
 
 
 def test_bench_vdm_names_the_missing_stage(monkeypatch, tmp_path, capsys):

@@ -48,20 +48,11 @@ def by_colour(episodes, verdicts) -> dict[str, tuple[int, int]]:
     return {c: (k, n) for c, (k, n) in out.items()}
 
 
-def has_twin(episode) -> bool:
-    """Whether the episode's named block has a colour twin in its scene (the same colour, the other
-    shape: ``ttlib.sim.tasks.colour_twin``), so that only the shape word names it (session 27)."""
-    from ttlib.sim.scene import Scene
-    from ttlib.sim.tasks import Task, colour_twin
-
-    return colour_twin(Scene.from_dict(episode.scene), Task.from_dict(episode.task).pick) is not None
-
-
 def main() -> None:
     from ttlib.bench.vdm import _chw, difference_line, minus_copy, record_scenes
     from collections import Counter
 
-    from ttlib.eval.alignment import intent_of, judge, subsample
+    from ttlib.eval.alignment import intent_of, judge, names_a_colour_twin, subsample
     from ttlib.eval.rates import rate_with_interval
     from plan_verdicts import rule_of
     from ttlib.eval.video import compare_videos
@@ -169,7 +160,7 @@ def main() -> None:
         print(f"\n{name}: by whether the named block has a colour twin (session 27)")
         twins = {True: [], False: []}
         for e, (_, _, v), sv, sc in zip(eps, scenes[name], scores[name]["ssim_per_video"], copy["ssim_per_video"]):
-            twins[has_twin(e)].append((bool(v.aligned), sv - sc))
+            twins[names_a_colour_twin(e)].append((bool(v.aligned), sv - sc))
         for twin, rows in twins.items():
             if rows:
                 print(f"  {'colour twin' if twin else 'no twin':11s} aligned {sum(a for a, _ in rows):3d} / "

@@ -25,6 +25,8 @@ this process, and is the ground truth (a seed whose expert fails is skipped and 
 * ``VL_minus_copy`` (session 26): V+L's SSIM and PSNR minus copying's, scene by scene, with a 95 %
   bootstrap interval over the scenes (``ttlib.eval.rates.paired_mean_difference``): is a small gap
   a gap? ``per_scene``: each variant's SSIM and PSNR on each in-distribution scene, by seed.
+* ``alignment_by_twin`` (session 27): per model, the in-distribution regular plans aligned where the
+  named block has a colour twin (the same colour, the other shape) and where it has none.
 * ``seconds_per_plan``: one V+L plan (``--steps`` Heun steps with guidance), the mean over the
   in-distribution scenes' regular-prompt plans, on this machine.
 """
@@ -88,19 +90,26 @@ def _chw(videos: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(videos).permute(0, 1, 4, 2, 3).contiguous()
 
 
-def aligned_rate(videos: np.ndarray, episodes) -> float:
+def aligned_flags(videos: np.ndarray, episodes) -> np.ndarray:
+    """(N,) bool: the judge's verdict on each plan against its episode's intent."""
     from ttlib.eval.alignment import intent_of, judge
 
-    if not len(episodes):
-        return float("nan")
-    return float(np.mean([judge(v, intent_of(ep)).aligned for v, ep in zip(videos, episodes)]))
+    return np.array([judge(v, intent_of(ep)).aligned for v, ep in zip(videos, episodes)], dtype=bool)
+
+
+def _mean(flags: np.ndarray) -> float:
+    return float(flags.mean()) if len(flags) else float("nan")
+
+
+def aligned_rate(videos: np.ndarray, episodes) -> float:
+    return _mean(aligned_flags(videos, episodes))
 
 
 def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
         progress: bool = True) -> dict:
     from ttlib import config
     from ttlib.bench import cpu_times, steal_fraction
-    from ttlib.eval.alignment import validate_judge
+    from ttlib.eval.alignment import names_a_colour_twin, validate_judge
     from ttlib.eval.video import compare_videos, ssim_by_region, ttfd
     from ttlib.vdm.autoencoder import reconstruction_psnr
     from ttlib.eval.alignment import subsample
@@ -166,15 +175,22 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
                                **{k: {m: np.minimum(c[f"{m}_per_video"], PSNR_CAP_DB).tolist()
                                       for m in ("ssim", "psnr_db")} for k, c in per_scene.items()}}
     result["judge"] = validate_judge(ind + ood, frames_per_video=T)
-    alignment = {}
+    alignment, by_twin = {}, {}
+    # session 27: the in-distribution regular plans split by whether the named block has a colour
+    # twin (the same colour, the other shape), the scenes only the shape word grounds
+    twin = np.array([names_a_colour_twin(ep) for ep in ind], dtype=bool)
     for k in ("copy_first_frame", *VARIANTS):
         alignment[k] = {}
         for name, eps in (("in_distribution", ind), ("ood", ood)):
             p = plans[k][name]
-            reg = aligned_rate(p.get("prompt", p.get("none")), eps)
-            dei = aligned_rate(p.get("deictic_prompt", p.get("none")), eps)
-            alignment[k][name] = {"regular": reg, "deictic": dei}
+            reg = aligned_flags(p.get("prompt", p.get("none")), eps)
+            dei = aligned_flags(p.get("deictic_prompt", p.get("none")), eps)
+            alignment[k][name] = {"regular": _mean(reg), "deictic": _mean(dei)}
+            if name == "in_distribution" and k in VARIANTS:
+                by_twin[k] = {key: {"aligned": int(reg[twin == want].sum()), "plans": int((twin == want).sum())}
+                              for key, want in (("twin", True), ("no_twin", False))}
     result["alignment"] = alignment
+    result["alignment_by_twin"] = by_twin
     from ttlib.vdm.sampling import check_first_frame, decode_plan, still_settings
 
     result["keep_still"] = still_settings(None)
@@ -246,6 +262,11 @@ def report(res: dict) -> str:
     for k, a in res["alignment"].items():
         i, o = a["in_distribution"], a["ood"]
         lines.append(f"| {k} | {i['regular']:.2f} | {i['deictic']:.2f} | {o['regular']:.2f} | {o['deictic']:.2f} |")
+    if res.get("alignment_by_twin"):
+        lines.append("in-dist regular, aligned where the named block has a colour twin / where it has none:")
+        for k, a in res["alignment_by_twin"].items():
+            t, n = a["twin"], a["no_twin"]
+            lines.append(f"  {k}: {t['aligned']} / {t['plans']} and {n['aligned']} / {n['plans']}")
     lines.append(f"\n{res['episodes']} + {res['ood_episodes']} scenes, {res['plans']} plans in "
                  f"{res['generation_seconds']:.0f} s")
     return "\n".join(lines)

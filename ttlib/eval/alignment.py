@@ -71,7 +71,7 @@ import numpy as np
 
 from ttlib.sim.camera import Camera
 from ttlib.sim.scene import BLOCK_SIZE, COLOURS, Scene
-from ttlib.sim.tasks import Task, goal_position, sample_task
+from ttlib.sim.tasks import Task, colour_twin, goal_position, sample_task
 
 REFERENCE_WIDTH = 96          # the pixel tolerances below are for this image width
 
@@ -159,6 +159,13 @@ def intent_of(episode) -> Intent:
     return _intent(np.asarray(episode.block_poses)[0, :, :3], goal, task,
                    [b["colour"] for b in blocks], [b["shape"] for b in blocks],
                    bool(episode.ood), camera)
+
+
+def names_a_colour_twin(episode) -> bool:
+    """Whether the episode's named block has a colour twin in its scene (the same colour, the other
+    shape: ``ttlib.sim.tasks.colour_twin``), so that only the prompt's shape word tells which of the
+    two moves. Session 27: the shipped V+L's plans failed those scenes most."""
+    return colour_twin(Scene.from_dict(episode.scene), Task.from_dict(episode.task).pick) is not None
 
 
 # -- frames -----------------------------------------------------------------------------------
