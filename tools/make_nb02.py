@@ -1369,6 +1369,72 @@ than a right one gains? What does that say about where the next gain in SSIM is:
 more plans that do what was asked?
 """)
 md(r"""
+## 13 · Colour twins: the block only the shape word names
+
+A scene draws its four blocks from 8 colours x 2 shapes without repeating a look. So the block a
+prompt names shares its colour with another block of the scene, its **colour twin** (the same
+colour, the other shape), whenever one of the other three happens to be that one look of the 15
+left:
+
+$$P(\text{twin}) = \frac{N - 1}{2C - 1} = \frac{3}{15} = 0.2 .$$
+
+In such a scene "the blue cylinder" and "the blue cube" differ by one word, and only that word says
+which block moves. Section 12 found that the plans that lose against copying are the misaligned
+ones. Sorting those plans by what they moved shows which word they failed to read.
+
+**Exercise 19.** Write `my_colour_twin(scene, i)`: the index of the other block of block `i`'s
+colour, or `None` when there is none. In an OOD scene (four identical blocks) there is no twin to
+name: return `None`.
+""")
+code(r"""
+def my_colour_twin(scene, i):
+    ### BEGIN SOLUTION
+    if scene.ood:
+        return None
+    twins = [j for j, b in enumerate(scene.blocks) if j != i and b.colour == scene.blocks[i].colour]
+    return twins[0] if twins else None
+    ### END SOLUTION
+""")
+code(r"""
+from ttlib.sim.tasks import colour_twin, sample_episode_spec, regular_prompt
+
+_scenes = [sample_episode_spec(s)[0] for s in range(1_000_000, 1_000_040)]
+checks.check(my_colour_twin, colour_twin, [(sc, i) for sc in _scenes[:20] for i in range(4)] +
+             [(sample_episode_spec(2, ood=True)[0], 0)], name="my_colour_twin")
+specs = [sample_episode_spec(s) for s in range(1_000_000, 1_000_400)]
+share = np.mean([colour_twin(sc, t.pick) is not None for sc, t in specs])
+print(f"validation scenes whose named block has a colour twin: {share:.3f} (3/15 = {3 / 15:.3f})")
+""")
+md(r"""
+Three of them, as the model sees them (64 x 96): the named block and its twin are one colour, a
+square or a disc of a few pixels.
+""")
+code(r"""
+world = World(image_hw=P.sim.image_hw)
+twin_specs = [(sc, t) for sc, t in specs if colour_twin(sc, t.pick) is not None][:3]
+fig, axes = plt.subplots(1, 3, figsize=(12, 3))
+for ax, (sc, t) in zip(axes, twin_specs):
+    world.reset(sc)
+    ax.imshow(world.observation()["frame"]); ax.set_axis_off()
+    ax.set_title(regular_prompt(sc, t, world.camera), fontsize=8)
+world.close()
+plt.tight_layout()
+""")
+md(r"""
+`bench vdm` splits its in-distribution regular plans the same way (`alignment_by_twin`):
+""")
+code(r"""
+res_path = config.REPO_ROOT / "results" / "vdm.json"
+split = json.loads(res_path.read_text()).get("alignment_by_twin") if res_path.exists() else None
+if split is None:
+    print("no twin split in results/vdm.json yet: run `python -m ttlib bench vdm --json results/vdm.json`")
+else:
+    display(pd.DataFrame({k: {"colour twin": f"{a['twin']['aligned']} / {a['twin']['plans']}",
+                              "no twin": f"{a['no_twin']['aligned']} / {a['no_twin']['plans']}"}
+                          for k, a in split.items()}).T)
+""")
+#TWIN_RESULTS
+md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
 """)
