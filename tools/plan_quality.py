@@ -4,7 +4,7 @@ default since session 18 (`--split test`: the benchmark's test scenes, on which 
 `--split train`: the first scenes of runs/data/train, the model's own: a fit or a generalisation gap?).
 
     python tools/plan_quality.py [--vl CHECKPOINT] [--episodes 8] [--guidance 1:3,1:1.5,1:1] [--steps 25]
-                                  [--guidance-drop all,context] [--split val] [--ood] [--skip K]
+                                  [--guidance-drop all,context] [--split val] [--ood] [--skip K] [--twin-only]
 
 Printed per setting: PSNR and SSIM of the plans against the expert's clip (all frames, and the
 generated frames 1..T-1 alone), the copy-the-first-frame baseline's, the autoencoder's own
@@ -22,8 +22,9 @@ import numpy as np
 import torch
 
 
-def scene_seeds(split: str, episodes: int, skip: int = 0) -> list[int]:
-    """The seeds of a split's scenes ``skip`` to ``skip + episodes``, in order."""
+def scene_seeds(split: str, episodes: int, skip: int = 0, twin_only: bool = False) -> list[int]:
+    """The seeds of a split's scenes ``skip`` to ``skip + episodes``, in order; with ``twin_only``
+    the first ``episodes`` after the ``skip`` whose named block has a colour twin (session 27)."""
     from ttlib import config
 
     if split == "train":   # runs/data/train's scenes; seeds 0:24 are the samples, never trained on
@@ -32,7 +33,18 @@ def scene_seeds(split: str, episodes: int, skip: int = 0) -> list[int]:
         first = config.parse_seeds(TRAIN_SEEDS, within="train")
     else:
         first = range(*config.seed_range(split))
-    return list(first[skip:skip + episodes])
+    if not twin_only:
+        return list(first[skip:skip + episodes])
+    from ttlib.sim.tasks import colour_twin, sample_episode_spec
+
+    out = []
+    for seed in first[skip:]:
+        scene, task = sample_episode_spec(seed, ood=False)
+        if colour_twin(scene, task.pick) is not None:
+            out.append(int(seed))
+            if len(out) == episodes:
+                break
+    return out
 
 
 def by_colour(episodes, verdicts) -> dict[str, tuple[int, int]]:
@@ -80,6 +92,9 @@ def main() -> None:
     ap.add_argument("--ood", action="store_true",
                     help="the split's seeds as OOD scenes (four identical blocks; session 21): an OOD "
                          "validation set apart from the benchmark's OOD test range")
+    ap.add_argument("--twin-only", action="store_true",
+                    help="only scenes whose named block has a colour twin (the same colour, the other "
+                         "shape; session 27), the first --episodes of them after --skip")
     ap.add_argument("--skip", type=int, default=0,
                     help="leave out the split's first K seeds (session 22: validation seeds 1000000-1000063 "
                          "have chosen legs 12-15, so a fresh choice starts at --skip 64; after "
@@ -87,11 +102,13 @@ def main() -> None:
     args = ap.parse_args()
     if args.skip < 0 or args.episodes < 1:
         ap.error("--skip must be at least 0 and --episodes at least 1")
+    if args.ood and args.twin_only:
+        ap.error("--twin-only needs in-distribution scenes: an OOD scene's four blocks look alike")
     torch.set_num_threads(args.threads)
     model = load_video_model(args.vl) if args.vl else default_model("vdm_VL")
     ae = default_autoencoder()
     T = model.settings["num_frames"]
-    seeds = scene_seeds(args.split, args.episodes, args.skip)
+    seeds = scene_seeds(args.split, args.episodes, args.skip, args.twin_only)
     eps, _ = record_scenes(seeds, args.ood, progress=False)
     real = np.stack([subsample(e.frames, T) for e in eps])
     rows = []
@@ -127,7 +144,7 @@ def main() -> None:
             reasons[name] = Counter(rule_of(f) for v in verdicts for f in v.failures)
             scenes[name] = [(int(e.seed), e.prompt, v) for e, v in zip(eps, verdicts)]
     split = {"val": "validation", "test": "test", "train": "training"}[args.split]
-    kind = "OOD" if args.ood else "in-distribution"
+    kind = "OOD" if args.ood else ("in-distribution colour-twin" if args.twin_only else "in-distribution")
     print(f"{args.vl or 'shipped V+L'}: {len(eps)} {kind} {split} scenes (seeds {seeds[0]}-{seeds[-1]}), "
           f"{args.steps} Heun steps")
     print("| video | PSNR (dB) | SSIM | PSNR frames 1.. | SSIM frames 1.. | aligned |")
