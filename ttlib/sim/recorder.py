@@ -264,7 +264,7 @@ def record(episodes: int, seeds, out, workers: int = 1, overwrite: bool = False,
                 else:
                     state["failed"][s] = rep["failure"]
                     new_failures.append((s, rep["failure"]))
-                    who = "expert" if kind == "demo" else "motion episode"
+                    who = "motion episode" if kind == "motion" else "expert"   # every other kind runs the expert
                     bar.write(f"seed {s}: {who} failed ({rep['failure']}); trying the next seed")
                 save_manifest()
         save_manifest()
