@@ -183,8 +183,9 @@ stage_record_train_vast = _record_stage(
 # Session 27: of the shipped V+L's 64 test plans, those whose named block has a colour twin (the same
 # colour, the other shape) aligned 5 of 14, the others 47 of 50; most misaligned plans moved the twin.
 # So a twin task on the training scenes (ttlib.sim.tasks.twin_task_spec): the same first frame as the
-# scene's own demonstration, a prompt that differs in the shape word. About 1 scene in 5 has one, so
-# 1,000 twin tasks span the seeds of train, train_more, train_extra and train_wide.
+# scene's own demonstration, a prompt that differs in the shape word. About 1 scene in 6 has a feasible
+# one, so 1,000 twin tasks reach seed 5,314; 559 of them share their scene with a demonstration of
+# train, train_more, train_extra or train_wide (the others' seeds lie between those folders').
 TRAIN_TWIN_EPISODES = {"ci": 2, "laptop": 1000, "gpu": 1000}
 TRAIN_TWIN_SEEDS = "100:14000"            # the demonstration folders' seeds: their scenes again
 stage_record_train_twin = _record_stage("train_twin", TRAIN_TWIN_EPISODES, TRAIN_TWIN_SEEDS,
