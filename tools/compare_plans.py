@@ -14,14 +14,14 @@ from pathlib import Path
 
 from ttlib.eval.rates import paired_sign_test, rate_with_interval
 
-SCENE = re.compile(r"^  seed (\d+) '.*': (.*)$")
+SCENE = re.compile(r"^  seed (\d+) '.*'(?: \([-+.\d]+\))?: (.*)$")   # since session 26: SSIM - copy
 
 
 def verdicts(path: Path) -> dict[int, bool]:
     """{seed: aligned} from the first "each scene" section of a plan_quality output."""
     found, inside = {}, False
     for line in path.read_text().splitlines():
-        if line.endswith(": each scene"):
+        if line.endswith(": each scene") or line.endswith(": each scene (SSIM minus copying's)"):
             if inside:
                 break
             inside = True
