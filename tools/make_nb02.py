@@ -1433,7 +1433,41 @@ else:
                               "no twin": f"{a['no_twin']['aligned']} / {a['no_twin']['plans']}"}
                           for k, a in split.items()}).T)
 """)
-#TWIN_RESULTS
+md(r"""
+**What it says here** (session 27). The shipped V+L, split by `tools/plan_quality.py` (which now
+prints this split) and `tools/wrong_block.py` (which names the block a misaligned plan moved):
+
+| scenes | named block has a colour twin | no twin |
+|---|---|---|
+| 64 test scenes, 2000000-2000063 | **5 / 14** aligned, SSIM minus copying -0.044 | **47 / 50**, +0.014 |
+| 4 sets of 64 validation scenes (1000368-431, 456-519, 584-647, 712-775) | 25 / 39 | 206 / 217 |
+
+Of the 6 test plans that moved a wrong block, 4 moved the named block's twin, one moved the
+reference, which was the twin as well ("stack the blue cylinder on top of the blue cube"), and one
+a block of the named block's shape and the reference's colour. The model reads colour and mostly
+ignores shape; and since a misaligned plan costs far more SSIM than an aligned one gains
+(section 12), the twin scenes are where the SSIM against copying is lost.
+
+A leg aimed at them (`tools/vl_continue_run.py ... --twin-oversample 2 --data ...,train_twin`,
+1,200 steps): 1,000 *twin tasks* (`ttlib.sim.tasks.twin_task_spec`: on a training scene, a task
+that picks the twin, with the same relation and reference where that is feasible), and every clip
+whose named block has a twin drawn twice as often. On 64 fresh validation scenes (1000712-1000775;
+the rule, fixed before: ship if it aligns more and its PSNR and SSIM are not lower):
+
+| | aligned | colour twin | no twin | SSIM | PSNR |
+|---|---|---|---|---|---|
+| shipped V+L | **60 / 64** | 6 / 9 | 54 / 55 | 0.817 | 20.28 |
+| leg 22 | 59 / 64 | 7 / 9 | 52 / 55 | 0.818 | 20.34 |
+
+One twin scene more, two others fewer (both by a hair: a blob at 50 % of the 50 % it needs, and a
+block 4.8 px from its goal where 4 is allowed). **Not shipped**; nine twin scenes are too few to
+tell a gain on them.
+
+**Exercise 20 (open).** Colour covers every pixel of a block; shape is its outline, a few pixels at
+64 x 96 and less than one cell of the 16 x 24 latent. Why would a model trained to denoise learn
+colour first? What data would make the shape word matter more: more twin scenes, or twin pairs
+whose two prompts share everything but the shape word?
+""")
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
 deictic prompts: `python -m ttlib bench vdm --json results/vdm.json`. Its last result, if there is one:
