@@ -1459,7 +1459,7 @@ the rule, fixed before: ship if it aligns more and its PSNR and SSIM are not low
 | shipped V+L | **60 / 64** | 6 / 9 | 54 / 55 | 0.817 | 20.28 |
 | leg 22 | 59 / 64 | 7 / 9 | 52 / 55 | 0.818 | 20.34 |
 
-One twin scene more, two others fewer (both by a hair: a blob at 50 % of the 50 % it needs, and a
+One twin scene more, two others fewer (both by a hair: a new blob just under the half block it needs, and a
 block 4.8 px from its goal where 4 is allowed). **Not shipped**; nine twin scenes are too few to
 tell a gain on them.
 
