@@ -155,6 +155,7 @@ def main() -> None:
         for name, a in scores.items():
             for m, d in minus_copy(a, copy).items():
                 print(difference_line(f"{name} minus copying", m, d))
+    has_twin = [names_a_colour_twin(e) for e in eps]   # the same for every setting (session 27)
     for name, verdicts in scenes.items():   # how sure each aligned rate is on this many scenes (session 19)
         k = sum(v.aligned for _, _, v in verdicts)
         print(f"{name}: aligned {rate_with_interval(k, len(verdicts))}, 95 % Wilson interval")
@@ -176,12 +177,12 @@ def main() -> None:
                       f"mean {np.mean(ds):+.4f}, ahead on {sum(d > 0 for d in ds)}")
         print(f"\n{name}: by whether the named block has a colour twin (session 27)")
         twins = {True: [], False: []}
-        for e, (_, _, v), sv, sc in zip(eps, scenes[name], scores[name]["ssim_per_video"], copy["ssim_per_video"]):
-            twins[names_a_colour_twin(e)].append((bool(v.aligned), sv - sc))
-        for twin, rows in twins.items():
-            if rows:
-                print(f"  {'colour twin' if twin else 'no twin':11s} aligned {sum(a for a, _ in rows):3d} / "
-                      f"{len(rows)}, SSIM minus copying's mean {np.mean([d for _, d in rows]):+.4f}")
+        for t, (_, _, v), sv, sc in zip(has_twin, scenes[name], scores[name]["ssim_per_video"], copy["ssim_per_video"]):
+            twins[t].append((bool(v.aligned), sv - sc))
+        for twin, cases in twins.items():
+            if cases:
+                print(f"  {'colour twin' if twin else 'no twin':11s} aligned {sum(a for a, _ in cases):3d} / "
+                      f"{len(cases)}, SSIM minus copying's mean {np.mean([d for _, d in cases]):+.4f}")
 
 
 if __name__ == "__main__":
