@@ -194,6 +194,39 @@ stage_record_train_twin = _record_stage("train_twin", TRAIN_TWIN_EPISODES, TRAIN
                                             "colour twin, a task that picks the twin.")
 
 
+# Session 28: a twin task is the sharpest lesson beside its scene's own demonstration (one first
+# frame, two prompts that differ in the shape word, two motions), but 441 of train_twin's 1,000 seeds
+# lie between the demonstration folders' ranges, so their scene has no demonstration. This stage
+# records the demonstration on exactly those seeds.
+TWIN_PAIR_FOLDERS = ("train", "train_more", "train_extra", "train_wide", "train_vast")
+
+
+def _manifest_seeds(folder: str) -> list[int]:
+    import json
+
+    manifest = config.RUNS / "data" / folder / "manifest.json"
+    return [int(e["seed"]) for e in json.loads(manifest.read_text())["episodes"]] if manifest.is_file() else []
+
+
+def unpaired_twin_seeds() -> list[int]:
+    """train_twin's seeds whose scene has no demonstration in TWIN_PAIR_FOLDERS, in order."""
+    twin = _manifest_seeds("train_twin")
+    if not twin:
+        raise RuntimeError("runs/data/train_twin has no episodes: run the record_train_twin stage first")
+    paired = set().union(*(_manifest_seeds(f) for f in TWIN_PAIR_FOLDERS))
+    return [s for s in twin if s not in paired]
+
+
+def stage_record_train_twin_pair(args) -> dict:
+    """Record runs/data/train_twin_pair: the demonstration of each train_twin scene that has none."""
+    from .sim.recorder import record
+
+    seeds = unpaired_twin_seeds()
+    out = config.RUNS / "data" / "train_twin_pair"
+    summary = record(len(seeds), seeds, out, workers=args.workers)
+    return {"episodes": len(summary["recorded"]) + len(summary["kept"]), "seeds": len(seeds), "dir": str(out)}
+
+
 # For DiVA's recipe from scratch (profile key policy.scratch, session 14): 2,000 demonstrations whose
 # turn to the cube is executed 0-20 steps late (ttlib.sim.perturb, NoiseSettings.turn_delay_max);
 # seeds after the session-12 folders.
@@ -434,6 +467,7 @@ STAGES = {
     "record_train_wide_second": stage_record_train_wide_second,
     "record_train_vast": stage_record_train_vast,
     "record_train_twin": stage_record_train_twin,
+    "record_train_twin_pair": stage_record_train_twin_pair,
     "record_perturbed_turn": stage_record_perturbed_turn,
     "train_vdm_autoencoder": stage_train_vdm_autoencoder,
     "train_vdm_decoder": stage_train_vdm_decoder,
@@ -453,7 +487,7 @@ DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "
                   "record_train_more", "record_perturbed_more", "record_train_extra",
                   "record_perturbed_extra", "record_perturbed_turn", "record_train_second",
                   "record_train_more_second", "record_train_wide", "record_train_wide_second", "record_train_vast",
-                  "record_train_twin", "record_motion",
+                  "record_train_twin", "record_train_twin_pair", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]
