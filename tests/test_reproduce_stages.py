@@ -1,5 +1,6 @@
 """The reproduce pipeline's order: every folder a DiVA phase trains on is recorded before it."""
 import json
+from pathlib import Path
 
 import pytest
 
@@ -28,14 +29,16 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     # the scratch recipe replaces phases 3-5, so their perturbed folders are never read (session 20:
     # the video model's legs read train_extra and train_more_second; session 21's last leg reads
     # train_wide; session 23's, train_wide_second and train_vast too)
-    # (session 27's twin tasks are read by no leg of the profile yet)
-    assert dropped == ["record_perturbed_more", "record_perturbed_extra", "record_train_twin"]
+    # (session 27's twin tasks, and session 28's demonstrations of their unpaired scenes, are read by
+    # no leg of the profile yet)
+    assert dropped == ["record_perturbed_more", "record_perturbed_extra", "record_train_twin",
+                       "record_train_twin_pair"]
     assert {"train_more", "train_extra", "train_more_second", "train_wide", "train_wide_second",
             "train_vast"} <= reproduce.folders_read(laptop)
     # without scratch legs, phases 3-5 read them again
     phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
-        "record_perturbed_turn", "record_train_twin"]                  # read by the scratch legs alone
+        "record_perturbed_turn", "record_train_twin", "record_train_twin_pair"]  # perturbed_turn: read by the scratch legs alone
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
     ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
     assert reproduce.folders_read(ci) == {"train", "motion"}
@@ -184,6 +187,33 @@ def test_the_twin_stage_records_twin_tasks_on_the_training_seeds(tmp_path, monke
     assert argv["--out"] == str(tmp_path / "data" / "train_twin")
     lo, hi = (int(v) for v in reproduce.TRAIN_TWIN_SEEDS.split(":"))
     assert (lo, hi) == (int(reproduce.TRAIN_SEEDS.split(":")[0]), int(reproduce.TRAIN_VAST_SEEDS.split(":")[1]))
+
+
+def _manifest(folder: Path, seeds):
+    folder.mkdir(parents=True)
+    (folder / "manifest.json").write_text(json.dumps({"episodes": [{"seed": s} for s in seeds]}))
+
+
+def test_the_twin_pair_stage_records_the_demonstrations_of_the_unpaired_twin_scenes(tmp_path, monkeypatch):
+    from ttlib.sim import recorder
+
+    monkeypatch.setattr(config, "RUNS", tmp_path)
+    with pytest.raises(RuntimeError, match="record_train_twin stage first"):
+        reproduce.unpaired_twin_seeds()
+    _manifest(tmp_path / "data" / "train_twin", [108, 130, 1017, 2005, 5314])
+    _manifest(tmp_path / "data" / "train", [108, 109, 130])
+    _manifest(tmp_path / "data" / "train_extra", [2005])
+    _manifest(tmp_path / "data" / "train_second", [1017])   # a second task is not the scene's demonstration
+    assert reproduce.unpaired_twin_seeds() == [1017, 5314]
+    calls = []
+
+    def fake_record(episodes, seeds, out, workers=1, **kw):
+        calls.append((episodes, list(seeds), Path(out), workers, kw))
+        return {"recorded": list(seeds)[:1], "kept": []}
+    monkeypatch.setattr(recorder, "record", fake_record)
+    out = reproduce.STAGES["record_train_twin_pair"](type("A", (), {"workers": 2})())
+    assert calls == [(2, [1017, 5314], tmp_path / "data" / "train_twin_pair", 2, {})]   # kind demo
+    assert out["seeds"] == 2 and out["episodes"] == 1
 
 
 def test_the_log_keeps_each_finished_stage_with_paths_from_the_repo_root(tmp_path, monkeypatch):
