@@ -29,16 +29,14 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     # the scratch recipe replaces phases 3-5, so their perturbed folders are never read (session 20:
     # the video model's legs read train_extra and train_more_second; session 21's last leg reads
     # train_wide; session 23's, train_wide_second and train_vast too)
-    # (session 27's twin tasks, and session 28's demonstrations of their unpaired scenes, are read by
-    # no leg of the profile yet)
-    assert dropped == ["record_perturbed_more", "record_perturbed_extra", "record_train_twin",
-                       "record_train_twin_pair"]
+    # (session 28's last leg reads the twin tasks and the demonstrations of their unpaired scenes)
+    assert dropped == ["record_perturbed_more", "record_perturbed_extra"]
     assert {"train_more", "train_extra", "train_more_second", "train_wide", "train_wide_second",
-            "train_vast"} <= reproduce.folders_read(laptop)
+            "train_vast", "train_twin", "train_twin_pair"} <= reproduce.folders_read(laptop)
     # without scratch legs, phases 3-5 read them again
     phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
-        "record_perturbed_turn", "record_train_twin", "record_train_twin_pair"]  # perturbed_turn: read by the scratch legs alone
+        "record_perturbed_turn"]                  # read by the scratch legs alone
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
     ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
     assert reproduce.folders_read(ci) == {"train", "motion"}
@@ -246,7 +244,7 @@ def test_the_shipped_vl_was_trained_by_the_profiles_last_leg():
     last, stored, train = legs[-1], shipped["config"], shipped["train_config"]
     assert len(shipped["metrics"]["locator_leg_wall_time_s"]) == len(legs)
     for key in ("locator_weight", "locator_clips", "motion_weight", "block_weight", "end_weight",
-                "faint_oversample"):
+                "faint_oversample", "twin_oversample"):
         assert stored.get(key, 0.0) == last.get(key, 0.0), key
     for key in ("locator_diffuse", "block_weight_all", "block_contrast"):
         assert bool(stored.get(key, False)) == bool(last.get(key, False)), key

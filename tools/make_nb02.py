@@ -1434,7 +1434,7 @@ else:
                           for k, a in split.items()}).T)
 """)
 md(r"""
-**What it says here** (session 27). The shipped V+L, split by `tools/plan_quality.py` (which now
+**What it says here** (session 27). The V+L shipped until session 28 (leg 21), split by `tools/plan_quality.py` (which now
 prints this split) and `tools/wrong_block.py` (which names the block a misaligned plan moved):
 
 | scenes | named block has a colour twin | no twin |
@@ -1456,17 +1456,37 @@ the rule, fixed before: ship if it aligns more and its PSNR and SSIM are not low
 
 | | aligned | colour twin | no twin | SSIM | PSNR |
 |---|---|---|---|---|---|
-| shipped V+L | **60 / 64** | 6 / 9 | 54 / 55 | 0.817 | 20.28 |
+| V+L shipped then (leg 21) | **60 / 64** | 6 / 9 | 54 / 55 | 0.817 | 20.28 |
 | leg 22 | 59 / 64 | 7 / 9 | 52 / 55 | 0.818 | 20.34 |
 
 One twin scene more, two others fewer (both by a hair: a new blob just under the half block it needs, and a
 block 4.8 px from its goal where 4 is allowed). **Not shipped**; nine twin scenes are too few to
 tell a gain on them.
 
+**Leg 23 (session 28)** asked the data question of Exercise 20 below. 441 of the 1,000 twin tasks
+had no demonstration on their scene in the leg's folders, so `reproduce`'s `record_train_twin_pair`
+recorded those scenes' own demonstrations: now every twin task sits beside a clip from the same
+first frame whose prompt differs only in the shape word (and where the roles swap, in which block
+is the reference). The leg: 2,400 steps from the shipped model, twin clips drawn twice as often.
+The rule, fixed before: ship if, on 64 fresh validation scenes and 32 twin-only ones after them, it
+aligns more of the 96, with PSNR and SSIM on the 64 no lower.
+
+| | 64 fresh (1000922-1000985) | of them twin | SSIM / PSNR | 32 twin-only (1000989-1001110) | SSIM there |
+|---|---|---|---|---|---|
+| V+L shipped before | 54 | 12 / 18 | 0.798 / 20.01 | 17 (0.53) | 0.763 |
+| leg 23 | **56** | **14 / 18** | 0.799 / 20.09 | **25 (0.78)** | **0.795** |
+
+On the twin-only scenes 11 plans aligned only with leg 23 and 3 only with the old model (sign test
+p = 0.057), and SSIM minus copying went from -0.040 [-0.062, -0.020] to -0.008 [-0.026, +0.008].
+**Leg 23 is shipped.** Pairs that differ in one word taught the shape word what 1,200 steps of
+unpaired twin tasks (leg 22) had not.
+
 **Exercise 20 (open).** Colour covers every pixel of a block; shape is its outline, a few pixels at
 64 x 96 and less than one cell of the 16 x 24 latent. Why would a model trained to denoise learn
-colour first? What data would make the shape word matter more: more twin scenes, or twin pairs
-whose two prompts share everything but the shape word?
+colour first? Leg 23 answered the data half: twin pairs whose two prompts share everything but
+the shape word. What would you try next for the twin scenes that still fail, and how would you
+tell whether the model now reads the shape word or has learned something else about those scenes
+(hint: `tools/prompt_grounding.py` asks the model about every block of one scene)?
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and

@@ -211,7 +211,13 @@ _PROFILES: dict[str, dict] = {
                 {**_LOCATE_LEG_STRONG, "steps": 2400, "data": _WIDER_DATA},
                 {**_LOCATE_LEG_STRONG, "steps": 2400, "data": (*_WIDER_DATA, "train_wide")},
                 *({**_LOCATE_LEG_STRONG, "steps": 2400, "block_contrast": True, "faint_oversample": 2.0,
-                   "data": (*_WIDER_DATA, "train_wide", "train_wide_second", "train_vast")},) * 3),
+                   "data": (*_WIDER_DATA, "train_wide", "train_wide_second", "train_vast")},) * 3,
+                # Session 28 (leg 23): the colour-twin scenes (the named block shares its colour
+                # with a block of the other shape) aligned 0.57 against 0.95; 1,000 twin tasks and
+                # the demonstrations of their 441 unpaired scenes, twin clips drawn twice as often
+                {**_LOCATE_LEG_STRONG, "steps": 2400, "block_contrast": True, "faint_oversample": 2.0,
+                 "twin_oversample": 2.0,
+                 "data": (*_WIDER_DATA, "train_wide", "train_twin", "train_twin_pair")}),
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             # keep_still: the static-camera prior (ttlib.vdm.still): latent cells that changed less
