@@ -1480,6 +1480,8 @@ On the twin-only scenes 11 plans aligned only with leg 23 and 3 only with the ol
 p = 0.057), and SSIM minus copying went from -0.040 [-0.062, -0.020] to -0.008 [-0.026, +0.008].
 **Leg 23 is shipped.** Pairs that differ in one word taught the shape word what 1,200 steps of
 unpaired twin tasks (leg 22) had not.
+On the 64 test scenes it aligns 56 against 52, the twin scenes 10 of 14 against 5 of 14, and its
+SSIM beats copying's by +0.004 [-0.005, +0.011] (ahead on 44 of 64): nearer, not yet clear of 0.
 
 **Exercise 20 (open).** Colour covers every pixel of a block; shape is its outline, a few pixels at
 64 x 96 and less than one cell of the 16 x 24 latent. Why would a model trained to denoise learn
