@@ -251,3 +251,11 @@ def test_the_shipped_vl_was_trained_by_the_profiles_last_leg():
     for key in ("steps", "lr", "warmup_steps", "ema_decay", "schedule"):
         assert train[key] == last[key], key
     assert f"--data {','.join(last['data'])}" in " ".join(shipped["command"])
+
+
+def test_paths_inside_the_repo_are_written_from_its_root():
+    inside = config.REPO_ROOT / "data_samples" / "checkpoints" / "vdm_VL" / "checkpoint.pt"
+    assert config.repo_relative(inside) == "data_samples/checkpoints/vdm_VL/checkpoint.pt"
+    assert config.repo_relative(str(inside)) == "data_samples/checkpoints/vdm_VL/checkpoint.pt"
+    assert config.repo_relative("/elsewhere/ck.pt") == "/elsewhere/ck.pt"
+    assert config.repo_relative(3) == 3 and config.repo_relative(None) is None

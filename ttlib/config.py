@@ -32,6 +32,16 @@ SEED_RANGES = {
 }
 
 
+
+def repo_relative(value):
+    """A path (or path string) inside the repository written from its root, e.g.
+    "data_samples/checkpoints/vdm_VL/checkpoint.pt", so that logs and provenance read the same on
+    every machine; anything else is returned as it was."""
+    root = str(REPO_ROOT) + "/"
+    if isinstance(value, Path):
+        value = str(value)
+    return value[len(root):] if isinstance(value, str) and value.startswith(root) else value
+
 def seed_range(name: str) -> tuple[int, int]:
     """The half-open range [start, stop) of seeds of a named split."""
     if name not in SEED_RANGES:

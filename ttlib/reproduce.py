@@ -552,8 +552,7 @@ def main(argv=None) -> int:
 def _repo_relative(info: dict) -> dict:
     """``info`` with absolute paths inside the repository written from its root (session 21), so
     that the log reads the same on every machine."""
-    root = str(config.REPO_ROOT) + "/"
-    return {k: v[len(root):] if isinstance(v, str) and v.startswith(root) else v for k, v in info.items()}
+    return {k: config.repo_relative(v) for k, v in info.items()}
 
 
 def _log_stage(name: str, entry: dict) -> None:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import torch
 
+from .. import config
 from .autoencoder import AutoencoderConfig, KLAutoencoder, train_autoencoder
 from .clips import ClipDataset
 from .model import VideoModel, video_loss
@@ -78,15 +79,6 @@ def load_autoencoder(path) -> KLAutoencoder:
     return model.eval().requires_grad_(False)
 
 
-def _from_repo_root(path) -> str:
-    """``path`` written from the repository's root when it lies inside it (session 28: the shipped
-    V+L's provenance named /work/main/...), so that provenance reads the same on every machine."""
-    from ttlib import config
-
-    root = str(config.REPO_ROOT) + "/"
-    return str(path)[len(root):] if str(path).startswith(root) else str(path)
-
-
 def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=None,
                       mode: str | None = None, init=None, steps: int | None = None,
                       profile_name: str | None = None, limit: int | None = None, seed: int = 0,
@@ -143,7 +135,9 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     provenance = {CHECKPOINT_KEY: model.settings, "stage": stage, "clips": len(data),
                   "autoencoder": autoencoder.cfg.to_dict(),
                   "scale_factor": float(autoencoder.scale_factor),
-                  "init": None if init is None else (_from_repo_root(init) if not isinstance(init, torch.nn.Module)
+                  # from the repo root (session 28: the shipped V+L's provenance named /work/main/...)
+                  "init": None if init is None else (str(config.repo_relative(init))
+                                                      if not isinstance(init, torch.nn.Module)
                                                       else "a model given in memory")}
     drop = float(v.get("cond_dropout", 0.1))
     motion = float(s.get("motion_weight", 0.0))
