@@ -1483,12 +1483,27 @@ unpaired twin tasks (leg 22) had not.
 On the 64 test scenes it aligns 56 against 52, the twin scenes 10 of 14 against 5 of 14, and its
 SSIM beats copying's by +0.004 [-0.005, +0.011] (ahead on 44 of 64): nearer, not yet clear of 0.
 
+Does it read the shape word, or did it learn those scenes some other way? `tools/twin_swap_probe.py`
+asks directly: in each twin scene, two plans from the same first frame and the same noise, one for
+the scene's prompt and one with the twin as the pick ("stack the grey cube on top of the grey
+cylinder" against "stack the grey cylinder on top of the grey cube"). The prompts differ in the
+shape word alone; a plan *chose* its block when that block kept less of itself than its twin did.
+On the 32 twin-only scenes above:
+
+| | own prompt chose its block | twin's prompt chose its block | both: the shape word switched the block |
+|---|---|---|---|
+| leg 21 | 19 / 32 | 16 / 32 | **3 / 32** |
+| leg 23 | 26 / 32 | 23 / 32 | **17 / 32** |
+
+Leg 21 moved the same block whichever shape the prompt named (its 19 + 16 is 32 + 3); leg 23
+switches it in 17 scenes (15 scenes to 1, sign test p = 0.0005).
+
 **Exercise 20 (open).** Colour covers every pixel of a block; shape is its outline, a few pixels at
 64 x 96 and less than one cell of the 16 x 24 latent. Why would a model trained to denoise learn
 colour first? Leg 23 answered the data half: twin pairs whose two prompts share everything but
-the shape word. What would you try next for the twin scenes that still fail, and how would you
-tell whether the model now reads the shape word or has learned something else about those scenes
-(hint: `tools/prompt_grounding.py` asks the model about every block of one scene)?
+the shape word. In 15 of the 32 scenes it still moves the same block for both prompts: what would
+you try next for them (more pairs on new scenes, a loss that compares the pair's two plans, a
+larger latent so that a shape is more than one cell), and how would you measure it?
 """)
 md(r"""
 The benchmark runs all of this on held-out test scenes, in distribution and OOD, with regular and
