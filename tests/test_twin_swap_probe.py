@@ -27,3 +27,9 @@ def test_the_two_prompts_differ_in_the_shape_word_alone():
         changed = [(a, b) for a, b in zip(own.split(), other.split()) if a != b]
         assert len(own.split()) == len(other.split()) and changed, (own, other)
         assert all({a, b} == {"cube", "cylinder"} for a, b in changed), (own, other)
+
+
+def test_twin_seeds_keeps_the_scenes_whose_named_block_has_a_colour_twin():
+    specs = {s: sample_episode_spec(s, ood=False) for s in range(100, 160)}
+    expected = [s for s, (scene, task) in specs.items() if colour_twin(scene, task.pick) is not None]
+    assert probe.twin_seeds(range(100, 160)) == expected and 0 < len(expected) < 60

@@ -30,6 +30,22 @@ def swapped_task(task, twin: int):
     return Task(task.relation, twin, ref)
 
 
+def twin_seeds(seeds) -> list[int]:
+    """The seeds whose own task names a block with a colour twin, from the task alone (no
+    simulation), so that only those scenes are recorded."""
+    from ttlib import config
+    from ttlib.sim.camera import Camera
+    from ttlib.sim.tasks import colour_twin, sample_episode_spec
+
+    camera = Camera(tuple(config.profile().sim.image_hw))
+    out = []
+    for seed in seeds:
+        scene, task = sample_episode_spec(seed, ood=False, camera=camera)
+        if colour_twin(scene, task.pick) is not None:
+            out.append(int(seed))
+    return out
+
+
 def main() -> None:
     import numpy as np
 
@@ -48,9 +64,9 @@ def main() -> None:
     ap.add_argument("--vl", default="", help="a V+L checkpoint (default: the shipped one)")
     args = ap.parse_args()
     a, b = (int(v) for v in args.seeds.split(":"))
-    eps, _ = record_scenes(list(range(a, b)), False, progress=False)
+    eps, _ = record_scenes(twin_seeds(range(a, b)), False, progress=False)
     twins = [(ep, colour_twin(Scene.from_dict(ep.scene), Task.from_dict(ep.task).pick)) for ep in eps]
-    twins = [(ep, t) for ep, t in twins if t is not None][:args.episodes]
+    twins = [(ep, t) for ep, t in twins if t is not None][:args.episodes]   # the expert may fail some
     if not twins:
         raise SystemExit(f"no scene in {args.seeds} names a block with a colour twin")
     if args.vl:
