@@ -1349,6 +1349,8 @@ md(r"""
 |---|---|---|---|---|
 | the benchmark's 16 test scenes (`bench vdm`) | -0.004 [-0.026, +0.011] | 9 / 7 | p = 0.80 | +2.08 [+1.43, +2.68] dB |
 | 64 test scenes, 2000000-2000063 (`tools/plan_quality.py --split test --episodes 64`) | +0.001 [-0.008, +0.010] | 42 / 22 | p = 0.017 | +2.28 [+1.97, +2.59] dB |
+| the same 16, leg 23 (session 28, section 13) | -0.0003 [-0.023, +0.015] | 11 / 5 | p = 0.21 | +2.12 [+1.52, +2.63] dB |
+| the same 64, leg 23 (session 28) | +0.004 [-0.005, +0.011] | 44 / 20 | p = 0.004 | +2.38 [+2.09, +2.67] dB |
 
 On PSNR V+L is ahead beyond doubt. On SSIM the mean cannot be told from copying's on either set:
 the 0.004 the benchmark's 16 scenes fall short by is well inside their interval. Scene by scene, on
