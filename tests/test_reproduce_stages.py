@@ -212,6 +212,9 @@ def test_the_twin_pair_stage_records_the_demonstrations_of_the_unpaired_twin_sce
     out = reproduce.STAGES["record_train_twin_pair"](type("A", (), {"workers": 2})())
     assert calls == [(2, [1017, 5314], tmp_path / "data" / "train_twin_pair", 2, {})]   # kind demo
     assert out["seeds"] == 2 and out["episodes"] == 1
+    _manifest(tmp_path / "data" / "train_wide", [1017, 5314])     # now every twin scene is paired
+    assert reproduce.STAGES["record_train_twin_pair"](type("A", (), {"workers": 2})())["episodes"] == 0
+    assert len(calls) == 1                                         # nothing more was recorded
 
 
 def test_the_log_keeps_each_finished_stage_with_paths_from_the_repo_root(tmp_path, monkeypatch):

@@ -77,14 +77,14 @@ def main() -> None:
         model = default_model(CHECKPOINTS["VL"])
     own_right, twin_right, both = [], [], []
     for ep, twin in twins:
-        scene, camera = Scene.from_dict(ep.scene), Camera.from_dict(ep.camera)
+        scene, camera, own = Scene.from_dict(ep.scene), Camera.from_dict(ep.camera), Task.from_dict(ep.task)
         chose = []
-        for task in (Task.from_dict(ep.task), swapped_task(Task.from_dict(ep.task), twin)):
-            plan = generate(ep.frames[0], regular_prompt(scene, task, camera), seed=int(ep.seed), model=model)
+        for task, other in ((own, twin), (swapped_task(own, twin), own.pick)):
+            prompt = regular_prompt(scene, task, camera)
+            plan = generate(ep.frames[0], prompt, seed=int(ep.seed), model=model)
             kept = kept_shares(plan, scene, task, camera)
-            other = twin if task.pick != twin else Task.from_dict(ep.task).pick
             chose.append(bool(kept[task.pick] < kept[other]))
-            print(f"seed {ep.seed} {regular_prompt(scene, task, camera)!r}: named block kept "
+            print(f"seed {ep.seed} {prompt!r}: named block kept "
                   f"{kept[task.pick]:.2f}, its twin {kept[other]:.2f} -> "
                   f"{'chose the named block' if chose[-1] else 'did not'}", flush=True)
         own_right.append(chose[0])

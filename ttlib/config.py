@@ -32,7 +32,6 @@ SEED_RANGES = {
 }
 
 
-
 def repo_relative(value):
     """A path (or path string) inside the repository written from its root, e.g.
     "data_samples/checkpoints/vdm_VL/checkpoint.pt", so that logs and provenance read the same on
@@ -41,6 +40,7 @@ def repo_relative(value):
     if isinstance(value, Path):
         value = str(value)
     return value[len(root):] if isinstance(value, str) and value.startswith(root) else value
+
 
 def seed_range(name: str) -> tuple[int, int]:
     """The half-open range [start, stop) of seeds of a named split."""

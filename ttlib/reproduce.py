@@ -104,13 +104,18 @@ PERTURBED_MORE_EPISODES = {"ci": 4, "laptop": 300, "gpu": 300}
 PERTURBED_MORE_SEEDS = "300600:302000"  # after the 600 of runs/data/perturbed
 
 
+def _manifest_seeds(folder: str) -> list[int]:
+    """The seeds recorded in runs/data/<folder> (none if it has no manifest yet)."""
+    from .data.episodes import read_manifest
+
+    manifest = read_manifest(config.RUNS / "data" / folder)
+    return [int(e["seed"]) for e in manifest["episodes"]] if manifest else []
+
+
 def _refuse_shared_seeds(earlier: str, seeds: str, later: str):
     """Stop if runs/data/<earlier> already reaches the first seed of ``seeds`` (the recorder skips
     failed seeds, so a folder can run past its count): the two folders would share scenes."""
-    import json
-
-    manifest = config.RUNS / "data" / earlier / "manifest.json"
-    held = [e["seed"] for e in json.loads(manifest.read_text())["episodes"]] if manifest.is_file() else []
+    held = _manifest_seeds(earlier)
     if held and max(held) >= int(seeds.split(":")[0]):
         raise RuntimeError(f"runs/data/{earlier} already holds seeds up to {max(held)}, inside {later}'s "
                            f"{seeds}: the two folders would share scenes")
@@ -201,13 +206,6 @@ stage_record_train_twin = _record_stage("train_twin", TRAIN_TWIN_EPISODES, TRAIN
 TWIN_PAIR_FOLDERS = ("train", "train_more", "train_extra", "train_wide", "train_vast")
 
 
-def _manifest_seeds(folder: str) -> list[int]:
-    import json
-
-    manifest = config.RUNS / "data" / folder / "manifest.json"
-    return [int(e["seed"]) for e in json.loads(manifest.read_text())["episodes"]] if manifest.is_file() else []
-
-
 def unpaired_twin_seeds() -> list[int]:
     """train_twin's seeds whose scene has no demonstration in TWIN_PAIR_FOLDERS, in order."""
     twin = _manifest_seeds("train_twin")
@@ -223,6 +221,8 @@ def stage_record_train_twin_pair(args) -> dict:
 
     seeds = unpaired_twin_seeds()
     out = config.RUNS / "data" / "train_twin_pair"
+    if not seeds:   # every twin scene already has its demonstration
+        return {"episodes": 0, "seeds": 0, "dir": str(out)}
     summary = record(len(seeds), seeds, out, workers=args.workers)
     return {"episodes": len(summary["recorded"]) + len(summary["kept"]), "seeds": len(seeds), "dir": str(out)}
 
