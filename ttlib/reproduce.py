@@ -206,25 +206,50 @@ stage_record_train_twin = _record_stage("train_twin", TRAIN_TWIN_EPISODES, TRAIN
 TWIN_PAIR_FOLDERS = ("train", "train_more", "train_extra", "train_wide", "train_vast")
 
 
-def unpaired_twin_seeds() -> list[int]:
-    """train_twin's seeds whose scene has no demonstration in TWIN_PAIR_FOLDERS, in order."""
-    twin = _manifest_seeds("train_twin")
-    if not twin:
-        raise RuntimeError("runs/data/train_twin has no episodes: run the record_train_twin stage first")
-    paired = set().union(*(_manifest_seeds(f) for f in TWIN_PAIR_FOLDERS))
-    return [s for s in twin if s not in paired]
+def unpaired_twin_seeds(twin: str = "train_twin", paired_by: tuple = TWIN_PAIR_FOLDERS) -> list[int]:
+    """The seeds of runs/data/<twin> whose scene has no demonstration in ``paired_by``, in order."""
+    seeds = _manifest_seeds(twin)
+    if not seeds:
+        raise RuntimeError(f"runs/data/{twin} has no episodes: run the record_{twin} stage first")
+    paired = set().union(*(_manifest_seeds(f) for f in paired_by))
+    return [s for s in seeds if s not in paired]
 
 
-def stage_record_train_twin_pair(args) -> dict:
-    """Record runs/data/train_twin_pair: the demonstration of each train_twin scene that has none."""
-    from .sim.recorder import record
+def _twin_pair_stage(twin: str, folder: str, paired_by: tuple, doc: str):
+    """A stage that records into runs/data/<folder> the demonstration of each scene of runs/data/<twin>
+    that has none in ``paired_by``."""
+    def run(args) -> dict:
+        from .sim.recorder import record
 
-    seeds = unpaired_twin_seeds()
-    out = config.RUNS / "data" / "train_twin_pair"
-    if not seeds:   # every twin scene already has its demonstration
-        return {"episodes": 0, "seeds": 0, "dir": str(out)}
-    summary = record(len(seeds), seeds, out, workers=args.workers)
-    return {"episodes": len(summary["recorded"]) + len(summary["kept"]), "seeds": len(seeds), "dir": str(out)}
+        seeds = unpaired_twin_seeds(twin, paired_by)
+        out = config.RUNS / "data" / folder
+        if not seeds:   # every twin scene already has its demonstration
+            return {"episodes": 0, "seeds": 0, "dir": str(out)}
+        summary = record(len(seeds), seeds, out, workers=args.workers)
+        return {"episodes": len(summary["recorded"]) + len(summary["kept"]), "seeds": len(seeds), "dir": str(out)}
+    run.__doc__ = doc
+    return run
+
+
+stage_record_train_twin_pair = _twin_pair_stage(
+    "train_twin", "train_twin_pair", TWIN_PAIR_FOLDERS,
+    doc="Record runs/data/train_twin_pair: the demonstration of each train_twin scene that has none.")
+
+
+# Session 29: leg 23 (the twin tasks beside their scenes' demonstrations) switched the block with the
+# shape word in 17 of 32 twin validation scenes against 3 before, so 1,000 more twin tasks on the
+# training scenes after train_twin's (it reached seed 5,314), and their scenes' demonstrations. The
+# pairs are checked against the folders that leg reads alone (train_vast is not one of them), so the
+# pair folder holds the same seeds wherever it is recorded.
+TRAIN_TWIN_SECOND_SEEDS = "5315:14000"   # after train_twin's last seed
+stage_record_train_twin_second = _record_stage(
+    "train_twin_second", TRAIN_TWIN_EPISODES, TRAIN_TWIN_SECOND_SEEDS, "more twin tasks on the training scenes",
+    kind="twin_task", after="train_twin",
+    doc="Record runs/data/train_twin_second: 1,000 more twin tasks, on the training scenes after train_twin's.")
+TWIN_SECOND_PAIR_FOLDERS = ("train", "train_more", "train_extra", "train_wide", "train_twin_pair")
+stage_record_train_twin_second_pair = _twin_pair_stage(
+    "train_twin_second", "train_twin_second_pair", TWIN_SECOND_PAIR_FOLDERS,
+    doc="Record runs/data/train_twin_second_pair: the demonstration of each train_twin_second scene that has none.")
 
 
 # For DiVA's recipe from scratch (profile key policy.scratch, session 14): 2,000 demonstrations whose
@@ -468,6 +493,8 @@ STAGES = {
     "record_train_vast": stage_record_train_vast,
     "record_train_twin": stage_record_train_twin,
     "record_train_twin_pair": stage_record_train_twin_pair,
+    "record_train_twin_second": stage_record_train_twin_second,
+    "record_train_twin_second_pair": stage_record_train_twin_second_pair,
     "record_perturbed_turn": stage_record_perturbed_turn,
     "train_vdm_autoencoder": stage_train_vdm_autoencoder,
     "train_vdm_decoder": stage_train_vdm_decoder,
@@ -487,7 +514,8 @@ DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "
                   "record_train_more", "record_perturbed_more", "record_train_extra",
                   "record_perturbed_extra", "record_perturbed_turn", "record_train_second",
                   "record_train_more_second", "record_train_wide", "record_train_wide_second", "record_train_vast",
-                  "record_train_twin", "record_train_twin_pair", "record_motion",
+                  "record_train_twin", "record_train_twin_pair", "record_train_twin_second",
+                  "record_train_twin_second_pair", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]
