@@ -29,14 +29,17 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     # the scratch recipe replaces phases 3-5, so their perturbed folders are never read (session 20:
     # the video model's legs read train_extra and train_more_second; session 21's last leg reads
     # train_wide; session 23's, train_wide_second and train_vast too)
-    # (session 28's last leg reads the twin tasks and the demonstrations of their unpaired scenes)
-    assert dropped == ["record_perturbed_more", "record_perturbed_extra"]
+    # (session 28's last leg reads the twin tasks and the demonstrations of their unpaired scenes;
+    # session 29's second twin folder and its pairs are read by no leg of the profile yet)
+    assert dropped == ["record_perturbed_more", "record_perturbed_extra", "record_train_twin_second",
+                       "record_train_twin_second_pair"]
     assert {"train_more", "train_extra", "train_more_second", "train_wide", "train_wide_second",
             "train_vast", "train_twin", "train_twin_pair"} <= reproduce.folders_read(laptop)
     # without scratch legs, phases 3-5 read them again
     phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
-        "record_perturbed_turn"]                  # read by the scratch legs alone
+        "record_perturbed_turn", "record_train_twin_second", "record_train_twin_second_pair"]
+    # (perturbed_turn: read by the scratch legs alone)
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
     ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
     assert reproduce.folders_read(ci) == {"train", "motion"}
@@ -49,6 +52,7 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     ("stage_record_train_extra", "train_more", [500, 2003], "train_more already holds seeds up to 2003"),
     ("stage_record_train_wide", "train_extra", [2000, 4001], "train_extra already holds seeds up to 4001"),
     ("stage_record_train_vast", "train_wide", [4000, 8000], "train_wide already holds seeds up to 8000"),
+    ("stage_record_train_twin_second", "train_twin", [108, 5315], "train_twin already holds seeds up to 5315"),
 ])
 def test_a_record_stage_refuses_seeds_the_folder_before_it_holds(tmp_path, monkeypatch, stage, earlier,
                                                                  seeds, match):
@@ -215,6 +219,30 @@ def test_the_twin_pair_stage_records_the_demonstrations_of_the_unpaired_twin_sce
     _manifest(tmp_path / "data" / "train_wide", [1017, 5314])     # now every twin scene is paired
     assert reproduce.STAGES["record_train_twin_pair"](type("A", (), {"workers": 2})())["episodes"] == 0
     assert len(calls) == 1                                         # nothing more was recorded
+
+
+def test_the_second_twin_pair_stage_pairs_against_the_folders_its_leg_reads(tmp_path, monkeypatch):
+    """train_twin_second's pairs (session 29) are checked against the demonstration folders leg 24
+    reads, train_twin_pair among them and train_vast not: the folder then holds the same seeds on a
+    machine with train_vast and one without."""
+    from ttlib.sim import recorder
+
+    monkeypatch.setattr(config, "RUNS", tmp_path)
+    with pytest.raises(RuntimeError, match="record_train_twin_second stage first"):
+        reproduce.unpaired_twin_seeds("train_twin_second", reproduce.TWIN_SECOND_PAIR_FOLDERS)
+    _manifest(tmp_path / "data" / "train_twin_second", [5320, 6001, 9005])
+    _manifest(tmp_path / "data" / "train_twin_pair", [5320])
+    _manifest(tmp_path / "data" / "train_vast", [9005])       # not read by the leg: no pair
+    calls = []
+
+    def fake_record(episodes, seeds, out, workers=1, **kw):
+        calls.append((episodes, list(seeds), Path(out)))
+        return {"recorded": list(seeds), "kept": []}
+    monkeypatch.setattr(recorder, "record", fake_record)
+    out = reproduce.STAGES["record_train_twin_second_pair"](type("A", (), {"workers": 2})())
+    assert calls == [(2, [6001, 9005], tmp_path / "data" / "train_twin_second_pair")]
+    assert out["episodes"] == 2
+    assert "train_vast" not in reproduce.TWIN_SECOND_PAIR_FOLDERS
 
 
 def test_the_log_keeps_each_finished_stage_with_paths_from_the_repo_root(tmp_path, monkeypatch):
