@@ -29,17 +29,16 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     # the scratch recipe replaces phases 3-5, so their perturbed folders are never read (session 20:
     # the video model's legs read train_extra and train_more_second; session 21's last leg reads
     # train_wide; session 23's, train_wide_second and train_vast too)
-    # (session 28's last leg reads the twin tasks and the demonstrations of their unpaired scenes;
-    # session 29's second twin folder and its pairs are read by no leg of the profile yet)
-    assert dropped == ["record_perturbed_more", "record_perturbed_extra", "record_train_twin_second",
-                       "record_train_twin_second_pair"]
+    # (session 28's last leg reads the twin tasks and the demonstrations of their unpaired scenes,
+    # session 29's the second twin folder and its pairs)
+    assert dropped == ["record_perturbed_more", "record_perturbed_extra"]
     assert {"train_more", "train_extra", "train_more_second", "train_wide", "train_wide_second",
-            "train_vast", "train_twin", "train_twin_pair"} <= reproduce.folders_read(laptop)
+            "train_vast", "train_twin", "train_twin_pair", "train_twin_second",
+            "train_twin_second_pair"} <= reproduce.folders_read(laptop)
     # without scratch legs, phases 3-5 read them again
     phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
-        "record_perturbed_turn", "record_train_twin_second", "record_train_twin_second_pair"]
-    # (perturbed_turn: read by the scratch legs alone)
+        "record_perturbed_turn"]                  # read by the scratch legs alone
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
     ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
     assert reproduce.folders_read(ci) == {"train", "motion"}

@@ -227,7 +227,13 @@ _PROFILES: dict[str, dict] = {
                 # the demonstrations of their 441 unpaired scenes, twin clips drawn twice as often
                 {**_LOCATE_LEG_STRONG, "steps": 2400, "block_contrast": True, "faint_oversample": 2.0,
                  "twin_oversample": 2.0,
-                 "data": (*_WIDER_DATA, "train_wide", "train_twin", "train_twin_pair")}),
+                 "data": (*_WIDER_DATA, "train_wide", "train_twin", "train_twin_pair")},
+                # Session 29 (leg 24): 1,000 more twin tasks on later training scenes and their
+                # scenes' demonstrations; the twin clips drawn once (they are now about as large a
+                # share of the data as leg 23's drawn twice)
+                {**_LOCATE_LEG_STRONG, "steps": 2400, "block_contrast": True, "faint_oversample": 2.0,
+                 "data": (*_WIDER_DATA, "train_wide", "train_twin", "train_twin_pair", "train_twin_second",
+                          "train_twin_second_pair")}),
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
             # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
             # keep_still: the static-camera prior (ttlib.vdm.still): latent cells that changed less
