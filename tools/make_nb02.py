@@ -1496,15 +1496,32 @@ On the 32 twin-only scenes above:
 |---|---|---|---|
 | leg 21 | 19 / 32 | 16 / 32 | **3 / 32** |
 | leg 23 | 26 / 32 | 23 / 32 | **17 / 32** |
+| leg 24 (session 29) | 28 / 32 | 25 / 32 | **21 / 32** |
 
 Leg 21 moved the same block whichever shape the prompt named (its 19 + 16 is 32 + 3); leg 23
-switches it in 17 scenes (15 scenes to 1, sign test p = 0.0005).
+switches it in 17 scenes (15 scenes to 1, sign test p = 0.0005), and leg 24 (below) in 21 (5 to 1,
+p = 0.22).
+
+**Leg 24 (session 29)** took the data half further: 1,000 more twin tasks on later training scenes
+(`reproduce`'s `record_train_twin_second`) and their scenes' demonstrations
+(`record_train_twin_second_pair`), 2,000 clips more, with the twin clips no longer drawn twice as
+often (there are now enough of them to keep about leg 23's share of the draws). The same rule, on
+scenes no model had been chosen on:
+
+| | 64 fresh (1001111-1001174) | of them twin | SSIM / PSNR | SSIM minus copy | 32 twin-only (1001175-1001329) |
+|---|---|---|---|---|---|
+| leg 23 (shipped before) | 53 | 9 / 15 | 0.801 / 19.99 | +0.000 [-0.009, +0.009] | 23 (0.72) |
+| leg 24 | **60** | **13 / 15** | **0.810 / 20.31** | **+0.009 [+0.003, +0.015]** | **27 (0.84)** |
+
+8 plans of the 64 aligned only with leg 24 and 1 only with leg 23 (sign test p = 0.039). **Leg 24
+is shipped.** On these 64 scenes its SSIM beats copying's with an interval clear of 0, the first
+model to do so on a fresh set: more aligned plans, as section 12 predicted, not a sharper arm.
 
 **Exercise 20 (open).** Colour covers every pixel of a block; shape is its outline, a few pixels at
 64 x 96 and less than one cell of the 16 x 24 latent. Why would a model trained to denoise learn
 colour first? Leg 23 answered the data half: twin pairs whose two prompts share everything but
-the shape word. In 15 of the 32 scenes it still moves the same block for both prompts: what would
-you try next for them (more pairs on new scenes, a loss that compares the pair's two plans, a
+the shape word. In 15 of the 32 scenes it still moved the same block for both prompts, and leg 24's
+1,000 more pairs answered part of that: what would you try next for the rest (more pairs on new scenes, a loss that compares the pair's two plans, a
 larger latent so that a shape is more than one cell), and how would you measure it?
 """)
 md(r"""

@@ -509,7 +509,7 @@ STAGES = {
 # What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
 # that need them. On 2 fp32 cores the whole job takes about 17 hours (session 20 added ~2: the
 # recordings and the 2,400 steps of a video leg; session 21 ~0.7 more: train_wide and one more
-# leg); each stage resumes.
+# leg; sessions 28-29 about 2 more: the four twin folders and two legs); each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_train_more", "record_perturbed_more", "record_train_extra",
                   "record_perturbed_extra", "record_perturbed_turn", "record_train_second",
