@@ -560,7 +560,7 @@ def main(argv=None) -> int:
         by_default = default_stages()
         for name, fn in STAGES.items():
             mark = "*" if name in by_default else " "
-            print(f"{mark} {name:<18} {(fn.__doc__ or '').strip().splitlines()[0]}")
+            print(f"{mark} {name:<29} {(fn.__doc__ or '').strip().splitlines()[0]}")
         print("(* runs by default)")
         return 0
     names = default_stages() if args.stages is None else [s for s in args.stages.split(",") if s]
