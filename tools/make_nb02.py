@@ -1351,13 +1351,16 @@ md(r"""
 | 64 test scenes, 2000000-2000063 (`tools/plan_quality.py --split test --episodes 64`) | +0.001 [-0.008, +0.010] | 42 / 22 | p = 0.017 | +2.28 [+1.97, +2.59] dB |
 | the same 16, leg 23 (session 28, section 13) | -0.0003 [-0.023, +0.015] | 11 / 5 | p = 0.21 | +2.12 [+1.52, +2.63] dB |
 | the same 64, leg 23 (session 28) | +0.004 [-0.005, +0.011] | 44 / 20 | p = 0.004 | +2.38 [+2.09, +2.67] dB |
+| the same 16, leg 24 (session 29, section 13) | **+0.010 [+0.002, +0.018]** | 12 / 4 | p = 0.077 | +2.44 [+2.06, +2.86] dB |
+| the same 64, leg 24 (session 29) | **+0.011 [+0.004, +0.017]** | 44 / 20 | p = 0.004 | +2.55 [+2.29, +2.82] dB |
 
 On PSNR V+L is ahead beyond doubt. On SSIM the mean cannot be told from copying's on either set:
 the 0.004 the benchmark's 16 scenes fall short by is well inside their interval. Scene by scene, on
 64 scenes, V+L wins about two scenes in three, and that is unlikely to be luck (p = 0.017); the
 scenes it loses, it loses by more (an arm drawn in the wrong place costs much more SSIM than a
 well-placed one gains). The two tests answer different questions, and a report should say which one
-it quotes. Nothing was chosen on these scenes.
+it quotes. Nothing was chosen on these scenes. That was leg 21 (the first two rows); with leg 24
+(the last two), which aligns more plans, the mean is ahead on both sets with intervals clear of 0.
 
 The plot above shows how: on the benchmark's 16 scenes one plan, seed 2000009 ("stack the blue
 cylinder on top of the blue cube"), moved the wrong block and loses 0.140 by itself; the other 15
