@@ -32,3 +32,10 @@ def test_the_share_counts_the_twin_clips_and_weighs_them_by_the_factor(tmp_path,
     assert share.main(["--data", "a,b", "--twin-oversample", "2"]) == 0
     expected = 2 * (t1 + t2) / (2 * (t1 + t2) + 50 - t1 - t2)
     assert capsys.readouterr().out.strip().endswith(f"{expected:.3f} of the draws")
+
+
+def test_a_factor_that_is_not_positive_is_refused():
+    import pytest
+
+    with pytest.raises(SystemExit):
+        share.main(["--data", "train", "--twin-oversample", "0"])

@@ -9,15 +9,12 @@ factor with it: leg 23's folders at F = 2 draw 0.58 twin clips, leg 24's at F = 
 """
 import argparse
 import json
-import sys
 import zipfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from ttlib import config  # noqa: E402
-from ttlib.sim.scene import Scene  # noqa: E402
-from ttlib.sim.tasks import colour_twin  # noqa: E402
+from ttlib import config
+from ttlib.sim.scene import Scene
+from ttlib.sim.tasks import colour_twin
 
 
 def twin_counts(folder: Path) -> tuple[int, int]:
