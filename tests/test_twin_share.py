@@ -39,3 +39,10 @@ def test_a_factor_that_is_not_positive_is_refused():
 
     with pytest.raises(SystemExit):
         share.main(["--data", "train", "--twin-oversample", "0"])
+
+
+def test_a_folder_without_a_manifest_says_so(tmp_path):
+    import pytest
+
+    with pytest.raises(SystemExit, match="has no manifest"):
+        share.twin_counts(tmp_path / "nowhere")

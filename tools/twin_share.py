@@ -11,21 +11,24 @@ import argparse
 import json
 import zipfile
 from pathlib import Path
+from types import SimpleNamespace
 
 from ttlib import config
-from ttlib.sim.scene import Scene
-from ttlib.sim.tasks import colour_twin
+from ttlib.data.episodes import read_manifest
+from ttlib.eval.alignment import names_a_colour_twin
 
 
 def twin_counts(folder: Path) -> tuple[int, int]:
     """(clips, clips whose named block has a colour twin) in one recorded folder."""
-    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest = read_manifest(folder)
+    if manifest is None:
+        raise SystemExit(f"{folder} has no manifest: record it first")
     n = twin = 0
     for e in manifest["episodes"]:
         with zipfile.ZipFile(folder / e["file"]) as zf:   # the metadata alone, not the frames
             meta = json.loads(zf.read("meta.json"))
         n += 1
-        twin += colour_twin(Scene.from_dict(meta["scene"]), int(meta["task"]["pick"])) is not None
+        twin += names_a_colour_twin(SimpleNamespace(**meta))
     return n, twin
 
 
