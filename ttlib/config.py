@@ -89,16 +89,54 @@ def seed_everything(seed: int) -> None:
 
 # ---------------------------------------------------------------------------------------------
 # Profiles. Every stage adds its own section; the three profiles share the same keys.
-# one locator leg of the laptop profile's V+L (vdm.stage1_locate): 2,000 steps at half stage1_long's
-# peak rate, 2 high-noise locator clips a step that count in the diffusion loss too
+# The laptop profile's V+L recipe after stage1_long (vdm.stage1_locate): 19 legs in five phases, each
+# leg from the last one's weights. "Aligned" is tools/plan_quality.py's verdict (the plan moves the
+# named block to its goal); each phase stayed because it aligned more plans than the one before.
+# One leg: the locator head (ttlib.vdm.locator) points at the named block and its goal from 2 extra
+# clips a step at sigma 20-80, on the demonstrations and a second task on each of their scenes;
+# 2,000 steps at half stage1_long's peak rate, the locator clips counting in the diffusion loss too.
 _LOCATE_LEG = {"steps": 2000, "lr": 1e-4, "warmup_steps": 100, "ema_decay": 0.999, "schedule": "cosine",
                "ckpt_every": 250, "locator_weight": 0.2, "locator_clips": 2, "locator_diffuse": True,
                "data": ("train", "train_second"), "modes": ("VL",)}
-# the last six legs' flags (sessions 19-24): the locator at weight 1.0, the motion, block and end
-# weights; and the folders of the 1,900 scenes the last five start from
-_LOCATE_LEG_STRONG = {**_LOCATE_LEG, "locator_weight": 1.0, "motion_weight": 4.0, "block_weight": 16.0,
-                      "block_weight_all": True, "end_weight": 6.0}
+# 1. Base locator, 6 legs (the first without the locator clips in the diffusion loss): prompt
+#    grounding (tools/prompt_grounding.py) 0.22 -> 0.69; aligned on 16 test scenes 0.12 -> 0.25.
+_LOCATE_BASE = ({**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False}, *(_LOCATE_LEG,) * 5)
+# 2. Loss weights, 5 legs: motion (aligned 0.31); block weights on every block (ttlib.vdm.model.
+#    block_weights) 8 then 16 (0.50, 0.50; motion alone 0.38); end weights (the last frame 1 + s times
+#    the first, ttlib.vdm.model.end_weights) s = 3 then 6 (0.56, 0.56; SSIM 0.737 -> 0.743).
+_MOTION = {"motion_weight": 4.0}
+_BLOCK = {**_MOTION, "block_weight": 16.0, "block_weight_all": True}
+_LOCATE_WEIGHTS = ({**_LOCATE_LEG, **_MOTION},
+                   {**_LOCATE_LEG, **_MOTION, "block_weight": 8.0, "block_weight_all": True},
+                   {**_LOCATE_LEG, **_BLOCK},
+                   {**_LOCATE_LEG, **_BLOCK, "end_weight": 3.0},
+                   {**_LOCATE_LEG, **_BLOCK, "end_weight": 6.0})
+# 3. The stronger locator on wider data, 3 legs: locator weight 1.0 (aligned 0.41 against 0.38 on 32
+#    validation scenes), then, against a generalisation gap (0.75 of its own training scenes, 0.41
+#    of validation), 1,900 and 2,900 scenes instead of 400: 0.56 and 0.69.
+_LOCATE_LEG_STRONG = {**_LOCATE_LEG, "locator_weight": 1.0, **_BLOCK, "end_weight": 6.0}
 _WIDER_DATA = ("train", "train_second", "train_more", "train_extra", "train_more_second")
+_LOCATE_STRONG = ({**_LOCATE_LEG_STRONG, "steps": 1200},
+                  {**_LOCATE_LEG_STRONG, "steps": 2400, "data": _WIDER_DATA},
+                  {**_LOCATE_LEG_STRONG, "steps": 2400, "data": (*_WIDER_DATA, "train_wide")})
+# 4. Faint blocks, 3 legs on 4,900 scenes: grey, the colour nearest the table in latent space
+#    (tools/block_contrast.py), aligned 0 of 11 against 44 of 53. Each block weighed by how faint it
+#    is (ttlib.vdm.model.contrast_emphasis) and faint named blocks drawn more often
+#    (ClipDataset.faint_pick_weights: grey 41 % of the clips): 54 of 64 (grey 8 of 11) against 44;
+#    then 50 against 47 and 58 against 53, each on 64 fresh validation scenes.
+_FAINT = {"block_contrast": True, "faint_oversample": 2.0}
+_LOCATE_FAINT = ({**_LOCATE_LEG_STRONG, "steps": 2400, **_FAINT,
+                  "data": (*_WIDER_DATA, "train_wide", "train_wide_second", "train_vast")},) * 3
+# 5. Colour twins, 2 legs: when the named block shares its colour with a block of the other shape
+#    the plans aligned 0.57 against 0.95. 1,000 twin tasks and their scenes' demonstrations, twin
+#    clips drawn twice: 81 against 71 aligned on 64 fresh validation + 32 twin-only scenes; 1,000
+#    more, drawn once (about the same share of draws, tools/twin_share.py): 87 against 76.
+_LOCATE_TWINS = ({**_LOCATE_LEG_STRONG, "steps": 2400, **_FAINT, "twin_oversample": 2.0,
+                  "data": (*_WIDER_DATA, "train_wide", "train_twin", "train_twin_pair")},
+                 {**_LOCATE_LEG_STRONG, "steps": 2400, **_FAINT,
+                  "data": (*_WIDER_DATA, "train_wide", "train_twin", "train_twin_pair", "train_twin_second",
+                           "train_twin_second_pair")})
+_LOCATE_RECIPE = (*_LOCATE_BASE, *_LOCATE_WEIGHTS, *_LOCATE_STRONG, *_LOCATE_FAINT, *_LOCATE_TWINS)
 
 _PROFILES: dict[str, dict] = {
     "ci": {
@@ -161,7 +199,7 @@ _PROFILES: dict[str, dict] = {
             "autoencoder": {"channels": (32, 64), "encoder_blocks": 1, "decoder_blocks": 2,
                             "steps": 1500, "batch_size": 16, "lr": 2e-3,
                             # then the decoder alone on MSE, the encoder frozen (stage train_vdm_decoder);
-                            # latent noise 0.1: without it the plans decoded worse (notes/STATUS.md, session 6)
+                            # latent noise 0.1: without it the plans decoded worse (notes/LOG.md)
                             "decoder_finetune": {"steps": 3000, "batch_size": 16, "lr": 5e-4,
                                                  "loss": "mse", "latent_noise": 0.1}},
             "unet": {"channels": (24, 48, 64), "layers_per_block": 1,   # ~2.0M, 17 GFLOP a step
@@ -172,79 +210,26 @@ _PROFILES: dict[str, dict] = {
             "stage0": {"steps": 600, "batch_size": 4, "lr": 4e-4},
             "stage1": {"steps": 600, "batch_size": 4, "lr": 2e-4},
             # V+L then goes on for 10x longer (with an EMA of the weights): past the 60-minute
-            # budget, because 600 steps do not yet beat copying the first frame (notes/STATUS.md).
+            # budget, because 600 steps do not yet beat copying the first frame (notes/LOG.md).
             # target "latents" (SVD's): the "residual" target, 600 + 3,000 steps, measured worse on
-            # every figure than these 600 + 6,000 (results/vdm_residual.json, session 4).
+            # every figure than these 600 + 6,000 (notes/LOG.md).
             "stage1_long": {"steps": 6000, "lr": 2e-4, "warmup_steps": 100, "ema_decay": 0.999,
                             "modes": ("VL",)},
-            # Then legs with the locator head (ttlib.vdm.locator, sessions 15-16), each from the last
-            # one's weights: point at the named block and its goal from 2 extra clips a step at sigma
-            # 20-80, on the demonstrations and a second task on each of their scenes; the legs after
-            # the first let those clips count in the diffusion loss too. Prompt grounding
-            # (tools/prompt_grounding.py) 0.22 -> 0.38 -> 0.53 -> 0.62 -> 0.72 -> 0.69 -> 0.69;
-            # aligned on 16 test scenes (tools/plan_quality.py) 0.12 after the third leg, then
-            # 0.19, 0.19 and 0.25 after the sixth. Session 17: then a leg with the motion weights
-            # (0.31), one with the block weights on every block as well (ttlib.vdm.model.
-            # block_weights: 0.50; the same leg with the motion weights alone 0.38) and one more at
-            # twice their strength (0.50, with PSNR 18.60 -> 18.71). Session 18: two legs with the
-            # end weights as well (ttlib.vdm.model.end_weights: the last frame 1 + s times the
-            # first), s = 3 then 6: 0.56 and 0.56, PSNR 18.72 then 18.76, SSIM 0.737 then 0.743.
-            # Session 19, chosen on 32 validation scenes (those 16 test scenes had been chosen on):
-            # 1,200 steps with the locator's weight 1.0, aligned 0.41 there against the last leg's 0.38.
-            # Session 20, against a generalisation gap (0.75 of its own training scenes, 0.41 of
-            # validation): 2,400 steps with the same flags on 1,900 scenes instead of 400 (train_more,
-            # train_extra and a second task on train_more's), aligned 0.56 (18 of 32) on validation.
-            # Session 21: 2,400 more on 2,900 scenes (+ train_wide, 1,000 new ones), aligned 0.69
-            # (22 of 32; every scene leg 14 aligned, and 4 more); on 64 scenes 41 against 38 (and
-            # 39 for 2,400 steps on the old scenes): the best, by no significant margin.
-            # Session 23: the plans failed on grey blocks (0 of 11 on 64 fresh validation scenes,
-            # 44 of 53 otherwise), the colour nearest the table in latent space (tools/block_contrast.py).
-            # 2,400 steps on 4,900 scenes that weigh each block by how faint it is
-            # (ttlib.vdm.model.contrast_emphasis) and draw the clips whose named block is faint more
-            # often (ClipDataset.faint_pick_weights, power 2: grey 41 % of the clips): 54 of 64, grey
-            # 8 of 11, against leg 15's 44 (p = 0.006) and the same leg without the two's 47; on 64
-            # more scenes 50 against leg 15's 43 (grey 7 of 8 against 3 of 8).
-            # Session 24: that leg twice more (legs 20 and 21, each from the last): on 64 fresh
-            # scenes (1000280-1000343) leg 20 aligns 50 against 47 (4 to 1); on 64 more
-            # (1000368-1000431) leg 21 aligns 58 against leg 19's 53 (5 to 0, p = 0.062).
-            "stage1_locate": (
-                {**_LOCATE_LEG, "steps": 2500, "locator_diffuse": False},
-                *(_LOCATE_LEG,) * 5,
-                {**_LOCATE_LEG, "motion_weight": 4.0},
-                {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 8.0, "block_weight_all": True},
-                {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True},
-                {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
-                 "end_weight": 3.0},
-                {**_LOCATE_LEG, "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
-                 "end_weight": 6.0},
-                {**_LOCATE_LEG_STRONG, "steps": 1200},
-                {**_LOCATE_LEG_STRONG, "steps": 2400, "data": _WIDER_DATA},
-                {**_LOCATE_LEG_STRONG, "steps": 2400, "data": (*_WIDER_DATA, "train_wide")},
-                *({**_LOCATE_LEG_STRONG, "steps": 2400, "block_contrast": True, "faint_oversample": 2.0,
-                   "data": (*_WIDER_DATA, "train_wide", "train_wide_second", "train_vast")},) * 3,
-                # Session 28 (leg 23): the colour-twin scenes (the named block shares its colour
-                # with a block of the other shape) aligned 0.57 against 0.95; 1,000 twin tasks and
-                # the demonstrations of their 441 unpaired scenes, twin clips drawn twice as often
-                {**_LOCATE_LEG_STRONG, "steps": 2400, "block_contrast": True, "faint_oversample": 2.0,
-                 "twin_oversample": 2.0,
-                 "data": (*_WIDER_DATA, "train_wide", "train_twin", "train_twin_pair")},
-                # Session 29 (leg 24): 1,000 more twin tasks on later training scenes and their
-                # scenes' demonstrations; the twin clips drawn once (they are now about as large a
-                # share of the data as leg 23's drawn twice)
-                {**_LOCATE_LEG_STRONG, "steps": 2400, "block_contrast": True, "faint_oversample": 2.0,
-                 "data": (*_WIDER_DATA, "train_wide", "train_twin", "train_twin_pair", "train_twin_second",
-                          "train_twin_second_pair")}),
+            # Then the locator recipe, 19 legs in five phases (_LOCATE_RECIPE above, each with its
+            # measured reason): base locator, loss weights, stronger locator on wider data, faint
+            # blocks, colour twins.
+            "stage1_locate": _LOCATE_RECIPE,
             # guidance's unconditional branch drops the context and the first-frame latent (SVD's
-            # rule): dropping the context alone grounds more (0.66) but aligns less (session 15)
+            # rule): dropping the context alone grounds more (0.66) but aligns less
             # keep_still: the static-camera prior (ttlib.vdm.still): latent cells that changed less
             # than kappa show the first frame. 0.5 kept every aligned plan on 64 fresh validation
             # scenes and lifted SSIM 0.776 -> 0.796; 0.6 then beat it on 64 more (0.795 against
-            # 0.793, 49 aligned against 48); 0.7 cost 3 plans of 24 (session 25)
+            # 0.793, 49 aligned against 48); 0.7 cost 3 plans of 24
             "sampler": {"steps": 25, "guidance": (1.0, 3.0), "guidance_drop": "all",
                         "keep_still": {"kappa": 0.6, "tau": 0.1}},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 1000, "batch_size": 16},
-            "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models (STATUS, session 5)
+            "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models
         },
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
             "chunk": 10, "num_goals": 8, "dim": 128, "resnet_width": 16, "tokens": 16,
@@ -252,38 +237,38 @@ _PROFILES: dict[str, dict] = {
             "constant_action_std": 1e-3,   # roll / pitch left out of the loss (ttlib.policy.settings)
             # the fingers' opening joins the pose input (as Bridge's state has the gripper): at 750
             # phase-1 steps the loss fell from 0.574 to 0.456, the gripper's held-out L1 from 0.65
-            # to 0.29 (tools/gripper_probe.py, notes/STATUS.md, session 7)
+            # to 0.29 (tools/gripper_probe.py)
             "gripper_state": True,
             # The hand's xyz move since the previous query joins it too, with 5 cm of Gaussian noise
-            # in training only (session 9): clean, the policy copied its last move and looked at no
+            # in training only: clean, the policy copied its last move and looked at no
             # image (0 of 100 validation scenes); noised, the full recipe placed 75 of 100 against
-            # the 27 of session 3's DiVA (tools/select_policy.py, notes/STATUS.md, sessions 8-9).
+            # the 27 of the DiVA shipped before it (notes/LOG.md).
             "velocity_state": True, "velocity_noise": 0.05,
             # Phase 1: 4 timesteps share each plan's goal frames (batch 16 = 4 plans x 4 steps).
-            # Cut to 2,000 + 1,000 + 2,500 steps with the fingers' opening (session 7, 40 minutes),
+            # Cut to 2,000 + 1,000 + 2,500 steps with the fingers' opening (40 minutes),
             # it placed 1 of 100 validation scenes (picked 5): the full recipe stays.
             "steps": 4000, "batch_size": 16, "samples_per_plan": 4, "lr": 3e-4, "weight_decay": 1e-4,
             "grad_clip": 1.0, "ckpt_every": 250,
             # Phase 2 (DiVA): from phase 1's weights, twice the batch (8 plans would cost 2x; 4 plans
             # x 8 steps cost 1.4x) and a cosine decay: the small last steps make actions precise.
             # Phase 1 alone ignores the frames for its first ~1,000 steps (shuffling a batch's
-            # frames left the loss unchanged) and ends too imprecise to grasp (notes/STATUS.md).
+            # frames left the loss unchanged) and ends too imprecise to grasp (notes/LOG.md).
             "finetune": {"steps": 2000, "batch_size": 32, "samples_per_plan": 8, "lr": 3e-4,
                          "schedule": "cosine"},
             # Phase 3 (DiVA): from phase 2, the clean demonstrations plus as many perturbed ones
             # (executed with noise, labelled with the expert's clean actions: ttlib.sim.perturb).
             # Phases 1-2 alone follow a demo's path but cannot come back once a chunk ends ~1 cm off
-            # it (notes/STATUS.md, session 3).
+            # it (notes/LOG.md).
             "recover": {"steps": 3500, "batch_size": 32, "samples_per_plan": 8, "lr": 2e-4,
                         "schedule": "cosine", "warmup_steps": 100, "data": ("train", "perturbed")},
-            # Phase 4 (DiVA, session 11): from phase 3, the same settings on 900 clean + 900 perturbed
+            # Phase 4 (DiVA): from phase 3, the same settings on 900 clean + 900 perturbed
             # demonstrations (runs/data/train_more, perturbed_more: the paper trains on 900). On
             # validation scenes it placed 84 / 100 in distribution (phase 3: 83) and 85 / 100 OOD
-            # (phase 3: 72). More steps on the same data did not help (sessions 4 and 10).
+            # (phase 3: 72). More steps on the same data did not help.
             "more": {"steps": 2500, "batch_size": 32, "samples_per_plan": 8, "lr": 2e-4,
                      "schedule": "cosine", "warmup_steps": 100,
                      "data": ("train", "train_more", "perturbed", "perturbed_more")},
-            # Phase 5 (DiVA, session 12): from phase 4, 1,000 more clean and 1,000 more perturbed
+            # Phase 5 (DiVA): from phase 4, 1,000 more clean and 1,000 more perturbed
             # demonstrations (runs/data/train_extra, perturbed_extra): 1,900 + 1,900 in all, and more
             # steps for the larger set. Validation: 91 / 100 placed in distribution, 91 / 100 OOD
             # (phase 4: 84 / 85); a sixth phase on 2,900 + 2,900 placed 90 / 89, so it stops here.
@@ -291,7 +276,7 @@ _PROFILES: dict[str, dict] = {
                       "schedule": "cosine", "warmup_steps": 100,
                       "data": ("train", "train_more", "train_extra", "perturbed", "perturbed_more",
                                "perturbed_extra")},
-            # Session 14, the shipped recipe: phases 1-5 above are replaced by one run from scratch in
+            # The shipped recipe: phases 1-5 above are replaced by one run from scratch in
             # three legs (each from the last's weights), kept above for the record. Translations in
             # the hand's start frame (ttlib.policy.action_frame); a grasp-yaw head
             # (PolicyConfig.grasp_yaw_head) whose prediction at the first query sets the turn
