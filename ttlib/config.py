@@ -212,7 +212,7 @@ _PROFILES: dict[str, dict] = {
             # V+L then goes on for 10x longer (with an EMA of the weights): past the 60-minute
             # budget, because 600 steps do not yet beat copying the first frame (notes/LOG.md).
             # target "latents" (SVD's): the "residual" target, 600 + 3,000 steps, measured worse on
-            # every figure than these 600 + 6,000 (notes/LOG.md).
+            # every figure than these 600 + 6,000 (results/vdm_residual.json).
             "stage1_long": {"steps": 6000, "lr": 2e-4, "warmup_steps": 100, "ema_decay": 0.999,
                             "modes": ("VL",)},
             # Then the locator recipe, 19 legs in five phases (_LOCATE_RECIPE above, each with its

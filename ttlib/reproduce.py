@@ -78,7 +78,7 @@ stage_record_train = _record_stage("train", TRAIN_EPISODES, TRAIN_SEEDS, "traini
                                    doc="Record the training demonstrations into runs/data/train "
                                        "(not shipped; resumes).")
 
-# The video model's locator leg (session 15): each training scene's second task, a demonstration
+# The video model's locator legs (vdm.stage1_locate): each training scene's second task, a demonstration
 # that picks another block from the same first frame, so that only the prompt tells two clips apart.
 stage_record_train_second = _record_stage("train_second", TRAIN_EPISODES, TRAIN_SEEDS,
                                           "second-task demonstrations", kind="second_task",
@@ -96,7 +96,7 @@ stage_record_perturbed = _record_stage("perturbed", PERTURBED_EPISODES, PERTURBE
                                            "with the expert's clean actions (ttlib.sim.perturb, DART).")
 
 
-# DiVA's phase 4 (session 11): 500 more clean demonstrations and 300 more perturbed ones, so that it
+# DiVA's phase 4: 500 more clean demonstrations and 300 more perturbed ones, so that it
 # sees 900 + 900 as the paper's 900; kept apart from runs/data/train, which the video model reads.
 TRAIN_MORE_EPISODES = {"ci": 4, "laptop": 500, "gpu": 500}
 TRAIN_MORE_SEEDS = "500:2000"           # training range, after the 400 of runs/data/train (100:500)
@@ -126,7 +126,7 @@ stage_record_train_more = _record_stage(
     doc="Record runs/data/train_more: 500 more demonstrations for DiVA's phase 4 (not shipped; resumes).")
 
 
-# Session 20: the video model's wider leg reads a second task on each of train_more's scenes too,
+# The video model's wider legs read a second task on each of train_more's scenes too,
 # so that its 500 new first frames also come with two prompts (as train_second does for train's).
 stage_record_train_more_second = _record_stage("train_more_second", TRAIN_MORE_EPISODES, TRAIN_MORE_SEEDS,
                                                "second tasks on train_more's scenes", kind="second_task",
@@ -140,7 +140,7 @@ stage_record_perturbed_more = _record_stage("perturbed_more", PERTURBED_MORE_EPI
                                                 "demonstrations for DiVA's phase 4.")
 
 
-# DiVA's phase 5 (session 12): 1,000 more of each, seeds after the folders above, so that it trains on
+# DiVA's phase 5: 1,000 more of each, seeds after the folders above, so that it trains on
 # 1,900 clean + 1,900 perturbed demonstrations (phase 4's extra scenes helped OOD scenes most).
 TRAIN_EXTRA_EPISODES = {"ci": 4, "laptop": 1000, "gpu": 1000}
 TRAIN_EXTRA_SEEDS = "2000:4000"           # after train_more's range (500:2000)
@@ -157,8 +157,8 @@ stage_record_perturbed_extra = _record_stage("perturbed_extra", PERTURBED_EXTRA_
                                                  "demonstrations for DiVA's phase 5.")
 
 
-# Session 21: the video model's generalisation gap (session 19) closed most when its legs saw more
-# scenes (session 20: 400 -> 1,900), so a further leg reads 1,000 new scenes; a second task on each
+# The video model's generalisation gap (0.75 of its own training scenes aligned, 0.41 of validation)
+# closed most when its legs saw more scenes (400 -> 1,900), so a further leg reads 1,000 new scenes; a second task on each
 # is there for a leg after it (recording and encoding both cost time: one folder at a time).
 TRAIN_WIDE_EPISODES = {"ci": 4, "laptop": 1000, "gpu": 1000}
 TRAIN_WIDE_SEEDS = "4000:8000"            # after train_extra's range (2000:4000)
@@ -172,11 +172,11 @@ stage_record_train_wide_second = _record_stage(
     kind="second_task", doc="Record runs/data/train_wide_second: a second task on each of train_wide's scenes.")
 
 
-# Session 22: the step from 1,900 to 2,900 scenes (1.5x) could not be told from 2,400 more steps on
-# the old ones (session 21), where 400 -> 1,900 (4.75x) had been the largest gain; so 2,000 more
+# The step from 1,900 to 2,900 scenes (1.5x) could not be told from 2,400 more steps on
+# the old ones, where 400 -> 1,900 (4.75x) had been the largest gain; so 2,000 more
 # scenes, seeds after train_wide's (4000:5000 of its range). A leg on them and train_wide_second
 # (6,800 clips of 4,900 scenes) aligned 45 of 64 fresh validation scenes against the shipped leg's
-# 44, so no leg read it in session 22. Session 23's leg reads both (with the faint blocks drawn
+# 44, so that alone did not ship. The faint-block legs read both (with the faint blocks drawn
 # more often: more grey clips to draw from).
 TRAIN_VAST_EPISODES = {"ci": 4, "laptop": 2000, "gpu": 2000}
 TRAIN_VAST_SEEDS = "8000:14000"           # after train_wide's range (4000:8000)
@@ -185,7 +185,7 @@ stage_record_train_vast = _record_stage(
     doc="Record runs/data/train_vast: 2,000 demonstrations on new scenes for the video model's last leg.")
 
 
-# Session 27: of the shipped V+L's 64 test plans, those whose named block has a colour twin (the same
+# Of the V+L's 64 test plans before the colour-twin legs, those whose named block has a colour twin (the same
 # colour, the other shape) aligned 5 of 14, the others 47 of 50; most misaligned plans moved the twin.
 # So a twin task on the training scenes (ttlib.sim.tasks.twin_task_spec): the same first frame as the
 # scene's own demonstration, a prompt that differs in the shape word. About 1 scene in 6 has a feasible
@@ -199,7 +199,7 @@ stage_record_train_twin = _record_stage("train_twin", TRAIN_TWIN_EPISODES, TRAIN
                                             "colour twin, a task that picks the twin.")
 
 
-# Session 28: a twin task is the sharpest lesson beside its scene's own demonstration (one first
+# A twin task is the sharpest lesson beside its scene's own demonstration (one first
 # frame, two prompts that differ in the shape word, two motions), but 441 of train_twin's 1,000 seeds
 # lie between the demonstration folders' ranges, so their scene has no demonstration. This stage
 # records the demonstration on exactly those seeds.
@@ -236,10 +236,10 @@ stage_record_train_twin_pair = _twin_pair_stage(
     doc="Record runs/data/train_twin_pair: the demonstration of each train_twin scene that has none.")
 
 
-# Session 29: leg 23 (the twin tasks beside their scenes' demonstrations) switched the block with the
-# shape word in 17 of 32 twin validation scenes against 3 before, so 1,000 more twin tasks on the
+# The first colour-twin leg (the twin tasks beside their scenes' demonstrations) switched the block
+# with the shape word in 17 of 32 twin validation scenes against 3 before, so 1,000 more twin tasks on the
 # training scenes after train_twin's (it reached seed 5,314), and their scenes' demonstrations. The
-# pairs are checked against the folders that leg reads alone (train_vast is not one of them), so the
+# pairs are checked against the folders the last leg reads alone (train_vast is not one of them), so the
 # pair folder holds the same seeds wherever it is recorded.
 TRAIN_TWIN_SECOND_SEEDS = "5315:14000"   # after train_twin's last seed
 stage_record_train_twin_second = _record_stage(
@@ -252,9 +252,9 @@ stage_record_train_twin_second_pair = _twin_pair_stage(
     doc="Record runs/data/train_twin_second_pair: the demonstration of each train_twin_second scene that has none.")
 
 
-# For DiVA's recipe from scratch (profile key policy.scratch, session 14): 2,000 demonstrations whose
+# For DiVA's recipe from scratch (profile key policy.scratch): 2,000 demonstrations whose
 # turn to the cube is executed 0-20 steps late (ttlib.sim.perturb, NoiseSettings.turn_delay_max);
-# seeds after the session-12 folders.
+# seeds after the phase-5 folders (perturbed_extra).
 PERTURBED_TURN_EPISODES = {"ci": 4, "laptop": 2000, "gpu": 2000}
 PERTURBED_TURN_SEEDS = "306000:309000"
 stage_record_perturbed_turn = _record_stage("perturbed_turn", PERTURBED_TURN_EPISODES, PERTURBED_TURN_SEEDS,
@@ -323,7 +323,7 @@ def _train_policy_stage(kind: str):
 
         run_dir = config.RUNS / "policy" / kind
         scratch = config.profile_dict()["policy"].get("scratch")
-        if kind == "diva" and scratch:   # session 14: one run from scratch, in legs, instead of phases 1-5
+        if kind == "diva" and scratch:   # one run from scratch, in legs, instead of phases 1-5
             legs = [scratch] if isinstance(scratch, dict) else list(scratch)
             res, wall = None, 0.0
             for i, leg in enumerate(legs):   # each leg starts from the last one's weights
@@ -436,7 +436,7 @@ def _train_vdm_stage(stage: str, mode: str, data: str, init: str | None):
                                     run_dir=config.RUNS / "vdm" / f"{name}_long", settings=settings)
             wall += res.wall_time_s
         legs = config.profile_dict()["vdm"].get("stage1_locate") or ()
-        for i, leg in enumerate(legs):   # session 15: the locator legs, each from the last one's weights
+        for i, leg in enumerate(legs):   # the locator legs, each from the last one's weights
             if stage != "stage1" or mode not in leg["modes"]:
                 continue
             from .data.episodes import load_folder
@@ -507,9 +507,8 @@ STAGES = {
                                           "--workers", "2"]),
 }
 # What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
-# that need them. On 2 fp32 cores the whole job takes about 17 hours (session 20 added ~2: the
-# recordings and the 2,400 steps of a video leg; session 21 ~0.7 more: train_wide and one more
-# leg; sessions 28-29 about 2 more: the four twin folders and two legs); each stage resumes.
+# that need them. On 2 fp32 cores the whole job takes about 20 hours, 11 of them the video
+# model's training (notes/LOG.md); each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_train_more", "record_perturbed_more", "record_train_extra",
                   "record_perturbed_extra", "record_perturbed_turn", "record_train_second",
@@ -541,7 +540,7 @@ def folders_read(profile: dict | None = None) -> set[str]:
 
 
 def default_stages(profile: dict | None = None) -> list[str]:
-    """DEFAULT_STAGES without the recordings this profile's training never reads (session 18: the
+    """DEFAULT_STAGES without the recordings this profile's training never reads (the
     laptop profile's DiVA, one run from scratch, reads none of phases 3-5's folders)."""
     read = folders_read(profile)
     return [s for s in DEFAULT_STAGES if not s.startswith("record_") or s[len("record_"):] in read]
@@ -578,7 +577,7 @@ def main(argv=None) -> int:
 
 
 def _repo_relative(info: dict) -> dict:
-    """``info`` with absolute paths inside the repository written from its root (session 21), so
+    """``info`` with absolute paths inside the repository written from its root, so
     that the log reads the same on every machine."""
     return {k: config.repo_relative(v) for k, v in info.items()}
 

@@ -70,8 +70,8 @@ def busy_cores(seconds: float = 1.0, sample=None) -> float | None:
 
 def warn_if_busy(what: str, threshold: float = 0.5, seconds: float = 1.0, sample=None) -> float | None:
     """Print a warning (stderr) when other processes keep more than ``threshold`` cores busy before a
-    timing starts: on 2 cores a second torch job halves every speed figure (sessions 15 and 17 lost
-    timings to one). Returns :func:`busy_cores`' reading."""
+    timing starts: on 2 cores a second torch job halves every speed figure (two
+    benchmark runs lost their timings to one). Returns :func:`busy_cores`' reading."""
     import sys
 
     cores = busy_cores(seconds, sample=sample)

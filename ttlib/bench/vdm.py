@@ -22,10 +22,10 @@ this process, and is the ground truth (a seed whose expert fails is skipped and 
   ``keep_still``, the profile's ``vdm.sampler.keep_still``; None: off), and
   ``VL_without_keep_still``: the V+L plans of ``variants`` and of the in-distribution regular
   alignment decoded without it, from the same seeds, so that what the prior adds is on record.
-* ``VL_minus_copy`` (session 26): V+L's SSIM and PSNR minus copying's, scene by scene, with a 95 %
+* ``VL_minus_copy``: V+L's SSIM and PSNR minus copying's, scene by scene, with a 95 %
   bootstrap interval over the scenes (``ttlib.eval.rates.paired_mean_difference``): is a small gap
   a gap? ``per_scene``: each variant's SSIM and PSNR on each in-distribution scene, by seed.
-* ``alignment_by_twin`` (session 27): per model, the in-distribution regular plans aligned where the
+* ``alignment_by_twin``: per model, the in-distribution regular plans aligned where the
   named block has a colour twin (the same colour, the other shape) and where it has none.
 * ``seconds_per_plan``: one V+L plan (``--steps`` Heun steps with guidance), the mean over the
   in-distribution scenes' regular-prompt plans, on this machine.
@@ -162,12 +162,12 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
         videos = p.get("prompt", p.get("none"))
         cmp = compare_videos(_chw(videos), real)
         fd = ttfd(features, _chw(videos), real) if len(videos) >= 2 else None   # a covariance needs 2
-        split = ssim_by_region(_chw(videos), real)   # where SSIM is won or lost (session 24)
+        split = ssim_by_region(_chw(videos), real)   # where SSIM is won or lost
         variants[k] = {"psnr": cmp["psnr_db"], "ssim": cmp["ssim"], "fd": fd,
                        "ssim_still": split["still"], "ssim_moving": split["moving"]}
         per_scene[k] = cmp
     result["variants"] = variants
-    if len(ind) >= 2:   # V+L against copying, scene by scene (session 26): level, ahead or behind?
+    if len(ind) >= 2:   # V+L against copying, scene by scene: level, ahead or behind?
         from ttlib.eval.video import PSNR_CAP_DB
 
         result["VL_minus_copy"] = minus_copy(per_scene["VL"], per_scene["copy_first_frame"])
@@ -176,7 +176,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
                                       for m in ("ssim", "psnr_db")} for k, c in per_scene.items()}}
     result["judge"] = validate_judge(ind + ood, frames_per_video=T)
     alignment, by_twin = {}, {}
-    # session 27: the in-distribution regular plans split by whether the named block has a colour
+    # the in-distribution regular plans split by whether the named block has a colour
     # twin (the same colour, the other shape), the scenes only the shape word grounds
     twin = np.array([names_a_colour_twin(ep) for ep in ind], dtype=bool)
     for k in ("copy_first_frame", *VARIANTS):
@@ -220,7 +220,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
 
 def minus_copy(plans: dict, copy: dict) -> dict:
     """{"ssim": ..., "psnr_db": ...}: ``paired_mean_difference`` of two ``compare_videos`` results on
-    the same scenes, plans minus copying (session 26); PSNR capped as in its mean (inf if identical)."""
+    the same scenes, plans minus copying; PSNR capped as in its mean (inf if identical)."""
     from ttlib.eval.rates import paired_mean_difference
     from ttlib.eval.video import PSNR_CAP_DB
 

@@ -164,7 +164,7 @@ def intent_of(episode) -> Intent:
 def names_a_colour_twin(episode) -> bool:
     """Whether the episode's named block has a colour twin in its scene (the same colour, the other
     shape: ``ttlib.sim.tasks.colour_twin``), so that only the prompt's shape word tells which of the
-    two moves. Session 27: the shipped V+L's plans failed those scenes most."""
+    two moves. The V+L plans failed those scenes most (0.57 aligned against 0.95 elsewhere)."""
     return colour_twin(Scene.from_dict(episode.scene), Task.from_dict(episode.task).pick) is not None
 
 

@@ -1,4 +1,4 @@
-"""Does a video plan move the block its prompt names? (session 9)
+"""Does a video plan move the block its prompt names?
 
 The alignment judge asks whether one plan did one task. This asks a narrower question of a V+L
 model: from the same first frame and the same noise, with one prompt per block ("put the <block i>

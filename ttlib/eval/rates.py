@@ -1,6 +1,6 @@
 """How sure a rate measured on a few scenes is: the Wilson score interval of k successes in n trials.
 
-Session 19: the shipped video model aligned on 9 of the 16 test scenes its legs had been chosen on
+Why: a video model aligned on 9 of the 16 test scenes its legs had been chosen on
 (0.56), on 12 of 32 validation scenes (0.38) and on 2 of 16 other unseen scenes (0.12). On 16 scenes
 one scene is 0.06, and the 95 % interval of 9 / 16 runs from 0.33 to 0.77: two models 0.06 apart on
 16 scenes cannot be told apart, and a rate picked as the best of several looks better than it is.
@@ -11,11 +11,11 @@ one scene is 0.06, and the 95 % interval of 9 / 16 runs from 0.33 to 0.77: two m
 Wilson's interval rather than p +- z sqrt(p (1 - p) / n): it stays inside [0, 1] and is not empty at
 k = 0 or k = n, which on a handful of scenes is where rates often are.
 
-Session 20 added the two comparisons a choice needs: ``difference_interval`` for two rates on two
+The two comparisons a choice needs: ``difference_interval`` for two rates on two
 sets of scenes (a model's training scenes against validation scenes), ``paired_sign_test`` for two
 models on the same scenes (only the scenes where they disagree count).
 
-Session 26 added ``paired_mean_difference`` for a score, not a rate: SSIM or PSNR of two kinds of
+And ``paired_mean_difference`` for a score, not a rate: SSIM or PSNR of two kinds of
 plan on the same scenes, per scene. Its interval is a bootstrap over the scenes' differences, so a
 "level" on 16 scenes can be told from a "behind".
 """
@@ -49,7 +49,7 @@ def rate_with_interval(k: int, n: int, z: float = 1.96) -> str:
 
 def difference_interval(k1: int, n1: int, k2: int, n2: int, z: float = 1.96) -> tuple[float, float, float]:
     """(difference, low, high): p1 - p2 of two independent rates and its interval from their two
-    Wilson intervals (Newcombe 1998, method 10; session 20).
+    Wilson intervals (Newcombe 1998, method 10).
 
         d = p1 - p2,   low = d - sqrt((p1 - l1)^2 + (u2 - p2)^2),   high = d + sqrt((u1 - p1)^2 + (p2 - l2)^2)
 
@@ -66,7 +66,7 @@ def difference_interval(k1: int, n1: int, k2: int, n2: int, z: float = 1.96) -> 
 def paired_sign_test(wins: int, losses: int) -> float:
     """Two-sided exact p-value that two models on the *same* scenes align equally often, from the
     scenes where they disagree: ``wins`` that only the first aligns, ``losses`` only the second
-    (McNemar's exact test; session 20). The scenes both or neither align say nothing about which
+    (McNemar's exact test). The scenes both or neither align say nothing about which
     is better. With no disagreement the answer is 1.0."""
     for name, v in (("wins", wins), ("losses", losses)):
         if isinstance(v, bool) or int(v) != v or v < 0:
@@ -87,7 +87,7 @@ def paired_mean_difference(a, b, level: float = 0.95, resamples: int = 10_000, s
     Returns {"difference", "low", "high", "scenes_ahead", "scenes_behind", "scenes", "sign_test_p"}:
     ``scenes_ahead`` counts d_i > 0, ``scenes_behind`` d_i < 0, and ``sign_test_p`` is
     :func:`paired_sign_test` on those two counts, which asks a different question: is a scene more
-    often won than lost, however large the wins? (Session 26: on 64 test scenes V+L's SSIM was
+    often won than lost, however large the wins? (On 64 test scenes V+L's SSIM was
     above copying's on 42 and below on 22, p = 0.017, while the mean was +0.001 [-0.008, +0.010].)
     An interval that holds 0 says the means cannot be told apart on these scenes.
     """

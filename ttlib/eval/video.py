@@ -140,7 +140,7 @@ def ssim_by_region(pred, target, change: float = 0.04, size: int = 11) -> dict:
         SSIM of frames 1..T-1 = (1 - f) * still + f * moving,   f = moving_fraction
 
     Copying the first frame scores 1 on every still window, so a plan beats it on SSIM only if
-    what it gains where things move outweighs what it loses where nothing does (session 24).
+    what it gains where things move outweighs what it loses where nothing does.
     """
     smap, moving = _local_ssim_and_moving(pred, target, change, size)
     pick = lambda m: float(smap[m].mean()) if bool(m.any()) else float("nan")  # noqa: E731
@@ -159,7 +159,7 @@ def _local_ssim_and_moving(pred, target, change: float, size: int) -> tuple[torc
 def ssim_by_frame(pred, target, change: float = 0.04, size: int = 11) -> list[dict]:
     """:func:`ssim_by_region` frame by frame: for each of frames 1..T-1 the mean SSIM map over all
     its windows (``ssim``), over the still and the moving ones, and the moving share, pooled over
-    the videos (session 26: a plan loses to copying at frame 1 and wins at the last ones). A frame
+    the videos (measured: a plan loses to copying at frame 1 and wins at the last ones). A frame
     with no moving (or no still) window reports nan there."""
     smap, moving = _local_ssim_and_moving(pred, target, change, size)
     pick = lambda v, m: float(v[m].mean()) if bool(m.any()) else float("nan")  # noqa: E731

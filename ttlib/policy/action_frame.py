@@ -4,7 +4,7 @@ The world's action (``ttlib.sim.robot``) moves the end effector in its own frame
 the hand. The expert turns the gripper to a cube's yaw before it grasps, so from then on its
 recorded (dx, dy) are rotated by that yaw: the same move over the table has other numbers in a
 cube's demonstration than in a cylinder's. A policy that cannot read the yaw from the image must
-then average labels that disagree (session 13: every failure of the phase-5 DiVA on 200 validation
+then average labels that disagree (measured: every failure of the phase-5 DiVA on 200 validation
 scenes picked a cube, and its failures rose with the cube's yaw).
 
 With ``action_frame = "start"`` the policy learns and predicts translations in the frame of the

@@ -159,7 +159,7 @@ class PolicyDataset:
         With ``start_samples = (n, w)`` (n < g), n of each plan's g timesteps are drawn from the
         episode's first w steps instead of all of it. The expert turns the gripper to a cube's yaw
         in its first ~3 steps only, so uniform draws hold a turn in ~3% of samples and the policy
-        learned never to turn (session 13: a predicted turn of 0.000 rad where the demos turn 0.33).
+        learned never to turn (measured: a predicted turn of 0.000 rad where the demos turn 0.33).
         """
         g = max(1, int(getattr(self, "samples_per_plan", 1)))
         n_start, window = getattr(self, "start_samples", None) or (0, 1)

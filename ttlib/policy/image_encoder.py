@@ -28,7 +28,7 @@ class ImageEncoder(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         # Frames stacked from (H, W, 3) arrays arrive channels-last; on an AVX2 CPU without AMX
-        # (an AMD EPYC, session 14) torch 2.13's convolution backward on such a tensor corrupted
+        # (an AMD EPYC) torch 2.13's convolution backward on such a tensor corrupted
         # the heap and aborted the process, so the encoder always works on a contiguous copy.
         x = to_float_image(images).contiguous()
         fmap = self.proj(self.backbone(x))                          # [B, dim, h, w]

@@ -8,7 +8,7 @@ A dimension that barely varies in the demonstrations (the gripper's roll and pit
 of its quaternion) would get a tiny std, and dividing by it would turn a millimetre's drift in
 closed loop into thousands of standard deviations. `min_std` is therefore a floor in the data's own
 units, applied whenever the std is used: 1e-4 for actions (what the simulator can resolve), 1e-2
-for poses (a centimetre, about a degree of a unit quaternion). Measured in session 4: with the
+for poses (a centimetre, about a degree of a unit quaternion). Measured: with the
 pose floor at 1e-4 the shipped DiVA's quaternion inputs reached 1,800 std in closed loop.
 
 The floor alone still lets a tilt through: when a grasp misses and a finger hits the block, the
@@ -16,7 +16,7 @@ gripper tilts by ~0.1 and the input reads ~11 std, far outside anything the poli
 demonstrations those two components never move more than 0.0025). With ``hold_constant`` (the pose
 normaliser's setting) a dimension whose std sits at the floor is *held*: it always reads 0, its
 training value, because it carried no information in training and in closed loop carries only
-disturbances. Measured in session 10: the shipped DiVA, same weights, placed 83 of 100 validation
+disturbances. Measured: the shipped DiVA, same weights, placed 83 of 100 validation
 scenes with the hold against 75 without (tools/failure_modes.py: on seeds 1000030:1000080 the
 "no grasp" failures fell from 5 to 1).
 """

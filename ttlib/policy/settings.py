@@ -23,18 +23,18 @@ class PolicyConfig:
     # The robot state the pose token reads: the pose, and with gripper_state the fingers' opening
     # too (metres), as Bridge's 7-D state, which the paper's DiVA reads, carries the gripper. Without
     # it a frame cannot say whether the hand is about to grasp or has just grasped (the fingers are
-    # a few pixels), and the policy's gripper and motion errors stay high (notes/STATUS.md, session
-    # 7). False: the checkpoints of sessions 1-7.
+    # a few pixels), and the policy's gripper and motion errors stay high (notes/LOG.md).
+    # False: the checkpoints made before the setting existed.
     gripper_state: bool = False
     # And with velocity_state the hand's move since the policy's previous query (xyz, metres: the
     # pose now minus the pose ``chunk`` steps ago, zero at the start), read from the poses in
     # training and from the runner's previous observation in closed loop. One frame and one pose
-    # cannot say where the hand is heading; the checkpoints of session 3 read it by accident from a
+    # cannot say where the hand is heading; early checkpoints read it by accident from a
     # quaternion component the pose normaliser amplified, and lost it when that was fixed
-    # (notes/STATUS.md, sessions 6-8).
+    # (notes/LOG.md).
     velocity_state: bool = False
     # Gaussian noise (metres, std) added to that move in training samples only. A clean move lets
-    # the policy copy its last motion and ignore every image (session 8: with it, shuffling the
+    # the policy copy its last motion and ignore every image (measured: with it, shuffling the
     # frames or the plan left the loss unchanged: the "copycat" of causal confusion); a noisy one
     # is a hint it must check against the frames.
     velocity_noise: float = 0.0
@@ -57,7 +57,7 @@ class PolicyConfig:
     # Action dimensions whose std over the training demos is below this (the gripper's roll and
     # pitch: the expert never tilts, std ~5e-5 rad) are left out of the loss and held at their
     # mean: normalised, they are pure noise that took 2 of the loss's 7 shares. 0 keeps every
-    # dimension (the checkpoints of sessions 1-4).
+    # dimension (the checkpoints made before the setting existed).
     constant_action_std: float = 0.0
     # The frame of the predicted translations (ttlib.policy.action_frame): "hand" (the world's own:
     # it turns with the gripper) or "start" (the hand's start pose, which does not turn).
@@ -66,7 +66,7 @@ class PolicyConfig:
     # z, when the expert's fingers first close; cos and sin of 4 x yaw, as a cube looks the same
     # every 90 degrees), read from the encoder's output and trained with a squared error on every
     # sample (phase key ``grasp_yaw_weight``). The turn is ~3% of the recorded actions and DiVA never
-    # learned it from them (session 13); the yaw is the same label at every step of a demonstration.
+    # learned it from them; the yaw is the same label at every step of a demonstration.
     grasp_yaw_head: bool = False
     # How the executed chunk turns the hand: "chunk" (the chunk's own turn) or "head" (each step
     # turns towards the grasp yaw the head predicted at the episode's first query, at the expert's

@@ -3,7 +3,7 @@
 Behaviour cloning learns from states the expert visits. A trained policy is never exact: DiVA
 executes each 10-action chunk open loop, and a small bias in its chunk leaves the arm ~1 cm from any
 demonstrated state after one chunk. From there it has never seen what to do, errs more, and drifts
-(notes/STATUS.md, session 3: the first chunk ends 10 mm off the demo, the second closes the gripper
+(notes/LOG.md: the first chunk ends 10 mm off the demo, the second closes the gripper
 in mid-air). Laskey et al. (2017, "DART") fix this at the source: *execute* the expert's action
 plus noise, but *record* the expert's clean action. The scripted expert acts in closed loop, so its
 label at a perturbed state is the correction back towards its plan: exactly the data a policy needs
@@ -17,7 +17,7 @@ an episode is kept only if the expert still succeeds, as for clean demonstration
     noise = ActionNoise(seed)
     executed = noise.perturb(action, expert.phase)     # the world gets this; the episode records `action`
 
-**The delayed turn** (``turn_delay_max > 0``, session 13; the ``perturbed_turn`` recordings). The
+**The delayed turn** (``turn_delay_max > 0``; the ``perturbed_turn`` recordings). The
 expert turns the gripper to a cube's yaw in the first ~3 steps of its approach, so only a few
 percent of the clean samples hold a turn, and DiVA learned never to turn: it grasped every cube at yaw 0 and
 failed most on cubes turned by 30-45 degrees. Here the executed turn is held at 0 for the first d

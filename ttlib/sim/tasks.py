@@ -247,7 +247,7 @@ def twin_task_spec(seed: int, ood: bool | None = None,
     """The scene of ``seed`` and a task that picks the *colour twin* of the seed's own pick (same
     colour, other shape), or None when the pick has no twin or no such task is feasible.
 
-    Session 27: the video model's misaligned plans moved the pick's twin (4 of the 6 that moved a
+    Why: the video model's misaligned plans moved the pick's twin (4 of the 6 that moved a
     wrong block, 64 test scenes): it tells blocks apart by colour more than by shape. With the first
     task's episode this gives one first frame and two prompts that differ in the shape word, so only
     that word says which block moves. Kept as close to the first task as is feasible: the same

@@ -127,7 +127,7 @@ class CrossAttentionOnly(nn.Module):
     Its cost is (h*w) x L per frame, not (h*w)^2, so it fits at the full latent resolution (16 x 24),
     where a 5 cm block covers about 2 x 2 latent pixels and its colour is still its own: the place
     where "the red cube" can be matched to the pixels that show it. ``UNetConfig(attention=("cross",
-    True, True))`` puts one after each res block of level 0 (session 9). Its output projection starts
+    True, True))`` puts one after each res block of level 0. Its output projection starts
     at zero, so a model initialised from one without it starts out the same.
     """
 

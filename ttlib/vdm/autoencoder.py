@@ -325,7 +325,7 @@ def finetune_decoder(model: KLAutoencoder, frames, steps: int, run_dir=None, bat
     without being trained again. Why latent noise: a decoder fitted to the encoder's exact latents
     reconstructs best (laptop: 32.4 dB) but draws a video model's latents, which lie off them,
     worse than the first phase's decoder did; noise of 0.1 latent std keeps most of the gain and
-    most of the plans' quality (notes/STATUS.md, session 6; ``tools/decoder_swap.py`` measures it).
+    most of the plans' quality (notes/LOG.md: the same plans decoded by each decoder).
     """
     from ttlib.train import TrainConfig, fit, update_metrics
 

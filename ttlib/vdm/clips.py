@@ -154,7 +154,7 @@ class ClipDataset:
     def faint_pick_weights(self, power: float = 1.0) -> torch.Tensor:
         """Per-episode weights (N,) that draw the clips whose named block is faint more often: its
         contrast factor (``ttlib.vdm.model.contrast_emphasis`` on the episode's first frame; 1 for a
-        bright block, up to 4 for a faint one) to the ``power``. Why (session 23): weighting the
+        bright block, up to 4 for a faint one) to the ``power``. Why: weighting the
         loss on a faint block's cells moves a plan too little when the clip is one in eight; drawing
         the clip more often gives it more of the steps. With power 2 (grey 41 % of the clips instead
         of 12 %) the plans aligned 8 of 11 grey scenes instead of 1, the others as before (54 of 64
@@ -175,7 +175,7 @@ class ClipDataset:
     def twin_pick_weights(self, factor: float = 2.0) -> torch.Tensor:
         """Per-episode weights (N,): ``factor`` for a clip whose named block has a colour twin in its
         scene (the same colour, the other shape: ``ttlib.sim.tasks.colour_twin``), 1 for the others.
-        Why (session 27): those are the prompts only the shape word can ground, and the shipped V+L
+        Why: those are the prompts only the shape word can ground, and the shipped V+L
         aligned 5 of 14 of them on 64 test scenes against 47 of 50 for the rest. Needs
         ``points=True`` (it reads the episodes' picks)."""
         from ttlib.sim.scene import Scene

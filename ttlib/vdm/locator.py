@@ -1,10 +1,10 @@
 """A second task for the video UNet: point at the named block, and at where it must go.
 
-Why (notes/STATUS.md, sessions 7-12): the V+L model reads its prompt (the loss with the right prompt
+Why (notes/LOG.md): the V+L model reads its prompt (the loss with the right prompt
 is 5-10 % lower than with another scene's) but does not use it to choose *which* block moves: the
 block that leaves is the one the first frame and the noise favour, whatever the prompt names. In
 a clip the moved block is 1-2 latent cells of 16 x 24, so the diffusion loss pays little for the
-wrong block. DiVA had the same kind of gap with the cube's yaw (session 14), closed by a head that
+wrong block. DiVA had the same kind of gap with the cube's yaw, closed by a head that
 predicts, from the shared features, the one fact every sample of a demonstration carries.
 
 Here that fact is the task's two points: the picked block's start and its goal, both known from
@@ -19,7 +19,7 @@ At high noise the frames say nothing, so only the prompt and the first frame can
 features the denoiser shares with the head must then hold which block the words name. Clips whose
 context was dropped (the unconditional branch) are left out of it: without words there is no answer.
 
-The track (session 16): the pick map read on *every* frame, against where the named block is in
+The track: the pick map read on *every* frame, against where the named block is in
 that frame (from the simulator's block poses, ``ttlib.vdm.clips.block_track``). The two points say
 which block and where it ends; the track says how it gets there, frame by frame, which is what the
 plans lacked (the block left its start and faded instead of being carried). It adds no weights: the

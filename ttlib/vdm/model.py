@@ -12,7 +12,7 @@ What is diffused (``target``): "latents", SVD's choice and the profiles', is the
 themselves. "residual" is the clip's latents minus its first frame's latent, x - z_0, with z_0 added
 back after sampling: where nothing moves the target is zero, so a static scene is exact by
 construction. Its std on the demonstrations' clips is 0.95 (the arm covers a fifth of the frame), so
-sigma_data = 1 holds for both. Measured in session 4 (results/vdm_residual.json): residual stage 0,
+sigma_data = 1 holds for both. Measured (results/vdm_residual.json): residual stage 0,
 V and V+L (600 + 3,000 steps) fell short of the latent models (600 + 6,000) on PSNR, SSIM, TTFD and
 alignment; the static scene was not what limited them.
 
@@ -119,7 +119,7 @@ def motion_weights(latents: torch.Tensor, strength: float) -> torch.Tensor:
     w = 1 + strength * |z_t - z_0| (mean over latent channels), scaled to mean 1 in each clip, so
     the loss keeps its size and only its spread over the clip changes. Why: the moved block is 1-2
     latent cells of 16 x 24 while the arm covers a fifth of the frame, so with every cell weighted
-    alike, moving the wrong block costs the loss almost nothing (notes/STATUS.md, session 7). In
+    alike, moving the wrong block costs the loss almost nothing (notes/LOG.md). In
     the last frames the arm is home and the moved block is all that differs. strength 0: all ones.
     """
     if latents.dim() != 5:
@@ -142,12 +142,12 @@ def block_weights(track: torch.Tensor, image_hw, latent_hw, strength: float,
 
     w = 1 + strength * max over the blocks of max(bump(track_t), bump(track_0)), each bump a
     Gaussian of ``sigma`` cells with peak 1, scaled to mean 1 in each clip as :func:`motion_weights`.
-    Why (session 17): the judge's most broken rule is "no new blob of the picked colour": the plans
+    Why: the judge's most broken rule is "no new blob of the picked colour": the plans
     choose the block but draw it faintly. Motion weights spread their extra weight over the arm too,
     a fifth of the frame; these put it on the blocks' 2 x 2 cells alone (with every block, also on
     the ones that must stay). strength 0: all ones.
 
-    emphasis: (B, N) factors, one a block, that scale its bump (:func:`contrast_emphasis`, session 23).
+    emphasis: (B, N) factors, one a block, that scale its bump (:func:`contrast_emphasis`).
     """
     if track.ndim == 3 and track.shape[-1] == 2:
         track = track[:, :, None]
@@ -197,12 +197,12 @@ def contrast_emphasis(first_latent: torch.Tensor, starts: torch.Tensor, image_hw
     A block drawn wrong costs the squared error about c_n^2, c_n its :func:`block_contrasts`, so
     its factor is (mean_n c_n / c_n)^2, clipped to [1, max_boost]: the faint blocks gain, the bright
     ones keep the weight they had.
-    Why (session 23): of the shipped model's plans on 128 validation scenes, 6 of 24 aligned when the
+    Why: of the shipped model's plans on 128 validation scenes, 6 of 24 aligned when the
     named block was grey and 79 of 104 otherwise; a grey block lies about half as far from the table
     in latent space as the other colours (``tools/block_contrast.py``), so drawing it faintly cost
-    the loss about a quarter of what it costs for a blue one. Alone it moved one plan in 64 (leg 18);
+    the loss about a quarter of what it costs for a blue one. Alone it moved one plan in 64;
     with the faint clips drawn more often as well (``ClipDataset.faint_pick_weights``) grey went from
-    0 of 11 to 8 of 11 (leg 19, shipped). Arguments as :func:`block_contrasts`.
+    0 of 11 to 8 of 11 (the faint-blocks phase of the laptop profile's ``vdm.stage1_locate``). Arguments as :func:`block_contrasts`.
     """
     if max_boost < 1:
         raise ValueError(f"max_boost must be >= 1, got {max_boost}")
@@ -215,7 +215,7 @@ def end_weights(latents: torch.Tensor, strength: float) -> torch.Tensor:
     """Per-frame loss weights (B, T, 1, 1, 1) that grow along the clip: w_t = 1 + strength * t / (T - 1),
     scaled to mean 1 over the frames, so the last frame weighs 1 + strength times the first.
 
-    Why (session 18): what a plan is for is where it ends: the picked block on its goal, the others
+    Why: what a plan is for is where it ends: the picked block on its goal, the others
     where they were. Every rule the judge found broken in the block-weighted plans is about the last
     frame (another block gone from its start, the block off its goal, no blob of its colour), while
     frame 0 is given and the middle frames are mostly the arm. strength 0: all ones.
@@ -254,7 +254,7 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
     ``locator=True`` and the batch its ``points``). With ``locator_clips`` = k > 0 the batch's last
     k clips are the locator's alone: noised at sigma log-uniform in LOCATOR_SIGMAS, where only the
     prompt and the first frame can say where the named block is (at SVD's training sigmas the noisy
-    frames give it away: session 15 measured a head trained on them at chance at sigma 80), never
+    frames give it away: a head trained on them measured at chance at sigma 80), never
     dropped, left out of the diffusion loss so that its noise distribution stays SVD's, unless
     ``locator_diffuse``: then they count in it too, more training at the noise where the block is
     chosen. With k = 0 the locator's loss covers every clip that kept its conditioning.

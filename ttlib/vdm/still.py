@@ -16,7 +16,7 @@ Both are undone after sampling, from the live frame x_0 alone:
 The snap's gate is nearly hard: a soft one (exp(-(c/kappa)^2)) pulls the faint change of a grey
 block part of the way back and so loses it, where a hard one leaves every cell that changed by more
 than kappa as the plan drew it. kappa is chosen on validation scenes so that no plan loses its
-alignment (session 25: 0.6; 0.7 cost 3 of 24 plans). Nothing here looks at the expert's video.
+alignment (0.6; 0.7 cost 3 of 24 plans). Nothing here looks at the expert's video.
 """
 from __future__ import annotations
 

@@ -135,7 +135,7 @@ def train_video_stage(stage: str, episodes, autoencoder: KLAutoencoder, run_dir=
     provenance = {CHECKPOINT_KEY: model.settings, "stage": stage, "clips": len(data),
                   "autoencoder": autoencoder.cfg.to_dict(),
                   "scale_factor": float(autoencoder.scale_factor),
-                  # from the repo root (session 28: the shipped V+L's provenance named /work/main/...)
+                  # from the repo root (an absolute path named /work/main/..., true on one machine only)
                   "init": None if init is None else (str(config.repo_relative(init))
                                                       if not isinstance(init, torch.nn.Module)
                                                       else "a model given in memory")}

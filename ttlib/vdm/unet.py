@@ -49,11 +49,11 @@ class UNetConfig:
     # The context's masked mean, through an MLP, added to the time embedding (as SDXL adds its
     # pooled text embedding): every res block at every resolution then hears the prompt, where
     # cross-attention reaches only the two attention levels. Its last layer starts at zero, so a
-    # model loaded from one without it starts out the same. False: the checkpoints of sessions 1-8.
+    # model loaded from one without it starts out the same. False: the checkpoints made before it existed.
     pooled_context: bool = False
     # A head on the last full-resolution features that points at the named block in the first
-    # frame and at its goal in the last (``ttlib.vdm.locator``, session 15): a second task that
-    # only the prompt can answer at high noise. Off: the checkpoints of sessions 1-14.
+    # frame and at its goal in the last (``ttlib.vdm.locator``): a second task that
+    # only the prompt can answer at high noise. Off: the checkpoints made before it existed.
     locator: bool = False
 
     def __post_init__(self):
