@@ -65,7 +65,7 @@ def test_every_exercise_is_followed_by_a_check():
 
 
 def test_no_cell_holds_a_control_character():
-    # session 18: a LaTeX "\big" and "\frac" written through a non-raw string became a backspace and a
+    # why: a LaTeX "\big" and "\frac" written through a non-raw string became a backspace and a
     # form feed, and Jupyter drew the equation broken
     for path in sorted(course.SOLUTIONS.glob("*.ipynb")) + sorted(course.NOTEBOOKS.glob("*.ipynb")):
         for i, cell in enumerate(json.loads(path.read_text())["cells"]):

@@ -1,4 +1,4 @@
-"""The Wilson score interval of a rate measured on a few scenes (ttlib.eval.rates, session 19)."""
+"""The Wilson score interval of a rate measured on a few scenes (ttlib.eval.rates)."""
 import math
 
 import numpy as np

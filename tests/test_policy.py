@@ -292,7 +292,7 @@ def test_start_samples_draw_that_many_timesteps_of_each_plan_from_its_first_step
 
 def test_pose_normaliser_floor_and_hold_keep_a_closed_loop_tilt_small():
     # The demos never tilt the gripper: two quaternion components are constant. A tilt of 0.01 in
-    # closed loop must read as about one std, not thousands (what a floor of 1e-4 gave, session 4).
+    # closed loop must read as about one std, not thousands (what a floor of 1e-4 gave).
     torch.manual_seed(0)
     poses = torch.randn(500, 7) * 0.05
     poses[:, 5:] = 1e-6 * torch.randn(500, 2)
@@ -337,7 +337,7 @@ def test_constant_action_dimensions_are_left_out_of_the_loss_and_held_at_their_m
     assert not torch.equal(policy_loss(model, noisy)[0], loss)
     chunk = model.predict_chunk(*model.batch_inputs(batch))
     assert torch.equal(chunk[..., 3:5], model.action_norm.mean[3:5].expand_as(chunk[..., 3:5]))
-    # the default (0) keeps every dimension, as the checkpoints of sessions 1-4 were trained
+    # the default (0) keeps every dimension, as the checkpoints made before the setting were trained
     assert DiVA(tiny()).varying_actions().all()
 
 

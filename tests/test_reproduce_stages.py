@@ -26,11 +26,9 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     assert "perturbed_turn" in reproduce.folders_read(laptop)          # DiVA's scratch legs read it
     assert "train_second" in reproduce.folders_read(laptop)            # the video model's locator legs
     dropped = [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(laptop)]
-    # the scratch recipe replaces phases 3-5, so their perturbed folders are never read (session 20:
-    # the video model's legs read train_extra and train_more_second; session 21's last leg reads
-    # train_wide; session 23's, train_wide_second and train_vast too)
-    # (session 28's last leg reads the twin tasks and the demonstrations of their unpaired scenes,
-    # session 29's the second twin folder and its pairs)
+    # the scratch recipe replaces phases 3-5, so their perturbed folders are never read (the
+    # video model's legs read train_extra and train_more_second, train_wide, train_wide_second and
+    # train_vast, the twin tasks and the demonstrations of their unpaired scenes)
     assert dropped == ["record_perturbed_more", "record_perturbed_extra"]
     assert {"train_more", "train_extra", "train_more_second", "train_wide", "train_wide_second",
             "train_vast", "train_twin", "train_twin_pair", "train_twin_second",
@@ -221,7 +219,7 @@ def test_the_twin_pair_stage_records_the_demonstrations_of_the_unpaired_twin_sce
 
 
 def test_the_second_twin_pair_stage_pairs_against_the_folders_its_leg_reads(tmp_path, monkeypatch):
-    """train_twin_second's pairs (session 29) are checked against the demonstration folders leg 24
+    """train_twin_second's pairs are checked against the demonstration folders the last locator leg
     reads, train_twin_pair among them and train_vast not: the folder then holds the same seeds on a
     machine with train_vast and one without."""
     from ttlib.sim import recorder
@@ -245,7 +243,7 @@ def test_the_second_twin_pair_stage_pairs_against_the_folders_its_leg_reads(tmp_
 
 
 def test_the_log_keeps_each_finished_stage_with_paths_from_the_repo_root(tmp_path, monkeypatch):
-    """results/reproduce_log.json gains each stage's entry as it ends (session 21), so a run stopped
+    """results/reproduce_log.json gains each stage's entry as it ends, so a run stopped
     by a later stage keeps the earlier ones, merged with what the file held; paths inside the repo
     are written from its root."""
     def first(args):
@@ -268,7 +266,7 @@ def test_the_log_keeps_each_finished_stage_with_paths_from_the_repo_root(tmp_pat
 
 def test_the_shipped_vl_was_trained_by_the_profiles_last_leg():
     # a leg shipped with tools/ship_vl_leg.py must also be the profile's last stage1_locate leg, or
-    # `reproduce` would make another model than data_samples holds (session 23's review)
+    # `reproduce` would make another model than data_samples holds
     legs = config.profile_dict("laptop")["vdm"]["stage1_locate"]
     shipped = json.loads((config.DATA_SAMPLES / "checkpoints" / "vdm_VL" / "checkpoint.json").read_text())
     last, stored, train = legs[-1], shipped["config"], shipped["train_config"]

@@ -32,7 +32,7 @@ def test_sample_folder_is_whole_and_current():
 
 def test_a_sample_episode_records_again(tmp_path):
     # Byte for byte on the machine that recorded it; on another CPU the physics' float rounding
-    # differs by ~1e-11 (measured in session 5, an Intel Xeon against the AMD EPYC that recorded
+    # differs by ~1e-11 (measured: an Intel Xeon against the AMD EPYC that recorded
     # the sample), so the frames, the task and the outcome must be equal and the floats close.
     folder = E.sample_episodes_dir()
     seed = E.read_manifest(folder)["episodes"][0]["seed"]

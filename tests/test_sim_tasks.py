@@ -142,7 +142,7 @@ def test_scene_round_trips_through_plain_data():
 
 
 def test_twin_task_picks_the_block_of_the_picks_colour_and_the_other_shape():
-    """Session 27's counterfactual: the same scene, the pick's colour twin picked, as close to the
+    """The colour-twin counterfactual: the same scene, the pick's colour twin picked, as close to the
     seed's own task as is feasible (the same relation and reference, or the roles swapped)."""
     cam = Camera((64, 96))
     found = swapped = none = 0

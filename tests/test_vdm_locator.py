@@ -127,7 +127,7 @@ def test_locator_clips_stay_out_of_the_diffusion_loss(episodes, ae):
         video_loss(model, batch, locator_weight=0.5, locator_clips=3)
 
 
-# -- the track (session 16): the pick map on every frame ---------------------------------------
+# -- the track: the pick map on every frame ---------------------------------------------------
 def test_the_track_starts_at_the_intent_and_follows_the_clip(episodes, ae):
     for ep in episodes:
         track = block_track(ep)
@@ -184,7 +184,7 @@ def test_the_track_loss_trains_the_head_on_every_frame(episodes, ae):
                           settings={"steps": 1, "track_weight": 1.0})
 
 
-# -- the block weights (session 17): the diffusion loss on the named block's cells -------------
+# -- the block weights: the diffusion loss on the named block's cells -------------------------
 def test_block_weights_favour_the_named_block_and_keep_the_loss_scale():
     # a block that starts at cell (2, 3) and ends at cell (12, 20) of a 16 x 24 latent
     track = torch.tensor([[[14.0, 10.0], [40.0, 30.0], [82.0, 50.0]]])   # pixels (x, y), 3 frames
@@ -242,7 +242,7 @@ def test_train_video_stage_takes_the_block_weight(tmp_path, episodes, ae):
     assert "block_contrast" not in stored      # recorded only when on, so older runs still resume
 
 
-# -- the contrast emphasis (session 23): a faint block costs the loss as much as a bright one ----
+# -- the contrast emphasis: a faint block costs the loss as much as a bright one ----------------
 def _table_with_blocks():
     """A 16 x 24 latent of table (all 1) with a bright block (5 away) at cell (4, 4) and a faint one
     (2 away) at cell (10, 16); their start pixels in a 64 x 96 frame (cell centre: 4 c + 1.5)."""
