@@ -30,3 +30,11 @@ def test_by_colour_counts_each_named_blocks_colour():
     assert sum(n for _, n in tally.values()) == 3 and sum(k for k, _ in tally.values()) == 2
     first = eps[0].scene["blocks"][Task.from_dict(eps[0].task).pick]["colour"]
     assert first in eps[0].prompt and tally[first][0] >= 1     # the prompt names that colour
+
+
+def test_rule_of_counts_equal_rules_together():
+    # the judge's failure sentences differ in their numbers and block indices; the rule does not
+    assert plan_quality.rule_of("block 2 left its start (only 41% of it is still there)") == "block N left its start"
+    assert plan_quality.rule_of("block 0 moved 3.5 px") == plan_quality.rule_of("block 3 moved 12.0 px")
+    assert plan_quality.rule_of("picked block ended 9.1 px from its goal (at most 6.0)") == \
+        "picked block ended N px from its goal"

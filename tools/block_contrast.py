@@ -1,4 +1,5 @@
-"""How faint is each block colour against the table, in the autoencoder's latent space (session 23)?
+"""How faint is each block colour against the table, in the autoencoder's latent space? (Grey lies about
+half as far from the table as the other colours: why the laptop recipe has its faint-blocks phase.)
 
     python tools/block_contrast.py [--episodes 300] [--data train]
 

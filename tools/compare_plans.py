@@ -1,7 +1,7 @@
 """Compare two models' plans scene by scene, from two outputs of tools/plan_quality.py on the same
-scenes (session 20): how many scenes both, only one or neither align, and the paired sign test.
+scenes: how many scenes both, only one or neither align, and the paired sign test.
 
-    python tools/compare_plans.py results/plan_quality_val32_loc13.txt results/plan_quality_val32_wide14.txt
+    python tools/compare_plans.py OLD.txt NEW.txt     # each the output of tools/plan_quality.py
 
 Two models measured on the same scenes are paired: a scene that both align (or neither) says
 nothing about which is better, only the scenes where they disagree do (`ttlib.eval.rates.
@@ -14,7 +14,7 @@ from pathlib import Path
 
 from ttlib.eval.rates import paired_sign_test, rate_with_interval
 
-SCENE = re.compile(r"^  seed (\d+) '.*'(?: \([-+.\d]+\))?: (.*)$")   # since session 26: SSIM - copy
+SCENE = re.compile(r"^  seed (\d+) '.*'(?: \([-+.\d]+\))?: (.*)$")   # newer outputs add (SSIM - copy)
 
 
 def verdicts(path: Path) -> dict[int, bool]:

@@ -1,5 +1,6 @@
 """Where do the plans lose SSIM against copying the first frame, and does the detail the
-autoencoder lost on the live frame win it back? (session 24)
+autoencoder lost on the live frame win it back? (Measured: the detail alone won 0.002 of SSIM; pulling the near-still latent cells
+onto the first frame's won 0.014-0.025: the probe behind ttlib.vdm.still.)
 
     python tools/detail_probe.py [--vl CHECKPOINT] [--split val] [--skip 344] [--episodes 24]
                                  [--taus 0.05,0.1,0.2] [--kappas 0.3,0.6] [--guidance 1:3]
@@ -15,8 +16,8 @@ exactly, so the autoencoder's error on it, r = x_0 - D(E(x_0)), can be added bac
     snap kappa   z_t <- z_t + g_t * (E(x_0) - z_t),   g_t = exp(-(|z_t - E(x_0)| / kappa)^2),
                  then gated detail: latent cells that nearly show the first frame are put onto it
     hard kappa   the same with g_t = sigmoid((kappa - |z_t - E(x_0)|) / (kappa / 10)), nearly a step
-                 (session 25; what generate's keep_still does, ttlib.vdm.still)
-    still cells  one soft gate per cell for the whole clip, from max_t |z_t - E(x_0)| (session 25)
+                 (what generate's keep_still does, ttlib.vdm.still)
+    still cells  one soft gate per cell for the whole clip, from max_t |z_t - E(x_0)|
 
 The same plans' latents (one V+L plan per scene, regular prompt) are decoded each way. Printed per
 decoding: PSNR and SSIM against the expert's clip, SSIM on the windows where the clip changed
@@ -143,7 +144,7 @@ def main() -> None:
     for k in kappas:
         decodings[f"latent snap {k:g} + detail {taus[-1]:g}"] = latent_gated(soft_pull(k), taus[-1])
 
-    # session 25: "hard", the near-hard gate per frame that generate's keep_still uses; "still
+    # "hard", the near-hard gate per frame that generate's keep_still uses; "still
     # cells", one gate per cell for the whole clip from the most the plan ever moves that cell
     hard = lambda kappa: lambda z, z0: snap_still_cells(z, z0, kappa)                      # noqa: E731
     whole_clip = lambda kappa, grow: lambda z, z0: keep_still_cells(z, z0, kappa, grow)    # noqa: E731

@@ -1,17 +1,18 @@
-"""A fourth DiVA phase on top of a finished one (session 10): the recover phase's data again, a lower
+"""A fourth DiVA phase on top of a finished one, or a run from scratch: the recover phase's data again, a lower
 learning rate, and an average of the weights (EMA), to test whether more training still helps.
 
     python tools/diva_polish_run.py --init runs/policy_velnoise_full/diva_recover/checkpoint.pt \
         --run-dir runs/policy_velnoise_full/diva_polish [--steps 3500] [--lr 1e-4] [--ema 0.999] \
         [--data train,perturbed]      # rerun the same command to resume
 
---data: episode folders under runs/data (default: the recover phase's); session 11 added
+--data: episode folders under runs/data (default: the recover phase's), e.g.
 train_more (500 more clean demonstrations, seeds 500:2000) and perturbed_more (300 more perturbed
-ones), 900 + 900 as the paper's 900 demonstrations. Session 13 added --start-samples,
+ones), 900 + 900 as the paper's 900 demonstrations. --start-samples,
 --action-weights, --l2-weights, --action-frame and --warmup (the phase and model settings of the same
-names), and leaving out --init trains from scratch; session 14 --grasp-yaw-weight (a grasp-yaw head).
+names); leaving out --init trains from scratch; --grasp-yaw-weight trains a grasp-yaw head (how the
+shipped DiVA was trained: its provenance has the commands).
 
-Session 9 measured that the recipe's length matters a great deal (2,000 + 1,000 + 2,500 steps:
+Measured: the recipe's length matters a great deal (2,000 + 1,000 + 2,500 steps:
 12 / 100 placed on validation; 4,000 + 2,000 + 3,500: 75 / 100). The model settings come from the
 profile (they must match the init's). Nothing is shipped; then `tools/select_policy.py`.
 """

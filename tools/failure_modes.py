@@ -1,4 +1,4 @@
-"""Why a DiVA rollout fails: each failed validation episode sorted into one failure mode (session 10).
+"""Why a DiVA rollout fails: each failed validation episode sorted into one failure mode.
 
     python tools/failure_modes.py CKPT [--seeds 1000030:1000080] [--ood] [--clamp K] [--out results/failure_modes.txt]
 
@@ -7,11 +7,11 @@ failure of each failed episode with ttlib.eval.failures (wrong block, no reach, 
 misplaced), with its task and how far the block ended from the goal. `bench rollouts` reports the
 same counts on the test scenes. --ood: the same validation seeds as OOD scenes (four identical
 blocks), so OOD fixes can be chosen without the test seeds. --clamp K: every normalised pose input
-clamped to [-K, K] on top of the pose normaliser's hold (session 10, K = 4: 45 + 39 of 100 placed
+clamped to [-K, K] on top of the pose normaliser's hold (K = 4: 45 + 39 of 100 placed
 against 45 + 38 with the hold alone, so nothing of it is in ttlib). --binary-gripper: each gripper
-command snapped to +-1 (session 13: 87 + 89 of 100 placed against 91 + 91 continuous, so the
+command snapped to +-1 (87 + 89 of 100 placed against 91 + 91 continuous, so the
 rollout keeps the policy's own command). --oracle-turn: a diagnostic that reads the picked block's
-true yaw: each executed step's turn is replaced by the turn to its grasp yaw (session 13: 75 / 74
+true yaw: each executed step's turn is replaced by the turn to its grasp yaw (75 / 74
 with the phase-5 DiVA, 98 / 97 with the start-frame fine-tune). Each summary also counts success by
 the picked block's shape (every phase-5 failure picked a cube).
 """

@@ -1,11 +1,13 @@
-"""How well a V+L model's locator head points at the named block and at its goal (session 15).
+"""How well a V+L model's locator head points at the named block and at its goal.
+(A head trained at SVD's own noise levels named the block at chance at sigma 80: why the locator's
+clips are drawn at sigma 20-80.)
 
     python tools/locator_probe.py CKPT [--data val_vdm] [--sigmas 80,10,1] [--seed 0]
 
 For each held-out demonstration (runs/data/<data>, in-distribution scenes only) one clip, noised at
 each sigma, one denoiser pass with its prompt: the pick map's most likely cell against the named
 block's start, the goal map's against the goal, and whether the block nearest the pick cell is the
-named one (chance: one over the blocks on the table); the track (session 16): the pick map on
+named one (chance: one over the blocks on the table); the track: the pick map on
 frames 1..T-1 against where the named block is in each, the fraction within 1.5 cells. At sigma
 80 the frames carry nothing, so only the prompt and the first frame can answer. Record the folder once with
 `python -m ttlib data record --episodes 32 --seeds 1000030:1000062 --out runs/data/val_vdm`.

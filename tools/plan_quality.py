@@ -1,7 +1,8 @@
 """PSNR, SSIM and alignment of V+L plans under a few sampler settings, on the first in-distribution
-scenes (session 15): where do the plans lose against copying the first frame? Validation scenes by
-default since session 18 (`--split test`: the benchmark's test scenes, on which sessions 15-18 chose;
-`--split train`: the first scenes of runs/data/train, the model's own: a fit or a generalisation gap?).
+scenes: where do the plans lose against copying the first frame, and is one model better than
+another? The question every locator leg was shipped on. Validation scenes by default, where models
+are chosen (`--split test`: the benchmark's test scenes; `--split train`: the first scenes of
+runs/data/train, the model's own: a fit or a generalisation gap?).
 
     python tools/plan_quality.py [--vl CHECKPOINT] [--episodes 8] [--guidance 1:3,1:1.5,1:1] [--steps 25]
                                   [--guidance-drop all,context] [--split val] [--ood] [--skip K] [--twin-only]
@@ -9,9 +10,9 @@ default since session 18 (`--split test`: the benchmark's test scenes, on which 
 Printed per setting: PSNR and SSIM of the plans against the expert's clip (all frames, and the
 generated frames 1..T-1 alone), the copy-the-first-frame baseline's, the autoencoder's own
 reconstruction of the expert's clip (the ceiling a plan cannot pass), and the judge's aligned rate;
-then the judge's broken rules, counted, the aligned plans by the named block's colour (session 23),
-(session 18) each scene's verdict with its numbers, and (session 27) the plans split by whether the
-named block has a colour twin (the same colour, the other shape).
+then the judge's broken rules, counted, the aligned plans by the named block's colour,
+each scene's verdict with its numbers (the input of tools/compare_plans.py), and the plans split by
+whether the named block has a colour twin (the same colour, the other shape).
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ import torch
 
 def scene_seeds(split: str, episodes: int, skip: int = 0, twin_only: bool = False) -> list[int]:
     """The seeds of a split's scenes ``skip`` to ``skip + episodes``, in order; with ``twin_only``
-    the first ``episodes`` after the ``skip`` whose named block has a colour twin (session 27)."""
+    the first ``episodes`` after the ``skip`` whose named block has a colour twin."""
     from ttlib import config
 
     if split == "train":   # runs/data/train's scenes; seeds 0:24 are the samples, never trained on
@@ -48,7 +49,7 @@ def scene_seeds(split: str, episodes: int, skip: int = 0, twin_only: bool = Fals
 
 
 def by_colour(episodes, verdicts) -> dict[str, tuple[int, int]]:
-    """{colour of the named block: (plans aligned, plans)} (session 23: grey blocks failed most)."""
+    """{colour of the named block: (plans aligned, plans)} (grey blocks failed most: 0 of 11 once)."""
     from ttlib.sim.tasks import Task
 
     out: dict[str, list[int]] = {}
@@ -60,13 +61,19 @@ def by_colour(episodes, verdicts) -> dict[str, tuple[int, int]]:
     return {c: (k, n) for c, (k, n) in out.items()}
 
 
+def rule_of(failure: str) -> str:
+    """A judge's failure sentence without its numbers and block indices, so that equal rules count
+    together."""
+    words = failure.split(" (")[0].split()
+    return " ".join("N" if any(c.isdigit() for c in w) else w for w in words)
+
+
 def main() -> None:
     from ttlib.bench.vdm import _chw, difference_line, minus_copy, record_scenes
     from collections import Counter
 
     from ttlib.eval.alignment import intent_of, judge, names_a_colour_twin, subsample
     from ttlib.eval.rates import rate_with_interval
-    from plan_verdicts import rule_of
     from ttlib.eval.video import compare_videos
     from ttlib.vdm.frames import to_uint8
     from ttlib.vdm.sampling import default_autoencoder, default_model, generate
@@ -80,25 +87,24 @@ def main() -> None:
     ap.add_argument("--guidance-drop", default="all,context",
                     help="what guidance's unconditional branch lacks, one or more (ttlib.vdm.generate)")
     ap.add_argument("--plain", action="store_true",
-                    help="decode without the static-camera prior (generate's keep_still=False), as "
-                         "every run before session 25 did")
+                    help="decode without the static-camera prior (generate's keep_still=False)")
     ap.add_argument("--churn", default="0",
-                    help="EDM's S_churn, one or more (session 26; generate's churn): 0 is deterministic Heun")
+                    help="EDM's S_churn, one or more (generate's churn): 0 is deterministic Heun")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--split", default="val", choices=("val", "test", "train"),
-                    help="which scenes: validation (default since session 18: choose models here), the "
-                         "test scenes the benchmark reports (sessions 15-18 chose on these), or the "
-                         "training scenes themselves (session 19: how far the model fits what it saw)")
+                    help="which scenes: validation (default: choose models here), the test scenes the "
+                         "benchmark reports, or the training scenes themselves (how far the model fits "
+                         "what it saw)")
     ap.add_argument("--ood", action="store_true",
-                    help="the split's seeds as OOD scenes (four identical blocks; session 21): an OOD "
+                    help="the split's seeds as OOD scenes (four identical blocks): an OOD "
                          "validation set apart from the benchmark's OOD test range")
     ap.add_argument("--twin-only", action="store_true",
                     help="only scenes whose named block has a colour twin (the same colour, the other "
-                         "shape; session 27), the first --episodes of them after --skip")
+                         "shape), the first --episodes of them after --skip")
     ap.add_argument("--skip", type=int, default=0,
-                    help="leave out the split's first K seeds (session 22: validation seeds 1000000-1000063 "
-                         "have chosen legs 12-15, so a fresh choice starts at --skip 64; after "
-                         "session 24, at --skip 520)")
+                    help="leave out the split's first K seeds: the scenes earlier choices were made on, so "
+                         "that a new choice is judged on fresh ones (notes/LOG.md says where the fresh "
+                         "validation seeds start)")
     args = ap.parse_args()
     if args.skip < 0 or args.episodes < 1:
         ap.error("--skip must be at least 0 and --episodes at least 1")
@@ -151,12 +157,12 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for name, p, s, pl, sl, al in rows:
         print(f"| {name} | {p:.2f} | {s:.3f} | {pl:.2f} | {sl:.3f} | {al:.2f} |")
-    if len(eps) >= 2:   # each V+L setting minus copying, scene by scene (session 26)
+    if len(eps) >= 2:   # each V+L setting minus copying, scene by scene
         for name, a in scores.items():
             for m, d in minus_copy(a, copy).items():
                 print(difference_line(f"{name} minus copying", m, d))
-    has_twin = [names_a_colour_twin(e) for e in eps]   # the same for every setting (session 27)
-    for name, verdicts in scenes.items():   # how sure each aligned rate is on this many scenes (session 19)
+    has_twin = [names_a_colour_twin(e) for e in eps]   # the same for every setting
+    for name, verdicts in scenes.items():   # how sure each aligned rate is on this many scenes
         k = sum(v.aligned for _, _, v in verdicts)
         print(f"{name}: aligned {rate_with_interval(k, len(verdicts))}, 95 % Wilson interval")
     for name, tally in reasons.items():   # the judge's broken rules (a plan can break several)
@@ -167,7 +173,7 @@ def main() -> None:
         for colour, (k, n) in sorted(by_colour(eps, [v for _, _, v in scenes[name]]).items()):
             print(f"  {colour:8s} {k:3d} / {n}")
         print(f"\n{name}: each scene (SSIM minus copying's)")
-        by = {True: [], False: []}   # where the SSIM lost against copying lies (session 26)
+        by = {True: [], False: []}   # where the SSIM lost against copying lies
         for (seed, prompt, v), sv, sc in zip(scenes[name], scores[name]["ssim_per_video"], copy["ssim_per_video"]):
             print(f"  seed {seed} {prompt!r} ({sv - sc:+.3f}): " + ("aligned" if v.aligned else "; ".join(v.failures)))
             by[bool(v.aligned)].append(sv - sc)
@@ -175,7 +181,7 @@ def main() -> None:
             if ds:
                 print(f"  {'aligned' if ok else 'not aligned'}: {len(ds)} plans, SSIM minus copying's "
                       f"mean {np.mean(ds):+.4f}, ahead on {sum(d > 0 for d in ds)}")
-        print(f"\n{name}: by whether the named block has a colour twin (session 27)")
+        print(f"\n{name}: by whether the named block has a colour twin")
         twins = {True: [], False: []}
         for t, (_, _, v), sv, sc in zip(has_twin, scenes[name], scores[name]["ssim_per_video"], copy["ssim_per_video"]):
             twins[t].append((bool(v.aligned), sv - sc))

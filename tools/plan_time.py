@@ -2,8 +2,8 @@
 
     TT_PROFILE=laptop python tools/plan_time.py [--threads 2] [--steps 25]
 
-Session 20: 15 Heun steps gave the same judge's verdict as 25 on all 32 validation scenes
-(results/plan_quality_val32_wide14_steps15.txt), at about 0.6 of the time (29 network evaluations
+Measured: 15 Heun steps gave the same judge's verdict as 25 on all 32 validation scenes,
+at about 0.6 of the time (29 network evaluations
 against 49).
 
 `bench vdm` times plans too, under whatever load and OMP_NUM_THREADS it runs with; this is the

@@ -1,4 +1,4 @@
-"""Three checks that told a failing policy's cause apart (notes/STATUS.md, session 3).
+"""Three checks that told a failing policy's cause apart (notes/LOG.md).
 
     python tools/policy_diagnostics.py replay   [--folder runs/data/train] [--episodes 20]
     python tools/policy_diagnostics.py teacher  --checkpoint CKPT [--folder DIR] [--episodes 3]
@@ -10,7 +10,7 @@ teacher: query DiVA at the demonstration's own states (every 5th step) and print
          axis and step against the demonstrated actions, with the demo's own action size.
 trace:   run DiVA in closed loop on one scene (executing K actions of each chunk; the paper: 10)
          and print where the gripper is against the picked block, the gripper command, and the
-         largest normalised pose input (session 4: before the pose floor, a closed-loop tilt read
+         largest normalised pose input (before the pose floor, a closed-loop tilt read
          as up to 1,800 std and the policy tilted further).
 """
 from __future__ import annotations

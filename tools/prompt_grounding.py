@@ -2,7 +2,7 @@
 
     python tools/prompt_grounding.py [--episodes 8] [--seeds A:B] [--vl CHECKPOINT]
 
-For each in-distribution validation scene (a test scene before session 18) and each block i in
+For each in-distribution validation scene and each block i in
 it, the shipped V+L model makes a plan for "put the <block i> in front of the <block i+1>" from
 the same first frame and the same noise seed,
 so only the prompt changes. In each plan the judge's colour masks say how much of every block is
@@ -28,8 +28,7 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--episodes", type=int, default=8)
-    ap.add_argument("--seeds", default="", help="A:B (default: the first N in-distribution validation seeds; "
-                                                "sessions 15-17 used the test seeds)")
+    ap.add_argument("--seeds", default="", help="A:B (default: the first N in-distribution validation seeds)")
     ap.add_argument("--vl", default="", help="a V+L checkpoint (default: the shipped one)")
     ap.add_argument("--guidance", default="1,3", help="guidance scale at the first and last frame")
     ap.add_argument("--guidance-drop", default=None, choices=("all", "context"),

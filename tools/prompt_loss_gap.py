@@ -1,5 +1,5 @@
 """Does a V+L model read its prompt? Its denoising loss with the right prompt and with the other
-prompt of the same first frame (session 8), on both clips of each pair.
+prompt of the same first frame, on both clips of each pair.
 
     python tools/prompt_loss_gap.py [CKPT ...] [--pairs 64] [--sigmas 0.5,2,8]
 

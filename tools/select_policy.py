@@ -5,8 +5,8 @@
 Each checkpoint runs the oracle-plan rollout (ttlib.eval.rollout, the benchmark's rules) on the same
 in-distribution validation seeds (config.seed_range("val")), one simulator, one thread. The paper
 picks its checkpoint by the lowest validation L1; here the L1 has said little about closed-loop
-success (notes/STATUS.md, sessions 2-4), so the choice is made in closed loop, on scenes the
-reported figures never use. Use 100 seeds or more: in session 4, 30 could not tell two checkpoints
+success (notes/LOG.md), so the choice is made in closed loop, on scenes the
+reported figures never use. Use 100 seeds or more: 30 could not tell two checkpoints
 apart (2 against 3 placed) that 100 separated clearly (27 against 14).
 """
 from __future__ import annotations

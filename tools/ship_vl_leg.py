@@ -1,6 +1,7 @@
-"""Ship one more locator leg of the V+L video model over data_samples/checkpoints/vdm_VL (session 18).
+"""Ship one more locator leg of the V+L video model over data_samples/checkpoints/vdm_VL: how
+every locator leg of the laptop recipe (ttlib.config, vdm.stage1_locate) was shipped.
 
-    python tools/ship_vl_leg.py RUN_DIR --log LOG --note "a leg with --end-weight 3 (session 18)"
+    python tools/ship_vl_leg.py RUN_DIR --log LOG --note "a leg with --end-weight 3"
 
 RUN_DIR is a `tools/vl_continue_run.py` run folder that went on from the shipped model (its
 checkpoint.pt; with --init the shipped run's folder, without it the shipped file as it was at the
@@ -37,7 +38,7 @@ def _flag(command: list, name: str):
 
 def _shipped_unchanged_since(commit, folder: Path) -> bool:
     """Whether ``folder`` (the shipped checkpoint) is what it was at ``commit``, uncommitted changes
-    included (session 19: a leg run without --init starts from the shipped file itself)."""
+    included (a leg run without --init starts from the shipped file itself)."""
     import subprocess
 
     if not commit:

@@ -1,4 +1,6 @@
-"""Can a plan's latents tell the table from a move? (session 25)
+"""Can a plan's latents tell the table from a move? (Measured: the plan's change
+on still cells has a median of 0.13-0.15, 90 % of it on moved cells lies above 0.7: a threshold,
+ttlib.vdm.still's kappa, separates them.)
 
     python tools/still_separation.py [--split val] [--skip 344] [--episodes 24]
 

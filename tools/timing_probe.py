@@ -1,4 +1,4 @@
-"""Is what the plans lose where things move a matter of timing? (session 25)
+"""Is what the plans lose where things move a matter of timing?
 
     python tools/timing_probe.py [--split val] [--skip 344] [--episodes 24] [--stretch 0.7,...,1.3]
 

@@ -1,11 +1,12 @@
-"""What share of a video leg's draws goes to clips whose named block has a colour twin (session 29).
+"""What share of a video leg's draws goes to clips whose named block has a colour twin?
 
     python tools/twin_share.py --data train,train_second,...  [--twin-oversample F]
 
 ``ClipDataset.twin_pick_weights`` gives such a clip weight F and the others 1, so the share is
 T F / (T F + N - T) over the leg's N clips, T of them with a twin (read from each episode's scene
-and task; the faint-block weights, which multiply these, are left out). Session 29 chose leg 24's
-factor with it: leg 23's folders at F = 2 draw 0.58 twin clips, leg 24's at F = 1 draw 0.58 too.
+and task; the faint-block weights, which multiply these, are left out). The colour-twin phase's second leg
+was chosen with it: the first leg's folders at F = 2 draw 0.58 twin clips, the second's at F = 1
+draw 0.58 too.
 """
 import argparse
 import json

@@ -14,8 +14,8 @@ block when the named block kept less of itself than its twin did.
 Printed per scene, then: how often each prompt's plan chose its own named block, and in how many
 scenes both did, so that the shape word switched the moving block. A model that reads colour and
 ignores shape moves the same block for both prompts: one of the two right at the most.
-Session 28 compared the V+L shipped before (leg 21) with leg 23 on the 32 twin-only validation
-scenes that leg 23 was shipped on.
+Measured on the default 32 twin-only validation scenes: the shape word switched the block in 3
+before the colour-twin legs, in 17 after the first, in 21 after the second (notes/LOG.md).
 """
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", default="1000986:1001111",
                     help="A:B, the scenes to look in; only those whose named block has a colour twin count "
-                         "(default: the 32 twin-only validation scenes of session 28)")
+                         "(default: the 32 twin-only validation scenes the first colour-twin leg was shipped on)")
     ap.add_argument("--episodes", type=int, default=32, help="at most this many twin scenes")
     ap.add_argument("--vl", default="", help="a V+L checkpoint (default: the shipped one)")
     args = ap.parse_args()

@@ -1,12 +1,13 @@
-"""Which block did a misaligned plan move? Read `tools/plan_quality.py` outputs (session 27).
+"""Which block did a misaligned plan move? Read `tools/plan_quality.py` outputs. (Most often
+the named block's colour twin: 4 of the 6 that moved a wrong block on 64 test scenes.)
 
-    python tools/wrong_block.py results/plan_quality_test64_session26.txt [more files]
+    python tools/wrong_block.py PLAN_QUALITY_OUTPUT.txt [more files]
 
 For each scene whose verdict says "block N left its start", name block N against the task: the
 reference, the named block's colour twin (the same colour, the other shape), a block of the named
 block's shape, or another. Then count the plans aligned where the named block has a colour twin
-and where it has none, with their SSIM minus copying's (the per-scene lines' figure in brackets,
-which files before session 26 lack: nan).
+and where it has none, with their SSIM minus copying's (the per-scene lines' figure in brackets;
+nan where an older output lacks it).
 The scenes are rebuilt from their seeds (``ttlib.sim.tasks.sample_episode_spec``, in distribution).
 """
 from __future__ import annotations

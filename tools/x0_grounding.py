@@ -1,5 +1,5 @@
 """When does a V+L plan decide which block moves? The denoiser's own guess of the clean video
-(its x0 prediction) along the sampler's path, judged like a finished plan (session 9).
+(its x0 prediction) along the sampler's path, judged like a finished plan.
 
     python tools/x0_grounding.py [--episodes 8] [--vl CHECKPOINT] [--steps-shown 0,6,12,18,24]
 

@@ -1,4 +1,4 @@
-"""Does a DiVA turn the gripper as the expert does? Its predicted turns against the demonstrated ones (session 13).
+"""Does a DiVA turn the gripper as the expert does? Its predicted turns against the demonstrated ones.
 
     python tools/yaw_probe.py CKPT [--data train] [--episodes 100] [--threads 2] [--out FILE]
 
@@ -10,7 +10,7 @@ their mean size and correlation, for the chunks that start in the first 12 steps
 cube: what a grasp needs) and for the later ones (the turn back home: the pose alone tells it).
 A policy that never turns predicts ~0 for both.
 
-For a DiVA with a grasp-yaw head (session 14) it also prints the head's grasp yaw at each
+For a DiVA with a grasp-yaw head it also prints the head's grasp yaw at each
 demonstration's first step (what yaw_control "head" turns to) against the hand's yaw when the
 expert's fingers first closed: the mean error in degrees (modulo 90) and the share within 5 and 10
 degrees, over the demonstrations that turn more than 5 degrees (the cubes) and over the rest.
