@@ -1,5 +1,4 @@
 """tools/detail_probe.py: adding back the detail the autoencoder lost on the live frame."""
-import numpy as np
 import pytest
 import torch
 
@@ -51,16 +50,3 @@ def test_snap_puts_still_cells_on_the_first_frame_and_leaves_moved_ones():
     with pytest.raises(ValueError, match="kappa"):
         snap_still_cells(z, z0, kappa=0)
 
-
-def test_stretched_time_reads_the_episode_faster_or_slower():
-    from _tools import load_tool
-
-    probe = load_tool("timing_probe")
-    uniform = probe.stretched_indices(8, 71, 1.0)
-    assert uniform[0] == 0 and uniform[-1] == 70 and (np.diff(uniform) == 10).all()
-    fast = probe.stretched_indices(8, 71, 2.0)
-    assert fast[0] == 0 and (fast[4:] == 70).all() and fast[1] == 20   # done halfway, then held
-    slow = probe.stretched_indices(8, 71, 0.5)
-    assert slow[-1] == 35                                               # only half the episode
-    with pytest.raises(ValueError, match="stretch"):
-        probe.stretched_indices(8, 71, 0.0)

@@ -14,7 +14,7 @@ shipped DiVA was trained: its provenance has the commands).
 
 Measured: the recipe's length matters a great deal (2,000 + 1,000 + 2,500 steps:
 12 / 100 placed on validation; 4,000 + 2,000 + 3,500: 75 / 100). The model settings come from the
-profile (they must match the init's). Nothing is shipped; then `tools/select_policy.py`.
+profile (they must match the init's). Nothing is shipped; then `tools/select_policy.py` chooses in closed loop.
 """
 import argparse
 from pathlib import Path

@@ -120,8 +120,8 @@ _LOCATE_STRONG = ({**_LOCATE_LEG_STRONG, "steps": 1200},
                   {**_LOCATE_LEG_STRONG, "steps": 2400, "data": _WIDER_DATA},
                   {**_LOCATE_LEG_STRONG, "steps": 2400, "data": (*_WIDER_DATA, "train_wide")})
 # 4. Faint blocks, 3 legs on 4,900 scenes: grey, the colour nearest the table in latent space
-#    (tools/block_contrast.py), aligned 0 of 11 against 44 of 53. Each block weighed by how faint it
-#    is (ttlib.vdm.model.contrast_emphasis) and faint named blocks drawn more often
+#    (ttlib.vdm.model.block_contrasts), aligned 0 of 11 against 44 of 53. Each block weighed by
+#    how faint it is (ttlib.vdm.model.contrast_emphasis) and faint named blocks drawn more often
 #    (ClipDataset.faint_pick_weights: grey 41 % of the clips): 54 of 64 (grey 8 of 11) against 44;
 #    then 50 against 47 and 58 against 53, each on 64 fresh validation scenes.
 _FAINT = {"block_contrast": True, "faint_oversample": 2.0}
@@ -130,7 +130,7 @@ _LOCATE_FAINT = ({**_LOCATE_LEG_STRONG, "steps": 2400, **_FAINT,
 # 5. Colour twins, 2 legs: when the named block shares its colour with a block of the other shape
 #    the plans aligned 0.57 against 0.95. 1,000 twin tasks and their scenes' demonstrations, twin
 #    clips drawn twice: 81 against 71 aligned on 64 fresh validation + 32 twin-only scenes; 1,000
-#    more, drawn once (about the same share of draws, tools/twin_share.py): 87 against 76.
+#    more, drawn once (about the same share of the draws, 0.58): 87 against 76.
 _LOCATE_TWINS = ({**_LOCATE_LEG_STRONG, "steps": 2400, **_FAINT, "twin_oversample": 2.0,
                   "data": (*_WIDER_DATA, "train_wide", "train_twin", "train_twin_pair")},
                  {**_LOCATE_LEG_STRONG, "steps": 2400, **_FAINT,

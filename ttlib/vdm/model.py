@@ -199,7 +199,7 @@ def contrast_emphasis(first_latent: torch.Tensor, starts: torch.Tensor, image_hw
     ones keep the weight they had.
     Why: of the shipped model's plans on 128 validation scenes, 6 of 24 aligned when the
     named block was grey and 79 of 104 otherwise; a grey block lies about half as far from the table
-    in latent space as the other colours (``tools/block_contrast.py``), so drawing it faintly cost
+    in latent space as the other colours (:func:`block_contrasts`, averaged per colour), so drawing it faintly cost
     the loss about a quarter of what it costs for a blue one. Alone it moved one plan in 64;
     with the faint clips drawn more often as well (``ClipDataset.faint_pick_weights``) grey went from
     0 of 11 to 8 of 11 (the faint-blocks phase of the laptop profile's ``vdm.stage1_locate``). Arguments as :func:`block_contrasts`.
