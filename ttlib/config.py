@@ -166,6 +166,9 @@ _PROFILES: dict[str, dict] = {
             "sampler": {"steps": 8, "guidance": (1.0, 3.0), "keep_still": {"kappa": 0.6, "tau": 0.1}},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 30, "batch_size": 8},
+            # the gesture ControlNet (ttlib.vdm.controlnet, notebook 03): a few real steps
+            "gesture": {"steps": 6, "batch_size": 2, "lr": 2e-4, "warmup_steps": 2, "ckpt_every": 3,
+                        "deictic_p": 0.5, "latent_mask_p": 0.2, "data": ("train",)},
             "bench_episodes": 2,
         },
         "policy": {  # DiVA and the ACT baselines (ttlib.policy): tiny, trains for real in seconds
@@ -229,6 +232,15 @@ _PROFILES: dict[str, dict] = {
                         "keep_still": {"kappa": 0.6, "tau": 0.1}},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 1000, "batch_size": 16},
+            # The gesture ControlNet (stage 2, ttlib.vdm.controlnet): the branch beside the frozen V
+            # (V+G) or V+L (V+L+G) UNet, on the demonstrations with their recorded gesture points,
+            # half of the clips with the deictic prompt; the V+L model's loss weights (the same few
+            # latent cells decide whether the right block moved).
+            "gesture": {"steps": 3000, "batch_size": 4, "lr": 2e-4, "warmup_steps": 100,
+                        "schedule": "cosine", "ema_decay": 0.999, "ckpt_every": 100,
+                        "deictic_p": 0.5, "latent_mask_p": 0.2, "conv_in_init": "copy",
+                        "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
+                        "end_weight": 6.0, "data": ("train", "train_wide")},
             "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models
         },
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
@@ -328,6 +340,11 @@ _PROFILES: dict[str, dict] = {
             "sampler": {"steps": 25, "guidance": (1.0, 3.0)},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 5000, "batch_size": 64},
+            "gesture": {"steps": 20000, "batch_size": 32, "lr": 5e-5, "warmup_steps": 500,
+                        "schedule": "cosine", "ema_decay": 0.999, "ckpt_every": 500,
+                        "deictic_p": 0.5, "latent_mask_p": 0.2, "conv_in_init": "copy",
+                        "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
+                        "end_weight": 6.0, "data": ("train", "train_wide")},
         },
         "policy": {  # the paper's width: ResNet-18's own channels (64 .. 512) and 512-wide tokens
             "chunk": 10, "num_goals": 14, "dim": 512, "resnet_width": 64, "tokens": 16,

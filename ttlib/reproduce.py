@@ -471,6 +471,38 @@ def stage_train_vdm_features(args) -> dict:
             "wall_time_s": res.wall_time_s}
 
 
+def _train_gesture_stage(name: str, base: str):
+    """A stage that trains the gesture branch beside the shipped ``base`` video model (vdm_V:
+    V+G, vdm_VL: V+L+G) on the profile's ``vdm.gesture.data`` folders and ships it as ``name``."""
+    def run(args) -> dict:
+        from .vdm.controlnet import export_branch
+        from .vdm.gesture_training import train_gesture_branch
+        from .vdm.sampling import checkpoint_path, default_autoencoder
+
+        data = config.profile_dict()["vdm"]["gesture"]["data"]
+        folders = [config.RUNS / "data" / d for d in data]
+        for d, f in zip(data, folders):
+            if not f.is_dir():
+                raise FileNotFoundError(f"the gesture branch trains on runs/data/{d}, which is not there: "
+                                        f"run `python -m ttlib reproduce --stages record_{d}` first")
+        from .data.episodes import load_folder
+
+        episodes = [ep for f in folders for ep in load_folder(f, ood=False)]
+        res = train_gesture_branch(checkpoint_path(base), episodes, default_autoencoder(),
+                                   run_dir=config.RUNS / "controlnet" / name)
+        target = config.DATA_SAMPLES / "checkpoints" / name / "checkpoint.pt"
+        export_branch(res.checkpoint, target)
+        last = res.losses[-100:]
+        from .train import update_metrics
+
+        update_metrics(target, {"train_wall_time_s": res.wall_time_s,
+                                "final_loss_mean_100": sum(last) / max(1, len(last))})
+        return {"checkpoint": str(target.relative_to(config.REPO_ROOT)), "wall_time_s": res.wall_time_s}
+    run.__doc__ = (f"Train the gesture ControlNet beside {base} ({'V+L+G' if base == 'vdm_VL' else 'V+G'}) "
+                   f"on the profile's vdm.gesture data; ship data_samples/checkpoints/{name}.")
+    return run
+
+
 STAGES = {
     "sample_episodes": stage_sample_episodes,
     "bench_sim": _bench("sim", ["--episodes", "200", "--workers", "2"]),
@@ -502,6 +534,8 @@ STAGES = {
     "train_vdm_V": _train_vdm_stage("stage1", "V", "train", "vdm_stage0"),
     "train_vdm_VL": _train_vdm_stage("stage1", "VL", "train", "vdm_stage0"),
     "train_vdm_features": stage_train_vdm_features,
+    "train_vdm_VLG": _train_gesture_stage("vdm_VLG", "vdm_VL"),
+    "train_vdm_VG": _train_gesture_stage("vdm_VG", "vdm_V"),
     "bench_vdm": _bench("vdm", []),
     "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle,act-v,act-vl,act-vlg", "--episodes", "100",
                                           "--workers", "2"]),
@@ -516,7 +550,7 @@ DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "
                   "record_train_twin", "record_train_twin_pair", "record_train_twin_second",
                   "record_train_twin_second_pair", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
-                  "train_vdm_features", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
+                  "train_vdm_features", "train_vdm_VLG", "train_vdm_VG", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]
 
 
@@ -528,6 +562,7 @@ def folders_read(profile: dict | None = None) -> set[str]:
     found = {"train", "motion"}
     for leg in p["vdm"].get("stage1_locate") or ():
         found.update(leg["data"])
+    found.update(p["vdm"].get("gesture", {}).get("data", ()))   # the gesture branch's
     policy = p["policy"]
     scratch = policy.get("scratch")
     if scratch:

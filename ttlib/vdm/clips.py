@@ -100,6 +100,8 @@ class ClipDataset:
     first_latent  (B, 4, h, w) float     the first frame noise-augmented (0.1) and encoded
     prompts       list of B strings      the instruction ("" for stage-0 motion clips)
     flipped       (B,) bool
+    episodes      (B,) long            which episode each clip was cut from
+    index         (B, T) long          the episode step of each clip frame
     points        (B, 2, 2) float        with ``points=True``: the picked block's start pixel and its
                                          goal, (x, y) in the clip's frames (flipped with them), for
                                          the locator's loss (``ttlib.vdm.locator``)
@@ -214,7 +216,8 @@ class ClipDataset:
                                                generator=generator)
         out = {"latents": torch.stack([c["latents"] for c in clips]), "first_frames": first,
                "first_latent": first_latent, "prompts": [c["prompt"] for c in clips],
-               "flipped": torch.tensor([c["flipped"] for c in clips])}
+               "flipped": torch.tensor([c["flipped"] for c in clips]),
+               "episodes": eps, "index": torch.stack([c["index"] for c in clips])}
         if self.points is not None:
             from .locator import flip_points
 

@@ -52,7 +52,9 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     steps: Heun steps (2 * steps - 1 network evaluations, each on a batch of 2 for guidance).
     guidance: the scale at the first and at the last frame (linear ramp in between).
     model / autoencoder: loaded models (default: the shipped laptop checkpoints).
-    gesture: (pick_px, place_px) for a gesture model (notebook 03); None here.
+    gesture: (pick_px, place_px), two (x, y) pixels of the first frame, for a gesture model (V+G,
+        V+L+G: notebook 03); it goes on the model's inference key frames and reaches both halves of
+        guidance. With model=None a gesture picks the shipped V+L+G model, no gesture the V+L one.
     guidance_drop: what guidance's unconditional branch lacks: "all" (SVD's rule: the context and
         the first-frame latent) or "context" (the context only, the first frame's latent kept), so
         that guidance amplifies what the prompt and the image token add, not the first frame.
@@ -66,15 +68,21 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
         deterministic sampler. None: the profile's ``vdm.sampler.churn`` (0 where it names none).
     return_latents: also return the latents the sampler drew, (1, T, C, h, w), before keep_still.
     """
-    model = model or default_model()
+    if model is None:
+        model = default_model("vdm_VLG" if gesture is not None else "vdm_VL")
     autoencoder = autoencoder or default_autoencoder()
     s = model.settings
     first = check_first_frame(first_frame, s["image_hw"])
     if model.mode == "VL" and (not isinstance(prompt, str) or not prompt.strip()):
         raise ValueError("this is a vision + language model: give a non-empty prompt, e.g. "
-                         "'put the red cube behind the blue cylinder'")
-    if gesture is not None:
-        raise ValueError("this video model takes no gesture; the gesture ControlNet arrives in notebook 03")
+                         "'put the red cube behind the blue cylinder' (or, with a gesture, 'put this there')")
+    has_branch = "gesture_branch" in s
+    if gesture is not None and not has_branch:
+        raise ValueError("this video model has no gesture branch, so it cannot read a gesture: pass "
+                         "model=default_model('vdm_VLG') (or 'vdm_VG'), or leave gesture=None")
+    if gesture is None and has_branch:
+        raise ValueError("this is a gesture model: give gesture=(pick_px, place_px), two (x, y) pixels of "
+                         "the first frame, 'this' (what to pick) then 'there' (where it goes)")
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
     if guidance_drop is None:
@@ -87,6 +95,11 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     stochastic = churn_settings(churn)
     dev = next(model.parameters()).device
     T = s["num_frames"]
+    gest2 = None
+    if has_branch:   # the same gesture on both halves: guidance amplifies the prompt and the image
+        from .controlnet import gesture_for_plan
+
+        gest2 = gesture_for_plan(autoencoder, model, gesture, s["image_hw"]).to(dev).repeat(2, 1, 1, 1, 1)
     g = torch.Generator().manual_seed(int(seed))
     first_latent = autoencoder.encode(first, noise_aug_strength=s["noise_aug_strength"], generator=g)
     context, mask = model.context(first, [prompt] if model.mode == "VL" else None)
@@ -97,7 +110,8 @@ def generate(first_frame, prompt: str | None = None, steps: int = 25, seed: int 
     scale = guidance_ramp(T, *guidance).to(dev)
 
     def denoiser(x, sigma):
-        d = model.denoise(x.repeat(2, 1, 1, 1, 1), sigma, lat2, ctx2, mask2)
+        extra = () if gest2 is None else (gest2,)
+        d = model.denoise(x.repeat(2, 1, 1, 1, 1), sigma, lat2, ctx2, mask2, *extra)
         return guided(d[:1], d[1:], scale, frame_axis=1)
 
     c, (h, w) = autoencoder.cfg.latent_channels, autoencoder.cfg.latent_hw
@@ -170,14 +184,19 @@ def still_settings(keep_still) -> dict | None:
 
 
 # -- the shipped checkpoints --------------------------------------------------------------------
+GESTURE_MODELS = {"vdm_VG": "vdm_V", "vdm_VLG": "vdm_VL"}   # a gesture branch and the UNet it joins
+
+
 def checkpoint_path(name: str) -> Path:
-    """data_samples/checkpoints/<name>/checkpoint.pt (vdm_autoencoder, vdm_stage0, vdm_V, vdm_VL)."""
+    """data_samples/checkpoints/<name>/checkpoint.pt (vdm_autoencoder, vdm_stage0, vdm_V, vdm_VL,
+    and the gesture branches vdm_VG, vdm_VLG)."""
     from ttlib import config
 
     path = config.DATA_SAMPLES / "checkpoints" / name / "checkpoint.pt"
     if not path.exists():
+        stage = f"train_{name}" if name in GESTURE_MODELS or name in ("vdm_V", "vdm_VL") else "train_vdm_autoencoder"
         raise FileNotFoundError(f"{path} does not exist: train it with `python -m ttlib reproduce "
-                                f"--stages train_vdm` (or pass model=/autoencoder= yourself)")
+                                f"--stages {stage}` (or pass model=/autoencoder= yourself)")
     return path
 
 
@@ -185,10 +204,17 @@ _CACHE: dict = {}
 
 
 def default_model(name: str = "vdm_VL"):
+    """A shipped video model, loaded once: vdm_V, vdm_VL, or a gesture model vdm_VG / vdm_VLG (its
+    branch beside the shipped UNet it was trained with)."""
     from .training import load_video_model
 
     if name not in _CACHE:
-        _CACHE[name] = load_video_model(checkpoint_path(name))
+        if name in GESTURE_MODELS:
+            from .controlnet import load_gesture_model
+
+            _CACHE[name] = load_gesture_model(checkpoint_path(name), base=default_model(GESTURE_MODELS[name]))
+        else:
+            _CACHE[name] = load_video_model(checkpoint_path(name))
     return _CACHE[name]
 
 

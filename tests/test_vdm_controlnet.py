@@ -1,0 +1,201 @@
+"""The gesture ControlNet: gesture images, the zero-init property, a frozen UNet, checkpoints, sampling."""
+import numpy as np
+import pytest
+import torch
+
+from ttlib.data.episodes import load_folder, sample_episodes_dir
+from ttlib.data.gestures import GREEN, RED, check_gesture, gesture_clip, key_frames, square_side
+from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder
+from ttlib.vdm.controlnet import (BranchConfig, GestureVideoModel, export_branch, gesture_latents,
+                                  load_gesture_model)
+from ttlib.vdm.gesture_training import GestureClipDataset, gesture_loss, inference_key_frames, train_gesture_branch
+from ttlib.vdm.model import VideoModel
+from ttlib.vdm.sampling import generate
+from ttlib.vdm.unet import concat_first_frame
+
+TINY_UNET = {"channels": (8, 16), "attention": (False, True), "head_dim": 8}
+HW = (64, 96)
+
+
+@pytest.fixture(scope="module")
+def episodes():
+    return load_folder(sample_episodes_dir(), ood=False, limit=4)
+
+
+@pytest.fixture(scope="module")
+def ae():
+    torch.manual_seed(0)
+    return KLAutoencoder(AutoencoderConfig(channels=(8, 16), decoder_blocks=1)).eval().requires_grad_(False)
+
+
+def tiny_base(mode="VL", seed=0, **unet):
+    torch.manual_seed(seed)
+    return VideoModel(unet={**TINY_UNET, **unet}, mode=mode, image_width=(8, 16, 16), num_frames=4).eval()
+
+
+def random_inputs(model, b=2, t=4, seed=1):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(b, t, 4, 16, 24, generator=g)
+    first = torch.randn(b, 4, 16, 24, generator=g)
+    ctx = torch.randn(b, 5, 384, generator=g)
+    mask = torch.ones(b, 5, dtype=torch.bool)
+    gest = torch.randn(b, t, 4, 16, 24, generator=g)
+    return x, first, ctx, mask, gest
+
+
+# -- gesture images --------------------------------------------------------------------------------
+def test_gesture_images_put_each_point_in_its_frame_and_colour():
+    images, frames = gesture_clip(HW, (20, 30), (70, 10), (2, 5), num_frames=8)
+    assert images.shape == (2, 3, 64, 96) and frames.tolist() == [2, 5]
+    assert 0.0 <= float(images.min()) and float(images.max()) <= 1.0
+    red, green = images
+    # the darkest green channel of the red image (red square: G = B = 0) sits on the point
+    for img, (x, y), off in ((red, (20, 30), 1), (green, (70, 10), 0)):
+        darkest = img[off].flatten().argmin()
+        assert (int(darkest % 96), int(darkest // 96)) == (x, y)
+    assert float(red[0, 30, 20]) > 0.9 and float(red[1, 30, 20]) < 0.6        # red: R high, G low
+    assert float(green[1, 10, 70]) > 0.9 and float(green[0, 10, 70]) < 0.6    # green: G high, R low
+    assert float(red[:, 0, 95].min()) > 0.99                                  # white far away
+    assert square_side(96) == 5 and square_side(384) == 21
+
+
+def test_key_frames_follow_the_grasp_and_release_red_first():
+    idx = torch.tensor([0, 10, 20, 30, 40, 50, 60, 70])
+    assert key_frames(idx, 22, 48) == (2, 5)
+    assert key_frames(idx, 0, 3) == (1, 2)          # never on frame 0, red before green
+    assert key_frames(idx, 41, 41) == (4, 5)        # the same frame: moved apart
+    assert key_frames(idx, 69, 70) == (6, 7)
+    assert inference_key_frames(torch.tensor([[2, 5], [3, 5], [2, 6]])) == (2, 5)
+
+
+def test_gesture_latents_are_zero_outside_the_key_frames(ae):
+    images, frames = gesture_clip(HW, (20, 30), (70, 10), (1, 3), num_frames=4)
+    z = gesture_latents(ae, images[None], frames[None], 4)
+    assert z.shape == (1, 4, 4, 16, 24)
+    assert z[0, [0, 2]].abs().sum() == 0 and z[0, 1].abs().sum() > 0 and z[0, 3].abs().sum() > 0
+
+
+def test_bad_gestures_say_what_to_pass():
+    with pytest.raises(ValueError, match="outside the 96 x 64 frame"):
+        check_gesture(((100, 3), (4, 5)), HW)
+    with pytest.raises(ValueError, match="finite"):
+        check_gesture(((float("nan"), 3), (4, 5)), HW)
+    with pytest.raises(ValueError, match="two .x, y. points"):
+        check_gesture(((1, 2),), HW)
+    with pytest.raises(ValueError, match="not a dict"):
+        check_gesture({"pick_px": (1, 2)}, HW)
+    with pytest.raises(ValueError, match="red before"):
+        gesture_clip(HW, (1, 2), (3, 4), (3, 2), num_frames=8)
+    assert check_gesture(((5, 5), (5, 5)), HW) == ((5.0, 5.0), (5.0, 5.0))   # the same pixel is allowed
+
+
+# -- the branch --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("init", ["copy", "zero"])
+def test_a_fresh_branch_leaves_the_unet_output_unchanged(init):
+    base = tiny_base(pooled_context=True)
+    model = GestureVideoModel(base, BranchConfig(conv_in_init=init)).eval()
+    x, first, ctx, mask, gest = random_inputs(model)
+    for sigma in (0.05, 1.0, 30.0):
+        want = base.denoiser(x, sigma, first_latent=first, context=ctx,
+                             time_ids=base.time_ids(2), context_mask=mask)
+        got = model.denoise(x, sigma, first, ctx, mask, gest)
+        assert torch.allclose(got, want, atol=1e-6)
+
+
+def test_the_branch_is_a_copy_of_the_encoder_and_its_input_sees_twelve_channels():
+    base = tiny_base()
+    model = GestureVideoModel(base)
+    unet, br = model.unet, model.branch
+    assert br.conv_in.in_channels == 12
+    assert torch.equal(br.conv_in.weight[:, :8], unet.conv_in.weight)
+    assert br.conv_in.weight[:, 8:].abs().sum() == 0
+    for a, b in zip(br.down_blocks.state_dict().values(), unet.down_blocks.state_dict().values()):
+        assert torch.equal(a, b)
+    assert len(br.zero_convs) == len(unet.skip_channels)
+    naive = GestureVideoModel(tiny_base(), BranchConfig(inputs="gesture"))
+    assert naive.branch.conv_in.in_channels == 4
+
+
+def test_one_training_step_changes_the_branch_and_no_unet_parameter(episodes, ae):
+    base = tiny_base()
+    model = GestureVideoModel(base).train()
+    before = {k: v.clone() for k, v in model.unet.state_dict().items()}
+    cond_before = {k: v.clone() for k, v in model.conditioner.state_dict().items()}
+    branch_before = {k: v.clone() for k, v in model.branch.state_dict().items()}
+    data = GestureClipDataset(episodes, ae, num_frames=4, progress=False)
+    batch = data.sample(2, torch.Generator().manual_seed(0))
+    trainable = [p for p in model.parameters() if p.requires_grad]
+    assert trainable and {id(p) for p in trainable} == {id(p) for p in model.branch.parameters()}
+    opt = torch.optim.AdamW(trainable, lr=1e-3)
+    torch.manual_seed(0)
+    loss, _ = gesture_loss(model, batch, motion_weight=4.0, block_weight=16.0, block_weight_all=True,
+                           end_weight=6.0)
+    assert torch.isfinite(loss)
+    loss.backward()
+    opt.step()
+    assert all(torch.equal(v, before[k]) for k, v in model.unet.state_dict().items())
+    assert all(torch.equal(v, cond_before[k]) for k, v in model.conditioner.state_dict().items())
+    assert any(not torch.equal(v, branch_before[k]) for k, v in model.branch.state_dict().items())
+
+
+def test_clips_carry_their_gesture_flipped_with_the_frames(episodes, ae):
+    data = GestureClipDataset(episodes, ae, num_frames=4, progress=False, deictic_p=1.0)
+    data.flip_p = 1.0
+    batch = data.sample(4, torch.Generator().manual_seed(0))
+    for b in range(4):
+        e = int(batch["episodes"][b])
+        g = episodes[e].gesture
+        want_x = 95 - g["pick_px"][0] if batch["flipped"][b] else g["pick_px"][0]
+        assert batch["gesture_points"][b, 0, 0] == pytest.approx(want_x)
+        i, j = batch["gesture_frames"][b].tolist()
+        assert 0 < i < j < 4
+        assert batch["prompts"][b] == episodes[e].deictic_prompt          # deictic_p = 1
+    assert batch["gesture"].shape == batch["latents"].shape
+
+
+# -- checkpoints and sampling ------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory, episodes, ae):
+    """A tiny V+L+G trained for 2 steps, its base saved as a checkpoint like a shipped one."""
+    from ttlib.train import CHECKPOINT_FORMAT, save_checkpoint
+
+    d = tmp_path_factory.mktemp("vlg")
+    base = tiny_base()
+    base_path = d / "base.pt"
+    save_checkpoint(base_path, {"format": CHECKPOINT_FORMAT, "step": 0, "model": base.state_dict(),
+                                "optimizer": None, "ema": None, "config": {"video_model": base.settings}})
+    res = train_gesture_branch(base_path, episodes, ae, run_dir=d / "run", steps=2, progress=False,
+                               profile_name="ci", settings={"batch_size": 2, "ckpt_every": 1},
+                               cache_dir=None)
+    shipped = export_branch(res.checkpoint, d / "ship" / "checkpoint.pt")
+    return base_path, shipped
+
+
+def test_a_branch_checkpoint_loads_with_weights_only_and_knows_its_unet(trained):
+    base_path, shipped = trained
+    raw = torch.load(shipped, weights_only=True)
+    assert all(k.startswith("branch.") for k in raw["model"])
+    model = load_gesture_model(shipped, base=base_path)
+    assert model.settings["gesture_branch"]["frames"][0] >= 1
+    with pytest.raises(ValueError, match="another configuration"):
+        load_gesture_model(shipped, base=tiny_base(channels=(8, 8)))
+    with pytest.raises(ValueError, match="other weights"):
+        load_gesture_model(shipped, base=tiny_base(seed=5))
+    with pytest.raises(ValueError, match="not a gesture-branch checkpoint"):
+        load_gesture_model(base_path)
+
+
+def test_generate_with_a_gesture_model(trained, episodes, ae):
+    base_path, shipped = trained
+    model = load_gesture_model(shipped, base=base_path)
+    ep = episodes[0]
+    g = (ep.gesture["pick_px"], ep.gesture["place_px"])
+    plan = generate(ep.frames[0], "put this to there", gesture=g, steps=2, model=model, autoencoder=ae)
+    assert plan.shape == (4, 64, 96, 3) and np.array_equal(plan[0], ep.frames[0])
+    with pytest.raises(ValueError, match="give gesture="):
+        generate(ep.frames[0], "put this to there", steps=2, model=model, autoencoder=ae)
+    with pytest.raises(ValueError, match="outside"):
+        generate(ep.frames[0], "put this there", gesture=((1, 200), (3, 4)), steps=2, model=model,
+                 autoencoder=ae)
+    with pytest.raises(ValueError, match="no gesture branch"):
+        generate(ep.frames[0], "put this there", gesture=g, steps=2, model=tiny_base(), autoencoder=ae)

@@ -1,0 +1,185 @@
+"""Training the gesture branch (stage 2): clips with their two points, the loss, the run.
+
+A training clip's gesture comes from its episode (``Episode.gesture``): "this" is the picked block's
+pixel at the grasp, "there" its pixel at the release; the two points go on the clip frames nearest
+the grasp and the release steps (``ttlib.data.gestures.key_frames``), so the branch also learns
+*when* in the plan each point matters. At inference nobody knows those steps, so a plan puts the
+points on the median key frames of the training clips (:func:`inference_key_frames`): the scripted
+expert grasps and releases at similar shares of every episode, so the median is where a point
+usually was.
+
+Prompts: each clip takes its deictic prompt ("put this to there") with probability ``deictic_p``
+and its regular prompt otherwise, so one V+L+G model serves both columns of the paper's Table 1.
+
+The loss is the stage-1 loss (EDM with SVD's noise distribution, conditioning dropout 0.1), with
+the loss weights the shipped V+L was trained with (motion, every block, the last frames more:
+``ttlib.vdm.model``), because the same few latent cells decide whether the right block moved.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from ttlib.data.gestures import gesture_clip, key_frames
+
+from .clips import ClipDataset, _get, clip_indices
+from .controlnet import BranchConfig, GestureVideoModel, branch_provenance, gesture_latents
+
+
+class GestureClipDataset(ClipDataset):
+    """``ClipDataset(points=True)`` whose batches also carry ``gesture`` (B, T, 4, h, w) latents,
+    ``gesture_points`` (B, 2, 2) pixels (flipped with the clip) and ``gesture_frames`` (B, 2)."""
+
+    def __init__(self, episodes, autoencoder, deictic_p: float = 0.5, square_scale: float = 1.0,
+                 gestures=None, **kwargs):
+        if not 0.0 <= deictic_p <= 1.0:
+            raise ValueError(f"deictic_p must be in [0, 1], got {deictic_p}")
+        episodes = list(episodes)
+        super().__init__(episodes, autoencoder, points=True, **kwargs)
+        self.deictic_p, self.square_scale = float(deictic_p), float(square_scale)
+        gestures = [_get(ep, "gesture") for ep in episodes] if gestures is None else list(gestures)
+        if len(gestures) != len(episodes):
+            raise ValueError(f"gestures needs one entry per episode ({len(episodes)}), got {len(gestures)}")
+        self.gestures = [_checked_gesture(g, i) for i, g in enumerate(gestures)]
+        self.deictic = [_get(ep, "deictic_prompt") or "" for ep in episodes]
+
+    def key_frame_table(self) -> torch.Tensor:
+        """(N, 2): each episode's key frames on its clip without jitter (for the inference frames)."""
+        rows = []
+        for e, g in enumerate(self.gestures):
+            idx = clip_indices(len(self.frames[e]), self.num_frames)
+            rows.append(key_frames(idx, g["pick_frame"], g["place_frame"]))
+        return torch.tensor(rows)
+
+    @torch.no_grad()
+    def sample(self, batch_size: int, generator: torch.Generator | None = None) -> dict:
+        out = super().sample(batch_size, generator)
+        width = out["first_frames"].shape[-1]
+        hw = tuple(out["first_frames"].shape[-2:])
+        deictic = torch.rand(batch_size, generator=generator) < self.deictic_p
+        images, frames, points = [], [], []
+        for b in range(batch_size):
+            e = int(out["episodes"][b])
+            g = self.gestures[e]
+            pick, place = list(g["pick_px"]), list(g["place_px"])
+            if out["flipped"][b]:
+                pick[0], place[0] = width - 1 - pick[0], width - 1 - place[0]
+            ij = key_frames(out["index"][b], g["pick_frame"], g["place_frame"])
+            im, fr = gesture_clip(hw, pick, place, ij, self.num_frames, self.square_scale)
+            images.append(im)
+            frames.append(fr)
+            points.append(torch.tensor([pick, place], dtype=torch.float32))
+            if deictic[b] and self.deictic[e]:
+                out["prompts"][b] = self.deictic[e]
+        out["gesture_frames"] = torch.stack(frames)
+        out["gesture_points"] = torch.stack(points)
+        out["gesture"] = gesture_latents(self.autoencoder, torch.stack(images), out["gesture_frames"],
+                                         self.num_frames)
+        return out
+
+
+def _checked_gesture(g, i: int) -> dict:
+    need = ("pick_px", "place_px", "pick_frame", "place_frame")
+    if not isinstance(g, dict) or any(g.get(k) is None for k in need):
+        raise ValueError(f"episode {i} has no complete gesture ({need}): an episode without a grasp and "
+                         f"a release cannot train the branch; leave it out")
+    return g
+
+
+def inference_key_frames(table: torch.Tensor) -> tuple[int, int]:
+    """The median key frames of a dataset's clips (``GestureClipDataset.key_frame_table``), kept in
+    order: the frames a plan's two points go on."""
+    i, j = (int(v) for v in table.float().median(dim=0).values.round())
+    if j <= i:
+        j = i + 1
+    return i, j
+
+
+def gesture_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: float = 0.0,
+                 block_weight: float = 0.0, block_weight_all: bool = False,
+                 end_weight: float = 0.0) -> tuple[torch.Tensor, dict]:
+    """The EDM loss of a gesture model on one batch of :class:`GestureClipDataset`.
+
+    As ``ttlib.vdm.model.video_loss``: ln sigma ~ N(0.7, 1.6^2), weight 1 / c_out^2, conditioning
+    dropout (the dropped clips lose the context and / or the first-frame latent, for the UNet and
+    the branch alike, as guidance's unconditional branch does at sampling), and the optional cell
+    weights. Besides, each clip's first-frame latent is masked on the branch side with probability
+    ``latent_mask_p`` (the branch's config). The gesture itself is never dropped: a gesture model
+    is always given one."""
+    from ttlib.diffusion.noise import sample_log_normal_sigmas
+    from ttlib.diffusion.precond import edm_loss
+
+    from .conditioning import apply_dropout, conditioning_dropout
+    from .model import P_MEAN, P_STD, _times, block_weights, end_weights, motion_weights
+
+    net = getattr(model, "module", model)
+    x0 = batch["latents"].float()
+    b = x0.shape[0]
+    sigmas = sample_log_normal_sigmas(b, P_MEAN, P_STD, device=x0.device)
+    context, mask = net.context(batch["first_frames"], batch["prompts"])
+    first_latent = batch["first_latent"].float()
+    if cond_dropout:
+        drop_ctx, drop_lat = conditioning_dropout(b, cond_dropout)
+        context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
+    p = float(net.settings["gesture_branch"]["latent_mask_p"])
+    keep = (torch.rand(b) >= p).to(x0.device) if p else None
+    cells = motion_weights(x0, motion_weight) if motion_weight else None
+    if block_weight:
+        key = "blocks" if block_weight_all else "track"
+        image_hw = batch["first_frames"].shape[-2:]
+        cells = _times(cells, block_weights(batch[key], image_hw, x0.shape[-2:], block_weight).to(x0.device))
+    if end_weight:
+        cells = _times(cells, end_weights(x0, end_weight))
+    gesture = batch["gesture"].float()
+    loss = edm_loss(lambda x, s: net.denoise(x, s, first_latent, context, mask, gesture, keep), x0, sigmas,
+                    weight=net.denoiser.loss_weight, element_weight=cells)
+    return loss, {"sigma_median": float(sigmas.median())}
+
+
+def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, settings: dict | None = None,
+                         branch: dict | None = None, steps: int | None = None, profile_name: str | None = None,
+                         progress: bool = True, cache_dir="auto", seed: int = 0, gestures=None,
+                         base_model=None):
+    """Train a gesture branch beside the video model of ``base_checkpoint`` (V: V+G; V+L: V+L+G)
+    with ``ttlib.train.fit``; returns fit's TrainResult (resumes from run_dir's checkpoint).
+
+    episodes: demonstrations (a folder or a list, each with its gesture). settings: replace the
+    profile's ``vdm.gesture`` training settings (steps, batch_size, lr, warmup_steps, schedule,
+    ema_decay, ckpt_every, deictic_p, motion_weight, block_weight, block_weight_all, end_weight).
+    branch: BranchConfig fields (inputs, conv_in_init, latent_mask_p, square_scale); the inference
+    key frames are measured on the episodes. gestures: one gesture dict per episode to train on
+    instead of the recorded ones (e.g. automatic labels, notebook 04). base_model: a loaded base
+    instead of reading ``base_checkpoint`` (tests)."""
+    from ttlib.config import profile_dict
+    from ttlib.train import TrainConfig, fit
+
+    from .training import _episodes, load_video_model
+
+    v = profile_dict(profile_name)["vdm"]
+    s = {**v["gesture"], **(settings or {})}
+    base = base_model if base_model is not None else load_video_model(base_checkpoint)
+    bcfg = {k: s[k] for k in ("inputs", "conv_in_init", "latent_mask_p", "square_scale") if k in s}
+    bcfg.update(branch or {})
+    if cache_dir == "auto":
+        cache_dir = Path(run_dir).parent / "latent_cache" if run_dir is not None else None
+    eps = _episodes(episodes)
+    data = GestureClipDataset(eps, autoencoder, deictic_p=float(s.get("deictic_p", 0.5)),
+                              square_scale=float(bcfg.get("square_scale", 1.0)), gestures=gestures,
+                              num_frames=base.settings["num_frames"], flip_p=0.45, noise_aug_strength=v["noise_aug_strength"],
+                              progress=progress, cache_dir=cache_dir)
+    bcfg["frames"] = inference_key_frames(data.key_frame_table())
+    model = GestureVideoModel(base, BranchConfig(**bcfg))
+    tcfg = TrainConfig(steps=steps or s["steps"], batch_size=s["batch_size"], lr=s["lr"],
+                       warmup_steps=s.get("warmup_steps", 100), schedule=s.get("schedule", "cosine"),
+                       grad_clip=1.0, ckpt_every=s.get("ckpt_every", 200), seed=seed,
+                       ema_decay=s.get("ema_decay"), desc=f"gesture branch ({base.settings['mode']}+G)",
+                       progress=progress, log_every=10)
+    provenance = {**branch_provenance(model, base_checkpoint if base_checkpoint is not None else "given"),
+                  "clips": len(data), "stage": "stage2",
+                  "training": {k: s[k] for k in sorted(s) if k not in ("data",)}}
+    drop = float(v.get("cond_dropout", 0.1))
+    weights = (float(s.get("motion_weight", 0.0)), float(s.get("block_weight", 0.0)),
+               bool(s.get("block_weight_all", False)), float(s.get("end_weight", 0.0)))
+    return fit(model, lambda m, batch: gesture_loss(m, batch, drop, *weights), data.sample, tcfg,
+               run_dir=run_dir, config=provenance)
