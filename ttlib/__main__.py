@@ -1,7 +1,8 @@
 """``python -m ttlib ...``: the course's command line.
 
+  demo [--seed S] ...    "put this there": one held-out scene, a plan, DiVA doing it (a GIF, a JSON)
   data record ...        record expert demonstrations; generic motion (--kind motion); perturbed demos (--kind perturbed)
-  bench NAME ...         a benchmark: sim, edm, vdm, rollouts
+  bench NAME ...         a benchmark: sim, edm, vdm, align, rollouts, labeling
   reproduce [--stages]   the course's main job: every stage, in order
   course build|check     write notebooks/ from solutions/, or check it is up to date
   doctor                 what this setup has and lacks
@@ -15,7 +16,9 @@ BENCHES = {
     "sim": "ttlib.bench.sim",
     "edm": "ttlib.bench.edm",
     "vdm": "ttlib.bench.vdm",
+    "align": "ttlib.bench.align",
     "rollouts": "ttlib.bench.rollouts",
+    "labeling": "ttlib.bench.labeling",
 }
 
 
@@ -76,6 +79,10 @@ def main(argv: list[str] | None = None) -> int:
         from .sim.recorder import main_record
 
         return int(main_record(rest[1:]) or 0)
+    if cmd == "demo":
+        from .demo import main as demo_main
+
+        return int(demo_main(rest) or 0)
     if cmd == "bench":
         return _bench(rest)
     if cmd == "course":
