@@ -230,3 +230,18 @@ def test_cli_writes_the_gif_and_the_json(tmp_path, capsys, no_vlg):
     with Image.open(tmp_path / f"demo_{TEST_SEED}_in.gif") as im:
         assert im.n_frames > 8
     assert str(tmp_path / f"demo_{TEST_SEED}_in.gif").endswith(rec["gif"])
+
+
+def test_vlg_gets_the_points_as_its_gesture_and_vl_does_not(scene, monkeypatch):
+    import ttlib.vdm
+
+    calls = []
+    monkeypatch.setattr(demo, "check_model", lambda choice: choice)
+    monkeypatch.setattr(demo, "load_video_model", lambda choice: (f"net {choice}", "autoencoder"))
+    monkeypatch.setattr(ttlib.vdm, "generate",
+                        lambda frame, prompt, **kw: calls.append(kw) or np.repeat(frame[None], 8, 0))
+    this, there = (40.0, 30.0), (60.0, 20.0)
+    assert demo.imagine(scene.first_frame, "put this to there", (this, there), "VLG", steps=1).model == "VLG"
+    demo.imagine(scene.first_frame, "put this to there", (this, there), "VL", steps=1)
+    assert calls[0]["gesture"] == (this, there) and calls[0]["model"] == "net VLG"
+    assert "gesture" not in calls[1] and calls[1]["model"] == "net VL"

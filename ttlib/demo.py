@@ -194,7 +194,7 @@ def load_video_model(choice: str):
     model, ae = sampling.default_model(CHECKPOINTS[choice]), sampling.default_autoencoder()
     from ttlib.text import encode_tokens
 
-    encode_tokens(["warm up"], max_length=model.settings["text_len"])   # the text encoder loads here, once
+    encode_tokens(["warm up"], max_length=model.settings.get("text_len", 24))   # the text encoder loads here, once
     return model, ae
 
 

@@ -171,9 +171,9 @@ class DemoApp:
             scene = demo.new_scene(self.seed_box.value if seed is None else seed, ood, self.world)
         except demo.DemoError as e:
             return self._say(str(e), error=True)
-        self.scene, self.imagined, self.executed = scene, None, None
+        self.scene = scene
         self.picker.reset()
-        self.plan_view.value = self.rollout_view.value = ""
+        self._clear_plan()
         self.prompt.value = demo.default_prompt(scene, self.model.value)
         self.seed_box.value = scene.seed + 1
         self.ood_toggle.value = scene.ood
@@ -192,6 +192,8 @@ class DemoApp:
         except demo.DemoError as e:
             return self._say(str(e), error=True)
         which = self.picker.click(p)
+        if which == "this":
+            self._clear_plan()              # a new pair of points: the old plan no longer matches
         self._draw()
         self._say(f"'{which}' set at ({p[0]:g}, {p[1]:g})" +
                   ("; now click where it goes" if which == "this" else "; press Imagine"))
@@ -204,11 +206,14 @@ class DemoApp:
         except demo.DemoError as e:
             return self._say(str(e), error=True)
         self.picker.set(*points)
+        self._clear_plan()
         self._draw()
         self._say("points set; press Imagine")
 
     def reset(self) -> None:
+        """Clear the points (and the plan made for them)."""
         self.picker.reset()
+        self._clear_plan()
         self._draw()
         self._say("points cleared: click the block to move ('this')")
 
@@ -261,6 +266,10 @@ class DemoApp:
         return ex
 
     # -- drawing ----------------------------------------------------------------------------------
+    def _clear_plan(self) -> None:
+        self.imagined = self.executed = self.verdict = None
+        self.plan_view.value = self.rollout_view.value = ""
+
     def _draw(self) -> None:
         pts = [self.picker.this, self.picker.there]
         self.image.value = demo.png_bytes(demo.draw_points(self.scene.first_frame, pts, self.scale))
