@@ -99,3 +99,76 @@ def test_shipped_weights_are_half_and_load_back_as_float(tiny_checkpoints):
     assert small and all(v.dtype == torch.float32 for v in small)
     model = load_video_model(path)
     assert all(p.dtype == torch.float32 for p in model.parameters())
+
+
+@pytest.fixture(scope="module")
+def tiny_gesture_checkpoints(tiny_checkpoints, tmp_path_factory):
+    """The tiny checkpoints and a V+G and a V+L+G branch beside their shipped UNets (2 steps each)."""
+    import shutil
+
+    from ttlib.vdm.controlnet import export_branch
+    from ttlib.vdm.gesture_training import train_gesture_branch
+    from ttlib.vdm.training import load_autoencoder
+
+    root = tmp_path_factory.mktemp("gesture_samples")
+    shutil.copytree(tiny_checkpoints, root, dirs_exist_ok=True)
+    runs = tmp_path_factory.mktemp("gesture_runs")
+    eps = load_folder(sample_episodes_dir(), ood=False, limit=4)
+    ae = load_autoencoder(root / "checkpoints" / "vdm_autoencoder" / "checkpoint.pt")
+    for name, base in (("vdm_VG", "vdm_V"), ("vdm_VLG", "vdm_VL")):
+        res = train_gesture_branch(root / "checkpoints" / base / "checkpoint.pt", eps, ae, run_dir=runs / name,
+                                   steps=2, progress=False, profile_name="ci", cache_dir=None)
+        export_branch(res.checkpoint, root / "checkpoints" / name / "checkpoint.pt")
+    return root
+
+
+def test_bench_align_json_has_the_tables_shape(tiny_gesture_checkpoints, monkeypatch, tmp_path):
+    from ttlib.bench import align
+    from ttlib.vdm import sampling
+
+    monkeypatch.setenv("TT_PROFILE", "ci")
+    monkeypatch.setattr(config, "DATA_SAMPLES", tiny_gesture_checkpoints)
+    monkeypatch.setattr(sampling, "_CACHE", {})
+    out = tmp_path / "align.json"
+    assert align.main(["--episodes", "2", "--steps", "1", "--json", str(out), "--no-progress"]) == 0
+    res = json.loads(out.read_text())
+    assert set(res["rows"]) == {"stage0", "V", "VL", "VG", "VLG"}
+    for name, row in res["rows"].items():
+        for split in ("in_distribution", "ood"):
+            cell = row[split]
+            assert 0.0 <= cell["regular"] <= 1.0 and 0.0 <= cell["deictic"] <= 1.0
+        per = row["in_distribution"]["per_task"]
+        assert set(per) == {"near", "stack"} and per["near"]["scenes"] + per["stack"]["scenes"] == 2
+        if name in ("stage0", "V", "VG"):   # no prompt: one figure under both keys
+            assert row["ood"]["regular"] == row["ood"]["deictic"]
+    assert res["judge"]["gt_aligned"] == 1.0
+    assert set(res["counterfactual"]) == {"VG", "VLG"} and set(res["click_noise_3px"]) == {"VLG"}
+    assert res["seconds_per_plan"]["VL"] > 0 and res["seconds_per_plan"]["VLG"] > 0
+    assert res["episodes"] == 2 and res["ood_episodes"] == 2
+    # the verdicts behind each rate
+    v = res["verdicts"]["VLG"]["in_distribution"]
+    assert np.mean(v["deictic"]) == pytest.approx(res["rows"]["VLG"]["in_distribution"]["deictic"])
+
+
+def test_bench_align_refuses_an_unknown_row_and_names_a_missing_stage(tiny_checkpoints, monkeypatch, capsys):
+    from ttlib.bench import align
+    from ttlib.vdm import sampling
+
+    monkeypatch.setenv("TT_PROFILE", "ci")
+    monkeypatch.setattr(config, "DATA_SAMPLES", tiny_checkpoints)
+    monkeypatch.setattr(sampling, "_CACHE", {})
+    assert align.main(["--episodes", "1", "--rows", "VL,XYZ"]) == 2
+    assert "unknown rows" in capsys.readouterr().err
+    assert align.main(["--episodes", "1", "--rows", "VLG"]) == 2          # not shipped in this folder
+    assert "train_vdm_VLG" in capsys.readouterr().err
+
+
+def test_jittered_clicks_stay_within_the_radius_and_the_frame():
+    from ttlib.bench.align import jitter_point
+
+    rng = np.random.default_rng(0)
+    pts = [jitter_point((10.0, 20.0), 3.0, rng, (64, 96)) for _ in range(200)]
+    d = [math.hypot(x - 10, y - 20) for x, y in pts]
+    assert max(d) <= 3.0 + 1e-9 and max(d) > 2.0
+    edge = [jitter_point((0.0, 63.0), 3.0, rng, (64, 96)) for _ in range(50)]
+    assert all(0 <= x <= 95 and 0 <= y <= 63 for x, y in edge)

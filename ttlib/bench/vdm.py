@@ -10,7 +10,8 @@ this process, and is the ground truth (a seed whose expert fails is skipped and 
 * ``autoencoder_psnr``: encode -> decode of every 4th frame of the in-distribution test episodes.
 * ``variants``: PSNR, SSIM and TTFD (the course's Frechet distance, never comparable to published
   FVD) of each model's plans against the ground-truth clips, in-distribution scenes, regular
-  prompts; ``copy_first_frame`` repeats the live frame T times (a model that imagines nothing).
+  prompts (stage 0, V, V+L, and V+G and V+L+G where their branches are shipped: they get the
+  scene's recorded gesture points); ``copy_first_frame`` repeats the live frame T times (a model that imagines nothing).
   ``ssim_still`` / ``ssim_moving``: the SSIM of frames 1..T-1 on the windows where the expert's
   clip changed nothing / something (``ttlib.eval.video.ssim_by_region``): copying scores 1 on the
   first, so they show where a plan wins or loses SSIM against it.
@@ -43,7 +44,8 @@ import torch
 from ttlib.bench import write_json
 
 VARIANTS = ("stage0", "V", "VL")
-CHECKPOINTS = {"stage0": "vdm_stage0", "V": "vdm_V", "VL": "vdm_VL"}
+GESTURE_VARIANTS = ("VG", "VLG")   # measured too where their checkpoints are shipped
+CHECKPOINTS = {"stage0": "vdm_stage0", "V": "vdm_V", "VL": "vdm_VL", "VG": "vdm_VG", "VLG": "vdm_VLG"}
 
 
 def record_scenes(seeds: list[int], ood: bool, progress: bool = True):
@@ -78,8 +80,10 @@ def plans_for(model, ae, episodes, prompt_field: str | None, steps: int, progres
     for ep in tqdm(episodes, desc=f"plans {model.mode} {prompt_field or ''}", disable=not progress,
                    leave=False):
         prompt = getattr(ep, prompt_field) if prompt_field else None
+        gesture = ((ep.gesture["pick_px"], ep.gesture["place_px"]) if "gesture_branch" in model.settings
+                   else None)   # a gesture model gets the recorded points of the scene's own task
         plan, z = generate(ep.frames[0], prompt, steps=steps, seed=int(ep.seed), model=model,
-                           autoencoder=ae, return_latents=True)
+                           autoencoder=ae, return_latents=True, gesture=gesture)
         out.append(plan)
         if latents is not None:
             latents.append(z)
@@ -120,10 +124,12 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     cpu_start = cpu_times()
     v = config.profile_dict()["vdm"]
     steps = steps or v["sampler"]["steps"]
-    paths = {k: checkpoint_path(name) for k, name in CHECKPOINTS.items()}   # fail early, with the stage
+    rows = VARIANTS + tuple(k for k in GESTURE_VARIANTS
+                                if (config.DATA_SAMPLES / "checkpoints" / CHECKPOINTS[k] / "checkpoint.pt").exists())
+    paths = {k: checkpoint_path(CHECKPOINTS[k]) for k in rows}   # fail early, with the stage
     feat_path = checkpoint_path("vdm_features")
     ae = default_autoencoder()
-    models = {k: default_model(CHECKPOINTS[k]) for k in VARIANTS}
+    models = {k: default_model(CHECKPOINTS[k]) for k in rows}
     features = load_feature_net(feat_path)
 
     ind_seeds = list(seeds or range(*config.seed_range("test")))[:episodes]
@@ -140,7 +146,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
                                   "ood": {"none": np.repeat(gt["ood"][:, :1], T, 1)}}}
     n_plans = 0
     vl_latents = []   # the in-distribution regular V+L plans' latents, decoded plainly below
-    for k in VARIANTS:
+    for k in rows:
         plans[k] = {}
         for name, eps in (("in_distribution", ind), ("ood", ood)):
             kinds = ("prompt", "deictic_prompt") if models[k].mode == "VL" else (None,)
@@ -157,7 +163,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
 
     real = _chw(gt["in_distribution"])
     variants, per_scene = {}, {}
-    for k in ("copy_first_frame", *VARIANTS):
+    for k in ("copy_first_frame", *rows):
         p = plans[k]["in_distribution"]
         videos = p.get("prompt", p.get("none"))
         cmp = compare_videos(_chw(videos), real)
@@ -179,14 +185,14 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     # the in-distribution regular plans split by whether the named block has a colour
     # twin (the same colour, the other shape), the scenes only the shape word grounds
     twin = np.array([names_a_colour_twin(ep) for ep in ind], dtype=bool)
-    for k in ("copy_first_frame", *VARIANTS):
+    for k in ("copy_first_frame", *rows):
         alignment[k] = {}
         for name, eps in (("in_distribution", ind), ("ood", ood)):
             p = plans[k][name]
             reg = aligned_flags(p.get("prompt", p.get("none")), eps)
             dei = aligned_flags(p.get("deictic_prompt", p.get("none")), eps)
             alignment[k][name] = {"regular": _mean(reg), "deictic": _mean(dei)}
-            if name == "in_distribution" and k in VARIANTS:
+            if name == "in_distribution" and k in rows:
                 by_twin[k] = {key: {"aligned": int(reg[twin == want].sum()), "plans": int((twin == want).sum())}
                               for key, want in (("twin", True), ("no_twin", False))}
     result["alignment"] = alignment
