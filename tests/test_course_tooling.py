@@ -64,6 +64,25 @@ def test_every_exercise_is_followed_by_a_check():
                 assert "checks." in later, f"{path.name} cell {i}: an exercise without a check after it"
 
 
+def test_notebook_size_counts_words_and_exercises(tmp_path):
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_markdown_cell("# two words"),
+                nbformat.v4.new_code_cell("x = 1\n### BEGIN SOLUTION\ny = 2\n### END SOLUTION"),
+                nbformat.v4.new_code_cell("print(x)")]
+    (tmp_path / "n.ipynb").write_text(json.dumps(nb))
+    size = course.notebook_size(tmp_path / "n.ipynb")
+    assert size == {"words": 16, "markdown_words": 3, "code_words": 13, "exercises": 1}
+
+
+def test_every_notebook_fits_a_sitting():
+    for path in sorted(course.SOLUTIONS.glob("*.ipynb")):
+        size = course.notebook_size(path)
+        assert size["words"] <= course.MAX_WORDS, (
+            f"{path.name}: {size['words']} words of text, over {course.MAX_WORDS}: split it (as 02 and 02b are)")
+        assert size["exercises"] <= course.MAX_EXERCISES, (
+            f"{path.name}: {size['exercises']} exercises, over {course.MAX_EXERCISES}: split it or drop some")
+
+
 def test_no_cell_holds_a_control_character():
     # why: a LaTeX "\big" and "\frac" written through a non-raw string became a backspace and a
     # form feed, and Jupyter drew the equation broken

@@ -116,6 +116,20 @@ def stale_notebooks(solutions: Path = SOLUTIONS, notebooks: Path = NOTEBOOKS) ->
     return sorted(bad)
 
 
+# A notebook a learner can finish in a sitting: about 5,000 words of text and about 10 exercises.
+MAX_WORDS, MAX_EXERCISES = 5500, 10
+
+
+def notebook_size(path: Path) -> dict:
+    """A solution notebook's length: ``words`` (whitespace-separated, markdown and code cells),
+    ``markdown_words``, ``code_words`` and ``exercises`` (code cells holding a BEGIN SOLUTION block)."""
+    cells = json.loads(Path(path).read_text())["cells"]
+    count = lambda kind: sum(len(_source(c).split()) for c in cells if c.get("cell_type") == kind)
+    md, code = count("markdown"), count("code")
+    exercises = sum(1 for c in cells if c.get("cell_type") == "code" and BEGIN in _source(c))
+    return {"words": md + code, "markdown_words": md, "code_words": code, "exercises": exercises}
+
+
 def notebooks_with_outputs(*folders: Path) -> list[str]:
     """Committed notebooks that still carry outputs or execution counts."""
     bad = []
