@@ -235,12 +235,13 @@ _PROFILES: dict[str, dict] = {
             # The gesture ControlNet (stage 2, ttlib.vdm.controlnet): the branch beside the frozen V
             # (V+G) or V+L (V+L+G) UNet, on the demonstrations with their recorded gesture points,
             # half of the clips with the deictic prompt; the V+L model's loss weights (the same few
-            # latent cells decide whether the right block moved).
-            "gesture": {"steps": 3000, "batch_size": 4, "lr": 2e-4, "warmup_steps": 100,
-                        "schedule": "cosine", "ema_decay": 0.999, "ckpt_every": 100,
+            # latent cells decide whether the right block moved). EMA 0.99: at 0.999 the average
+            # would still hold 0.999^1000 = 37 % of the zero-initialised branch after the run.
+            "gesture": {"steps": 1000, "batch_size": 4, "lr": 2e-4, "warmup_steps": 100,
+                        "schedule": "cosine", "ema_decay": 0.99, "ckpt_every": 100,
                         "deictic_p": 0.5, "latent_mask_p": 0.2, "conv_in_init": "copy",
                         "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
-                        "end_weight": 6.0, "data": ("train", "train_wide")},
+                        "end_weight": 6.0, "data": ("train",)},
             "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models
         },
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
