@@ -541,8 +541,8 @@ STAGES = {
                                           "--workers", "2"]),
 }
 # What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
-# that need them. On 2 fp32 cores the whole job takes about 20 hours, 11 of them the video
-# model's training (notes/LOG.md); each stage resumes.
+# that need them. On 2 fp32 cores the logged stages take about 15 hours, 11 of them the video
+# model's training (the README's table of stages); each stage resumes.
 DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "record_perturbed",
                   "record_train_more", "record_perturbed_more", "record_train_extra",
                   "record_perturbed_extra", "record_perturbed_turn", "record_train_second",
