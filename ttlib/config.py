@@ -183,6 +183,10 @@ _PROFILES: dict[str, dict] = {
             "bench_episodes": 2,   # a smoke run: 2 scenes per test set
             "video_fps": 10,
         },
+        "labeling": {  # automatic gesture labels (ttlib.labeling, notebook 04, `bench labeling`)
+            "notebook_steps": 150,   # notebook 04's own detector: shows the loop in ~20 s
+            "bench_episodes": 10,    # per test set (in distribution, OOD)
+        },
     },
     "laptop": {
         "device": "cpu",
@@ -313,6 +317,10 @@ _PROFILES: dict[str, dict] = {
             "bench_episodes": 50,   # per test set: ~6 min a method on 2 workers (~7 s per 250-step episode)
             "video_fps": 10,
         },
+        "labeling": {  # automatic gesture labels (ttlib.labeling, notebook 04, `bench labeling`)
+            "notebook_steps": 1500,  # the shipped detector's recipe: 2.5 to 4 min on one fp32 core
+            "bench_episodes": 100,   # per test set: ~1.5 s each to record and label on one core
+        },
     },
     "gpu": {
         "device": "cuda",
@@ -358,6 +366,10 @@ _PROFILES: dict[str, dict] = {
             "max_steps": 250, "stop_after_success": 5, "workers": 2,
             "bench_episodes": 100,   # the paper's 100 held-out scenes per test set
             "video_fps": 10,
+        },
+        "labeling": {  # automatic gesture labels (ttlib.labeling, notebook 04, `bench labeling`)
+            "notebook_steps": 1500,
+            "bench_episodes": 100,
         },
     },
 }

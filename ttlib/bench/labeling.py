@@ -31,8 +31,6 @@ import time
 
 from ttlib.bench import write_json
 
-# N per test set by profile: ci keeps the run to a minute, laptop measures 100 + 100
-BENCH_EPISODES = {"ci": 10, "laptop": 100, "gpu": 100}
 TEST_SEEDS_FROM = 2_100_000     # inside the test range; other benchmarks use 2000000-2000999
 OOD_SEEDS_FROM = 3_100_000      # inside the ood_test range; the shipped sample uses 3000000-3000007
 TARGETS = {"median_px": 1.5, "p90_px": 3.0, "yield_in_distribution": 0.90, "yield_ood": 0.85}
@@ -191,7 +189,7 @@ def table(res: dict) -> str:
 def main(argv=None) -> int:
     from ttlib import config
 
-    n_default = BENCH_EPISODES.get(config.profile_name(), 100)
+    n_default = int(config.profile().labeling.bench_episodes)
     ap = argparse.ArgumentParser(prog="python -m ttlib bench labeling", description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=n_default,
                     help=f"N: demonstrations per test set, in distribution and OOD (default {n_default})")

@@ -80,10 +80,31 @@ class LabelledFrames:
         return len(self.frames)
 
 
+ARM_HALF_WIDTH, ARM_BELOW = 16, 6   # px at 64 x 96: the arm hangs from the top edge down to the point
+
+
 def empty_scene(episode) -> np.ndarray:
-    """The episode's per-pixel median frame: the scene with the arm gone (it is in any one place for
-    less than half of the video), a frame where no gripper is to be found."""
-    return np.median(np.asarray(episode.frames), axis=0).astype(np.uint8)
+    """The episode's scene with the arm gone: each pixel's median over the frames in which the arm
+    cannot cover it (the gripper's point more than ``ARM_HALF_WIDTH`` px to the side, or the pixel
+    more than ``ARM_BELOW`` px below the point; the arm reaches down from the top edge), a frame
+    where no gripper is to be found. A plain per-pixel median keeps a ghost of the arm wherever it
+    lingered for half of a short episode."""
+    frames = np.asarray(episode.frames, dtype=np.float32)
+    pts = gripper_points(episode)
+    h, w = frames.shape[1:3]
+    xs, ys = np.arange(w)[None, None, :], np.arange(h)[None, :, None]
+    covered = ((np.abs(xs - pts[:, 0, None, None]) <= ARM_HALF_WIDTH)
+               & (ys <= pts[:, 1, None, None] + ARM_BELOW))
+    masked = np.where(covered[..., None], np.nan, frames)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)   # a pixel the arm covers in every frame
+            out = np.nanmedian(masked, axis=0)
+    fallback = np.median(frames, axis=0)
+    out = np.where(np.isnan(out), fallback, out)
+    return np.round(out).astype(np.uint8)
 
 
 def training_frames(episodes, n_frames: int = 450, seed: int = 0, key_neighbours: int = 2,
@@ -245,10 +266,11 @@ def decode(logits: torch.Tensor, offsets: torch.Tensor) -> list[Detection]:
     """The peak of each heatmap (B, 1, h, w) with its sub-cell offset, as pixel detections.
 
     The confidence is the heatmap's probability mass in the 3 x 3 cells around the peak, capped at
-    1: a point between two cells splits its peak over them, the mass stays. Measured on the 60
-    validation episodes with the shipped detector: the empty scenes' mass reaches 0.48, the key
-    frames' (the close and release frames and the two after each) is at least 0.70, where the
-    peak alone overlaps (0.29 against 0.25).
+    1: a point between two cells splits its peak over them, the mass stays. Measured with the
+    shipped detector on 60 validation episodes (seeds 1050000-1050029, 1060000-1060029 OOD): the
+    empty scenes' mass reaches 0.41, the key frames' (the close and release frames and the two
+    after each) is at least 0.70; the peak alone overlapped (an earlier detector: 0.29 on an empty
+    scene against 0.25 on a key frame).
     """
     b, _, h, w = logits.shape
     prob = torch.sigmoid(logits)
@@ -316,14 +338,9 @@ class DetectorTraining:
     threads: int = 1
 
 
-# steps of notebook 04's own training run by profile: ci shows the loop (15 s), laptop trains the
-# shipped detector's recipe (about 2 minutes on one fp32 core)
-NOTEBOOK_STEPS = {"ci": 150, "laptop": 1500, "gpu": 1500}
-
-
 def notebook_training() -> DetectorTraining:
-    """The profile's :class:`DetectorTraining` for notebook 04."""
-    return DetectorTraining(steps=NOTEBOOK_STEPS.get(config.profile_name(), 1500))
+    """Notebook 04's :class:`DetectorTraining`: the profile's ``labeling.notebook_steps``."""
+    return DetectorTraining(steps=int(config.profile().labeling.notebook_steps))
 
 
 def _augment(frames: torch.Tensor, points: torch.Tensor, visible: torch.Tensor, g: torch.Generator,

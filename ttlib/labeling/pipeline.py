@@ -66,6 +66,8 @@ class Label:
     landing_px: tuple | None = None
     confidence: dict = field(default_factory=dict)   # {"pick": c, "place": c}
     spread_px: dict = field(default_factory=dict)
+    detections: dict = field(default_factory=dict)   # {"pick": [[frame, x, y, c], ...], "place": ...}
+    event: str | None = None                         # "pick" or "place": the event a rejection is about
     rest_frame: int | None = None
     moved_px: float | None = None
     seed: int | None = None
@@ -76,14 +78,18 @@ class Label:
 
 def _reject(rule: str, reason: str, **known) -> Label:
     assert rule in RULES, rule
+    if "event" not in known:
+        known["event"] = {"too_close": None, "too_far": None, "lost_track": "place",
+                          "moved_after_release": "place"}.get(rule)
     return Label(ok=False, reason=reason, rule=rule, **known)
 
 
 def default_filters(detector) -> LabelFilters:
     """The filters for a detector. The learned one's confidence is the heatmap's mass at its peak
-    (0.6: on the 60 validation episodes the empty scenes reach 0.48, the key frames stay above 0.70);
-    the template's is a normalised correlation, which cannot tell an empty scene (up to 0.54) from
-    the gripper (down to 0.43): 0.4 keeps the gripper and leaves the rest to the other filters."""
+    (0.6: on the 60 validation episodes the empty scenes reach 0.41, the key frames stay above 0.69);
+    the template's is a normalised correlation, which hardly tells an empty scene (median 0.40, up
+    to 0.45) from the gripper (median 0.60, down to 0.43): 0.4 keeps the gripper and leaves the rest
+    to the other filters."""
     if getattr(detector, "kind", "") == "classical":
         return LabelFilters(min_confidence=0.4)
     return LabelFilters()
@@ -106,15 +112,30 @@ def check_video(episode, image_hw) -> str | None:
     return None
 
 
+def distance_check(pick_px, place_px, filters: LabelFilters | None = None) -> tuple[str, str] | None:
+    """(rule, reason) when the two points are implausibly close or far apart, else None."""
+    f = filters or LabelFilters()
+    dist = float(np.hypot(pick_px[0] - place_px[0], pick_px[1] - place_px[1]))
+    if dist < f.min_distance_px:
+        return "too_close", (f"the pick and place points are only {dist:.1f} px apart "
+                             f"(< {f.min_distance_px:g}): no object was carried, or both detections "
+                             "found the same thing")
+    if dist > f.max_distance_px:
+        return "too_far", (f"the pick and place points are {dist:.1f} px apart "
+                           f"(> {f.max_distance_px:g}): farther than the workspace allows")
+    return None
+
+
 def _event(detector, frames, t: int, n: int, closed: np.ndarray, want_closed: bool):
-    """The detections at key frame ``t`` and the frames after it with the same gripper command."""
+    """The detections at key frame ``t`` and the frames after it with the same gripper command:
+    the median point, the lowest confidence, the spread, and the detections as [frame, x, y, c]."""
     idx = [k for k in range(t, min(len(frames), t + n)) if closed[k] == want_closed]
     dets = detector.detect(frames[idx])
     xy = np.array([d.xy for d in dets])
     conf = float(min(d.confidence for d in dets))
     point = np.median(xy, axis=0)
     spread = float(np.max(np.linalg.norm(xy - point, axis=1))) if len(xy) > 1 else 0.0
-    return point, conf, spread
+    return point, conf, spread, [[int(k), d.x, d.y, d.confidence] for k, d in zip(idx, dets)]
 
 
 def _ever_in_view(detector, frames, min_confidence: float, every: int = 4) -> bool:
@@ -145,34 +166,30 @@ def label_episode(episode, detector=None, filters: LabelFilters | None = None, t
     h, w = detector.image_hw
     points = {}
     for name, t, want in (("pick", kf.close, True), ("place", kf.open, False)):
-        point, conf, spread = _event(detector, frames, t, f.frames_per_event, closed, want)
+        point, conf, spread, dets = _event(detector, frames, t, f.frames_per_event, closed, want)
         known.setdefault("confidence", {})[name] = conf
         known.setdefault("spread_px", {})[name] = spread
+        known.setdefault("detections", {})[name] = dets
         what = "close" if name == "pick" else "release"
         if conf < f.min_confidence:
             if not _ever_in_view(detector, frames, f.min_confidence):
                 return _reject("not_in_view", "the gripper is never in view: the detector's confidence "
-                               f"stays below {f.min_confidence:g} in every frame", **known)
+                               f"stays below {f.min_confidence:g} in every frame", event=name, **known)
             return _reject("low_confidence", f"low confidence at the {what} frame {t}: the detector's "
-                           f"confidence is {conf:.2f} < {f.min_confidence:g}", **known)
+                           f"confidence is {conf:.2f} < {f.min_confidence:g}", event=name, **known)
         if spread > f.max_spread_px:
             return _reject("unstable", f"unstable detection at the {what} frame {t}: the gripper holds "
                            f"still there, but its detections are {spread:.1f} px apart "
-                           f"(> {f.max_spread_px:g})", **known)
+                           f"(> {f.max_spread_px:g})", event=name, **known)
         x, y = point
         if min(x, y, (w - 1) - x, (h - 1) - y) < f.edge_px:
             return _reject("edge", f"the {name} point ({x:.1f}, {y:.1f}) is within {f.edge_px:g} px of "
-                           "the image's edge: the gripper may be partly out of view", **known)
+                           "the image's edge: the gripper may be partly out of view", event=name, **known)
         points[name] = (float(x), float(y))
     known.update(pick_px=points["pick"], place_px=points["place"])
-    dist = float(np.hypot(*np.subtract(points["pick"], points["place"])))
-    if dist < f.min_distance_px:
-        return _reject("too_close", f"the pick and place points are only {dist:.1f} px apart "
-                       f"(< {f.min_distance_px:g}): no object was carried, or both detections found "
-                       "the same thing", **known)
-    if dist > f.max_distance_px:
-        return _reject("too_far", f"the pick and place points are {dist:.1f} px apart "
-                       f"(> {f.max_distance_px:g}): farther than the workspace allows", **known)
+    far = distance_check(points["pick"], points["place"], f)
+    if far is not None:
+        return _reject(*far, **known)
     colour = _object_colour(frames[0], points["pick"])
     track = track_object(frames, kf.open, points["place"], colour, track_settings)
     known.update(landing_px=track.end_px, rest_frame=track.rest, moved_px=track.moved_px)
