@@ -221,3 +221,17 @@ def test_notebook_07_runs_and_takes_clicks_in_a_real_browser(lab):
             raise
         finally:
             browser.close()
+
+
+def test_a_browser_that_cannot_start_fails_and_never_skips(monkeypatch, tmp_path):
+    class NoLaunch:
+        class chromium:
+            @staticmethod
+            def launch(**kw):
+                raise RuntimeError("Target page, context or browser has been closed")
+
+    with pytest.raises(pytest.fail.Exception, match="did not start"):
+        start_browser(NoLaunch)
+    monkeypatch.setattr(sys.modules[__name__], "CHROMIUM", str(tmp_path / "no-chromium"))
+    with pytest.raises(pytest.fail.Exception, match="apt-get install -y chromium"):
+        start_browser(NoLaunch)

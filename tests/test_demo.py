@@ -172,6 +172,18 @@ def test_execute_runs_diva_on_the_plan_and_scores_the_block_under_this(scene, pl
         demo.execute(scene, plan.plan[:, :32], world=world)
 
 
+def test_execute_is_the_benchmarks_loop_diva_on_the_experts_own_frames(scene, world):
+    from ttlib.eval.rollout import make_runner, rollout_episode
+    from ttlib.sim.demo import run_expert_episode
+
+    ep, failure = run_expert_episode(world, scene.seed, scene=scene.scene, task=scene.task)
+    assert failure is None
+    ex = demo.execute(scene, np.asarray(ep.frames), world=world)
+    ref = rollout_episode(make_runner("diva-oracle"), scene.seed, world=world, record_video=True)
+    assert (ex.pick, ex.place, ex.steps, ex.reason) == (ref["pick"], ref["place"], ref["steps"], ref["reason"])
+    assert np.array_equal(ex.frames, ref["frames"])
+
+
 def test_draw_points_marks_this_red_and_there_green(scene):
     img = demo.draw_points(np.full((64, 96, 3), 128, np.uint8), [(10, 20), (70, 40)], scale=6)
     assert img.shape == (384, 576, 3)
@@ -227,6 +239,7 @@ def test_cli_writes_the_gif_and_the_json(tmp_path, capsys, no_vlg):
     assert rec["plan"]["aligned"] in (True, False, None) and rec["plan"]["frames"] == 8
     assert set(rec["execution"]) == {"pick", "place", "success", "steps", "reason"}
     assert set(rec["seconds"]) == {"load_models", "new_scene", "imagine", "execute", "gif", "total"}
+    assert set(rec["cpu_seconds"]) == {"imagine", "execute", "total"}
     with Image.open(tmp_path / f"demo_{TEST_SEED}_in.gif") as im:
         assert im.n_frames > 8
     assert str(tmp_path / f"demo_{TEST_SEED}_in.gif").endswith(rec["gif"])

@@ -596,7 +596,7 @@ def run(seed=None, ood: bool = False, prompt: str | None = None, this=None, ther
 
     from ttlib import config
 
-    t_all = time.perf_counter()
+    t_all, cpu_all = time.perf_counter(), time.process_time()
     if (this is None) != (there is None):
         raise DemoError("give both --this X,Y and --there X,Y, or neither (the scene's own task's points)")
     if seed is None:
@@ -626,13 +626,17 @@ def run(seed=None, ood: bool = False, prompt: str | None = None, this=None, ther
             say("notice: the V+L model does not see the points; its plan follows the prompt's words")
         say(f"scene {seed} ({'OOD' if scene.ood else 'in distribution'}): {scene.prompt}")
         say(f"imagining with {MODEL_NAMES[choice]}: {prompt!r}, this {points[0]}, there {points[1]} ...")
+        cpu = time.process_time()
         im = imagine(scene.first_frame, prompt, points, choice, seed=seed)
+        imagine_cpu = time.process_time() - cpu
         verdict = judge_plan(scene, im.plan, points)
         say(f"  plan: {len(im.plan)} frames in {im.seconds:.1f} s; the judge: "
             f"{'aligned' if verdict['aligned'] else 'not aligned' if verdict['aligned'] is False else 'not judged'}"
             f" ({verdict['reason']})")
         say("executing the plan with DiVA in pybullet ...")
+        cpu = time.process_time()
         ex = execute(scene, im.plan, points, world)
+        execute_cpu = time.process_time() - cpu
     finally:
         world.close()
     say(f"  pick {ex.pick}, place {ex.place}: {ex.reason} ({ex.steps} steps, {ex.seconds:.1f} s)")
@@ -655,13 +659,28 @@ def run(seed=None, ood: bool = False, prompt: str | None = None, this=None, ther
         "seconds": {"load_models": round(load_s, 2), "new_scene": round(scene_s, 2),
                     "imagine": round(im.seconds, 2), "execute": round(ex.seconds, 2),
                     "gif": round(gif_s, 2), "total": round(time.perf_counter() - t_all, 2)},
+        # CPU seconds of this process (all its threads): on a machine that other jobs share, the
+        # wall seconds above grow with their load, these much less
+        "cpu_seconds": {"imagine": round(imagine_cpu, 2), "execute": round(execute_cpu, 2),
+                        "total": round(time.process_time() - cpu_all, 2)},
+        "load_average_1min": _load(),
         "profile": config.profile_name(), "threads": torch.get_num_threads(),
         "gif": config.repo_relative(str(stem.with_suffix(".gif"))),
     }
     stem.with_suffix(".json").write_text(json.dumps(record, indent=1) + "\n")
     say(f"wrote {config.repo_relative(str(stem.with_suffix('.gif')))} and "
-        f"{config.repo_relative(str(stem.with_suffix('.json')))} ({record['seconds']['total']:.1f} s in all)")
+        f"{config.repo_relative(str(stem.with_suffix('.json')))} ({record['seconds']['total']:.1f} s in all, "
+        f"{record['cpu_seconds']['total']:.1f} CPU s; load average {record['load_average_1min']})")
     return record
+
+
+def _load() -> float | None:
+    import os
+
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return None
 
 
 def main(argv=None) -> int:
