@@ -99,6 +99,19 @@ def test_a_brief_training_run_gives_a_loadable_checkpoint(samples, tmp_path):
     assert np.allclose(again.heatmaps(x), det.heatmaps(x), atol=1e-6)
 
 
+def test_ship_detector_writes_weights_a_template_and_provenance(tmp_path):
+    from ttlib.labeling.detector import ship_detector
+
+    target = tmp_path / "ship" / "checkpoint.pt"
+    info = ship_detector(sample_episodes_dir(), target=target, run_dir=tmp_path / "run", n_frames=16,
+                         training=DetectorTraining(steps=2, batch_size=2))
+    ckpt = torch.load(target, map_location="cpu", weights_only=True)
+    assert ckpt["optimizer"] is None and ckpt["template"].shape == (13, 17, 3)
+    meta = json.loads(target.with_suffix(".json").read_text())
+    assert meta["metrics"]["train_frames"] == info["train_frames"] and meta["step"] == 2
+    assert load_detector(target).image_hw == (64, 96) and load_template_detector(target).image_hw == (64, 96)
+
+
 def test_training_refuses_mismatched_input(samples):
     with pytest.raises(TypeError, match="LabelledFrames"):
         train_detector(samples[0].frames)
@@ -246,7 +259,8 @@ def test_bench_records_its_own_episodes(tmp_path):
 
     res = labeling.run(1, range(2_100_000, 2_100_010), range(3_100_000, 3_100_010), progress=False)
     _check_shape(res)
-    assert res["in_distribution"]["episodes"] == 1 and res["seeds"] == "2100000:2100010"
+    assert res["in_distribution"]["episodes"] == 1
+    assert res["seeds"] == f"2100000:{2100001 + len(res['expert_failures_skipped']['in_distribution'])}"
 
 
 def test_bench_alignment_is_null_without_its_file(tmp_path):

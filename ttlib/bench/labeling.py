@@ -117,7 +117,8 @@ def _collect(seeds, ood: bool, n: int, cfg, detector_path, workers: int, progres
     if len(done) < n:
         raise ValueError(f"only {len(done)} of the seeds {seeds.start}:{seeds.stop} gave a demonstration; "
                          f"widen --seeds to get {n}")
-    return done, failures
+    last = max([r["seed"] for r in done] + [f[0] for f in failures])
+    return done, failures, f"{seeds.start}:{last + 1}"
 
 
 def _summaries(results: list) -> dict:
@@ -151,13 +152,12 @@ def run(episodes: int, seeds: range, ood_seeds: range, workers: int = 1, data=No
             sets[key] = [_label_one(ep, detector_path) for ep in eps]
         source = {"data": config.repo_relative(str(data))}
     else:
-        sets = {}
-        sets["in_distribution"], failures["in_distribution"] = _collect(
+        sets, used = {}, {}
+        sets["in_distribution"], failures["in_distribution"], used["seeds"] = _collect(
             seeds, False, episodes, cfg, detector_path, workers, progress, "bench labeling (test)")
-        sets["ood"], failures["ood"] = _collect(
+        sets["ood"], failures["ood"], used["ood_seeds"] = _collect(
             ood_seeds, True, episodes, cfg, detector_path, workers, progress, "bench labeling (OOD)")
-        source = {"seeds": f"{seeds.start}:{seeds.stop}", "ood_seeds": f"{ood_seeds.start}:{ood_seeds.stop}",
-                  "expert_failures_skipped": failures}
+        source = {**used, "expert_failures_skipped": failures}   # the seeds used, failed ones included
     ind, ood = _summaries(sets["in_distribution"]), _summaries(sets["ood"])
     return {"in_distribution": ind["learned"], "ood": ood["learned"],
             "classical_baseline": ind["classical"], "classical_baseline_ood": ood["classical"],

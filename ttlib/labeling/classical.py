@@ -8,8 +8,10 @@ so averaged to a neutral blob) at it. ``cv2.matchTemplate`` with normalised cros
 through its neighbours, is the detection and its score (in [-1, 1]) the confidence.
 
 What it misses, by construction: a fixed template cannot follow the gripper's turn (a cube is
-grasped at the cube's yaw) or the arm's changing pose, and anything dark and gripper-sized (a black
-block beside the hand) can outscore it.
+grasped at the cube's yaw), the arm's changing pose or a hand cut off by the image's edge; on the
+still frames of a grasp its best match then jumps (the pipeline's spread rule rejects that), or it
+settles on the wrong part of the arm and stays there (nothing rejects that). Its score hardly
+tells an empty scene from the gripper (see ``pipeline.default_filters``).
 """
 from __future__ import annotations
 

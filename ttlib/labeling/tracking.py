@@ -1,22 +1,28 @@
 """Following the released object from the release frame until it rests (OpenCV optical flow).
 
 The paper tracks the object with TrackAnything because a block let go in mid-air lands somewhere
-else. Here the object is small (10 to 13 px at 64 x 96) and the gripper that held it leaves
-upwards, so the tracker follows a few points *on the object* with pyramidal Lucas-Kanade
-(``cv2.calcOpticalFlowPyrLK``) and moves by their median:
+else. Here the object is small (10 to 13 px at 64 x 96), the hand that held it leaves upwards, and
+at the release the arm may still hide it, so the tracker follows points *on the object* with
+pyramidal Lucas-Kanade (``cv2.calcOpticalFlowPyrLK``) and moves by their median:
 
-1. seed points: the pixels within ``radius`` of the start point whose colour is close to the
-   object's colour there (the start point lies on the grasped block, in front of the dark hand), so
-   the fingers around it carry no points;
-2. each step, flow forwards and backwards; a point whose round trip misses by more than
-   ``fb_max`` px is dropped (it slid off the object or into the moving gripper);
-3. the object moves by the median flow of the points kept; it is at **rest** once that stays
-   below ``rest_px`` for ``rest_frames`` steps in a row;
-4. the track is **lost** when fewer than ``min_points`` points survive, or when the colour under
-   the final point no longer matches the object's.
+1. the object is the connected region of its colour (read where it is seen whole: the pipeline
+   reads it at the pick point in the first frame, before the arm arrives) that comes within
+   ``radius`` px of the tracked point;
+2. the points followed are that region's lower edge: a block of flat colour shows motion only at
+   its edges (inside, Lucas-Kanade sees no texture), and the hand above it never covers the lower
+   one. Measured from the recorded release point on the 30 in-distribution validation episodes
+   (seeds 1050000-1050029; the 30 OOD ones in brackets), the median distance of the track's end
+   to the block's resting centre: lower edge 0.63 px (0.73), every pixel of the object 1.50 px
+   (1.60), not moving at all 0.73 px (0.80): the upper pixels go up with the hand;
+3. each step the points are flowed forwards and backwards; those whose round trip misses by more
+   than ``fb_max`` px are dropped, the object moves by the median flow of the rest, and the points
+   are picked again on the new frame. Where the arm hides the object the track holds its place;
+4. it is at **rest** once its motion stays below ``rest_px`` for ``rest_frames`` steps in a row;
+   the track is **lost** when no pixels of the object's colour are near it at the end of the video,
+   or when it never comes to rest.
 
 The frames are upsampled ``scale`` times (bilinear) first: at 64 x 96 a block is too small for
-Lucas-Kanade's window, and the upsampling lets the window sit inside the block.
+Lucas-Kanade's window, and the upsampling lets the window sit on the block's edge.
 """
 from __future__ import annotations
 
@@ -31,7 +37,7 @@ class Track:
     say where it came to rest; ``lost`` with ``reason`` when the track cannot be trusted."""
     start: int
     points: np.ndarray                      # (n, 2) px, frames start .. start + n - 1
-    alive: list = field(default_factory=list)   # points kept in each frame
+    alive: list = field(default_factory=list)   # the object's pixels followed in each frame
     rest: int | None = None
     lost: bool = False
     reason: str | None = None
