@@ -446,6 +446,12 @@ def execute(scene: DemoScene, plan, points=None, world=None, max_steps: int | No
     runner = plan_runner(plan)
     own = world is None
     world = world or make_world()
+    import torch
+
+    threads = torch.get_num_threads()
+    # one thread for DiVA's small forward passes: 100 steps took 3.3 s (1.6 CPU s) on one thread
+    # against 8.3 s (5.8 CPU s) on two, on a 2-core machine shared with other jobs
+    torch.set_num_threads(1)
     t0 = time.perf_counter()
     try:
         config.seed_everything(scene.seed)
@@ -473,6 +479,7 @@ def execute(scene: DemoScene, plan, points=None, world=None, max_steps: int | No
                     break
             obs = world.observation(render=True)
     finally:
+        torch.set_num_threads(threads)
         if own:
             world.close()
     seconds = time.perf_counter() - t0
