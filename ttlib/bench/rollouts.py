@@ -3,7 +3,9 @@
 ``python -m ttlib bench rollouts --methods M[,M...] [--episodes N] [--seeds A:B] [--ood-seeds C:D]
 [--workers W] [--json FILE] [--checkpoints DIR]``
 
-Methods: ``expert``, ``diva-oracle``, ``act-v``, ``act-vl``, ``act-vlg`` (see ttlib.eval.rollout).
+Methods: ``expert``, ``diva-oracle``, ``act-v``, ``act-vl``, ``act-vlg``, and DiVA on a video
+model's plan, ``video-vl`` (the regular prompt), ``video-vg`` (the scene's gesture points, no text)
+and ``video-vlg`` (the deictic prompt and the gesture points), see ttlib.eval.rollout.
 
 Seeds. By default the in-distribution scenes are the first N seeds of ``config.seed_range("test")``
 and the OOD scenes the first N of ``config.seed_range("ood_test")`` (OOD by their range, four
@@ -14,7 +16,8 @@ first N seeds of A:B once as in-distribution scenes (``ood=False``) and once as 
 scenes, and every seed counts: a scene whose expert demonstration fails still counts for
 diva-oracle (its plan is that demonstration; ``demo_failures`` lists them).
 
-Checkpoints: ``DIR/<kind>/checkpoint.pt`` with kinds diva, act_v, act_vl, act_vlg; by default DIR is
+Checkpoints: ``DIR/<kind>/checkpoint.pt`` with kinds diva, act_v, act_vl, act_vlg, and the video
+models vdm_VL, vdm_VG (beside vdm_V), vdm_VLG and vdm_autoencoder; by default DIR is
 ``data_samples/checkpoints``. A missing one is an error that names the reproduce stage making it,
 reported before anything runs.
 
@@ -25,8 +28,14 @@ JSON::
      "seconds_per_episode": s, ...}
 
 ``place`` is the paper's overall success (pick and place). ``seconds_per_episode`` is the mean time
-one worker spends on one episode (the expert demonstration of diva-oracle / act-vlg included), so
-with W workers a method takes about N * 2 * s / W seconds.
+one worker spends on one episode (the expert demonstration of diva-oracle / act-vlg included, and a
+video method's plan), so with W workers a method takes about N * 2 * s / W seconds.
+``seconds_per_plan`` is a video method's mean plan time and ``rollout_seconds_per_episode`` the rest
+of the episode (None / the whole episode for methods without a plan). ``plans_aligned``: the share
+of plans the alignment judge passes against the scene's own task, per test set and overall
+(None for methods without an imagined plan); ``plan_judge`` splits the episodes by the verdict and
+the outcome (``aligned_failed``: the policy missed a good plan; ``misaligned_succeeded``: it
+succeeded on a plan the judge rejects), with the seeds of both.
 """
 from __future__ import annotations
 
@@ -37,10 +46,12 @@ import time
 
 from ttlib.bench import write_json
 
-BENCH_METHODS = ("expert", "diva-oracle", "act-v", "act-vl", "act-vlg")
+BENCH_METHODS = ("expert", "diva-oracle", "act-v", "act-vl", "act-vlg", "video-vl", "video-vg",
+                 "video-vlg")
 LABELS = {"expert": "Scripted expert (upper bound)", "act-v": "ACT (V.: Vision-only)",
           "act-vl": "ACT (V.+Lang.)", "act-vlg": "ACT (V.+Lang.+Gesture)",
-          "diva-oracle": "DiVA on oracle plans (GT video)"}
+          "diva-oracle": "DiVA on oracle plans (GT video)", "video-vl": "Video (V.+Lang.) + DiVA",
+          "video-vg": "Video (V.+Gesture) + DiVA", "video-vlg": "Video (V.+Lang.+Gesture) + DiVA"}
 
 
 def parse_methods(text: str) -> list[str]:
@@ -80,16 +91,60 @@ def method_row(results: list[dict], wall: float) -> dict:
     ind = [r for r in results if not r["ood"]]
     ood = [r for r in results if r["ood"]]
     n = max(len(results), 1)
+    planned = [r for r in results if r.get("plan_seconds") is not None]
+    plan_s = sum(r["plan_seconds"] for r in planned) / len(planned) if planned else None
     return {"in_distribution": summarize(ind), "ood": summarize(ood),
             "seconds_per_episode": sum(r["seconds"] for r in results) / n,
             "demo_seconds_per_episode": sum(r["demo_seconds"] for r in results) / n,
             "policy_seconds_per_episode": sum(r["policy_seconds"] for r in results) / n,
+            "seconds_per_plan": plan_s,
+            "rollout_seconds_per_episode": sum(r["seconds"] - (r.get("plan_seconds") or 0.0)
+                                               for r in results) / n,
+            "plans_aligned": plans_aligned(results),
+            "plan_judge": {"in_distribution": plan_judge(ind), "ood": plan_judge(ood)},
             "mean_steps": sum(r["steps"] for r in results) / n, "wall_seconds": wall,
             "failure_modes": {"in_distribution": failure_counts(ind), "ood": failure_counts(ood)},
             "policy_failures": sorted([r["seed"], r["ood"], r["reason"]] for r in results
-                                      if r["reason"].startswith(("policy failed", "no gesture"))),
+                                      if r["reason"].startswith(("policy failed", "no gesture",
+                                                                 "simulator crashed"))),
             "demo_failures": sorted([r["seed"], r["ood"], r["demo_failure"]] for r in results
                                     if r["demo_failure"])}
+
+
+def _judged(results: list[dict]) -> list[dict]:
+    return [r for r in results if r.get("plan_aligned") is not None]
+
+
+def plans_aligned(results: list[dict]) -> dict | None:
+    """The judge's share of aligned plans, overall and per test set (None: no judged plans)."""
+    judged = _judged(results)
+    if not judged:
+        return None
+
+    def share(rs):
+        return sum(r["plan_aligned"] for r in rs) / len(rs) if rs else None
+
+    return {"all": share(judged), "in_distribution": share([r for r in judged if not r["ood"]]),
+            "ood": share([r for r in judged if r["ood"]]), "plans": len(judged)}
+
+
+def plan_judge(results: list[dict]) -> dict | None:
+    """Episodes by the plan's verdict and the outcome (success = pick and place), with the seeds
+    of the two off-diagonal cells: a good plan the policy missed, a rejected plan that worked."""
+    judged = _judged(results)
+    if not judged:
+        return None
+    cell = {(True, False): "aligned_failed", (True, True): "aligned_succeeded",
+            (False, True): "misaligned_succeeded", (False, False): "misaligned_failed"}
+    out = {name: 0 for name in cell.values()}
+    seeds = {"aligned_failed": [], "misaligned_succeeded": []}
+    for r in judged:
+        name = cell[(bool(r["plan_aligned"]), bool(r["success"]))]
+        out[name] += 1
+        if name in seeds:
+            seeds[name].append(int(r["seed"]))
+    out["seeds"] = seeds
+    return out
 
 
 def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: int = 2,
@@ -97,18 +152,21 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
     """Run every method on both test sets; returns the JSON result."""
     from ttlib.bench import cpu_times, steal_fraction
     from ttlib import config
-    from ttlib.eval.rollout import POLICY_KIND, default_checkpoint, resolve_checkpoint, run_rollouts
+    from ttlib.eval.rollout import (POLICY_KIND, VIDEO_MODEL, VideoPlanner, default_checkpoint,
+                                    resolve_checkpoint, run_rollouts)
 
-    ckpts = {}
+    ckpts, planners = {}, {}
     for m in methods:                       # every checkpoint is checked before anything runs
         kind = POLICY_KIND.get(m)
         ckpts[m] = None if kind is None else resolve_checkpoint(m, default_checkpoint(kind, checkpoints_dir))
+        if m in VIDEO_MODEL:
+            planners[m] = VideoPlanner(VIDEO_MODEL[m], checkpoints_dir)
     all_seeds, flags = choose_seeds(episodes, seeds, ood_seeds)
     rows, t_all, eps, cpu_start = {}, time.perf_counter(), [], cpu_times()
     for m in methods:
         t0 = time.perf_counter()
         results = run_rollouts(m, all_seeds, flags, workers=workers, checkpoint=ckpts[m],
-                               progress=progress, max_steps=max_steps)
+                               progress=progress, max_steps=max_steps, planner=planners.get(m))
         rows[m] = method_row(results, time.perf_counter() - t0)
         eps += results
     try:
@@ -121,6 +179,7 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
             "in_distribution_seeds": _span([s for s, f in zip(all_seeds, flags) if not f]),
             "ood_seeds": _span([s for s, f in zip(all_seeds, flags) if f]),
             "checkpoints": {m: None if p is None else str(p) for m, p in ckpts.items()},
+            "video_checkpoints": {m: [str(p) for p in pl.paths if p is not None] for m, pl in planners.items()},
             "profile": config.profile_name(), "cpu_count": os.cpu_count(),
             "load_average_1min_at_end": load,
             "cpu_steal_fraction": steal_fraction(cpu_start)}
@@ -140,6 +199,27 @@ def table(res: dict) -> str:
     lines.append("")
     lines.append(f"in-distribution / OOD; place = pick and place. {res['seconds_per_episode']:.1f} s per "
                  f"episode per worker, {res['workers']} workers, {res['wall_seconds']:.0f} s in all")
+    return "\n".join(lines)
+
+
+def plan_table(res: dict) -> str:
+    """The rows with imagined plans: the judge's share, plan and rollout seconds, the judge split."""
+    lines = ["| Planner | plans aligned (%) | s / plan | rollout s / episode | aligned, failed | "
+             "misaligned, succeeded |", "|---|---|---|---|---|---|"]
+    rows = [(m, row) for m, row in res["rows"].items() if row.get("plans_aligned")]
+    if not rows:
+        return ""
+
+    def pct(v):
+        return "-" if v is None else f"{100 * v:.0f}"
+
+    for m, row in rows:
+        a, j = row["plans_aligned"], row["plan_judge"]
+        split = [(j["in_distribution"] or {}), (j["ood"] or {})]
+        lines.append(f"| {LABELS.get(m, m)} | {pct(a['in_distribution'])}/{pct(a['ood'])} | "
+                     f"{row['seconds_per_plan']:.1f} | {row['rollout_seconds_per_episode']:.1f} | "
+                     + " | ".join("/".join(str(s.get(k, 0)) for s in split)
+                                  for k in ("aligned_failed", "misaligned_succeeded")) + " |")
     return "\n".join(lines)
 
 
@@ -196,6 +276,8 @@ def main(argv=None) -> int:
         return 2
     print(table(res))
     print(failure_table(res))
+    if plan_table(res):
+        print(plan_table(res))
     for m, row in res["rows"].items():
         for seed, ood, why in row["policy_failures"]:
             print(f"  {m} {'OOD' if ood else 'in'} seed {seed}: {why}")

@@ -26,7 +26,22 @@ diva-plan      DiVA given N frames of an imagined plan, ``plan_fn(first_frame, p
 act-v          ACT on vision (and the gripper pose) only
 act-vl         + the regular prompt (OOD scenes: with absolute adjectives, "the left green cube")
 act-vlg        + the gesture image drawn from the expert demonstration's recorded gesture points
+video-vl       DiVA on the shipped V+L video model's plan for the regular prompt (OOD: with the
+               disambiguating adjectives)
+video-vg       DiVA on the V+G model's plan for the scene's gesture points (no text)
+video-vlg      DiVA on the V+L+G model's plan for the deictic prompt ("put this to there") and the
+               scene's gesture points
 =============  ===================================================================================
+
+The video methods plan once per episode, from the first frame; the gesture points are the scene's
+own task in pixels (:func:`ttlib.eval.alignment.intent_from_task`: the picked block's centre and the
+goal of its centre), so no expert demonstration is run. Each episode then records its plan's
+verdict by the alignment judge (``plan_aligned``, ``plan_reason``) and the plan's seconds apart from
+the policy's, so that a failure tells a misaligned plan from a policy that missed. A video model is
+loaded once per process (:class:`VideoPlanner`), so once per worker.
+
+A simulator error (``pybullet.error``, e.g. a lost physics server) ends that episode as a failure
+with the reason (``sim_crash``); the worker builds a new world and the run goes on.
 
 :func:`rollout_episode` runs one scene; :func:`run_rollouts` runs many in worker processes (one
 simulator and one copy of the policy each).
@@ -47,9 +62,13 @@ log = logging.getLogger(__name__)
 MAX_STEPS = 250            # the paper's rollout length (control steps)
 STOP_AFTER_SUCCESS = 5     # the paper ends an episode this many steps after the first success
 
-METHODS = ("expert", "diva-oracle", "diva-plan", "act-v", "act-vl", "act-vlg")
+METHODS = ("expert", "diva-oracle", "diva-plan", "act-v", "act-vl", "act-vlg",
+           "video-vl", "video-vg", "video-vlg")
 POLICY_KIND = {"diva-oracle": "diva", "diva-plan": "diva", "act-v": "act_v", "act-vl": "act_vl",
-               "act-vlg": "act_vlg"}
+               "act-vlg": "act_vlg", "video-vl": "diva", "video-vg": "diva", "video-vlg": "diva"}
+# The video model of each video method, and the EpisodeInfo prompt it is given (None: no text).
+VIDEO_MODEL = {"video-vl": "vdm_VL", "video-vg": "vdm_VG", "video-vlg": "vdm_VLG"}
+VIDEO_PROMPT = {"video-vl": "prompt", "video-vg": None, "video-vlg": "deictic_prompt"}
 # The `python -m ttlib reproduce` stage that trains (and ships) each kind's checkpoint.
 TRAIN_STAGE = {"diva": "train_diva", "act_v": "train_act_v", "act_vl": "train_act_vl",
                "act_vlg": "train_act_vlg"}
@@ -73,6 +92,15 @@ class EpisodeInfo:
     camera: object             # ttlib.sim.camera.Camera
     demo: object = None        # the expert's Episode of this scene, when the method asked for it
     demo_failure: str | None = None
+    intent: object = None      # ttlib.eval.alignment.Intent of the scene's own task (the judge's)
+
+    @property
+    def task_gesture(self) -> tuple:
+        """(pick_px, place_px) of the scene's own task: the picked block's centre and the goal of
+        its centre in the first frame (what a user clicks; no demonstration needed)."""
+        if self.intent is None:
+            raise RolloutFailure(f"seed {self.seed}: no intent was computed for this scene")
+        return tuple(map(float, self.intent.pick_px)), tuple(map(float, self.intent.goal_px))
 
     @property
     def gesture(self) -> dict | None:
@@ -196,18 +224,37 @@ class DiVARunner(PolicyRunner):
         self.plan_fn, self.plan_prompt = plan_fn, plan_prompt
         self.demo = "frames" if plan_fn is None else "gesture"
 
+    plan_record: dict | None = None     # the last imagined plan's verdict and seconds (reset)
+
     def plan_frames(self, first_frame, info: EpisodeInfo) -> np.ndarray:
         """The video plan: the demo's frames, or what plan_fn imagines from the first frame."""
         if self.plan_fn is None:
             return np.asarray(info.demo.frames)
         pick, place = require_gesture(info)
-        frames = np.asarray(self.plan_fn(first_frame, getattr(info, self.plan_prompt),
-                                         {"pick_px": pick, "place_px": place}))
+        return self.check_plan(self.plan_fn(first_frame, getattr(info, self.plan_prompt),
+                                            {"pick_px": pick, "place_px": place}))
+
+    def check_plan(self, frames) -> np.ndarray:
+        """An imagined plan as (T, H, W, 3) uint8 with T >= 2, or ValueError: a plan of another
+        shape is a bug in the planner, not a policy failing."""
+        frames = np.asarray(frames)
         H, W = self.config.image_hw
         if frames.ndim != 4 or frames.shape[1:] != (H, W, 3) or frames.dtype != np.uint8:
             raise ValueError(f"plan_fn must return (T, {H}, {W}, 3) uint8 frames, got "
                              f"{frames.shape} {frames.dtype}")
+        if len(frames) < 2:
+            raise ValueError(f"plan_fn must return at least 2 frames (the live frame and where it "
+                             f"goes), got {len(frames)}")
         return frames
+
+    def record_plan(self, frames: np.ndarray, seconds: float, info: EpisodeInfo, **extra) -> None:
+        """Judge an imagined plan against the scene's own task and keep it with its seconds."""
+        from ttlib.eval.alignment import judge
+
+        verdict = judge(frames, info.intent) if info.intent is not None else None
+        self.plan_record = {"plan_aligned": None if verdict is None else bool(verdict.aligned),
+                            "plan_reason": None if verdict is None else verdict.reason,
+                            "plan_seconds": float(seconds), "plan_frames": frames, **extra}
 
     def reset(self, scene, task, first_frame, info: EpisodeInfo) -> None:
         import torch
@@ -215,7 +262,11 @@ class DiVARunner(PolicyRunner):
         from ttlib.policy.goals import even_goal_indices
 
         super().reset(scene, task, first_frame, info)
+        self.plan_record = None
+        t0 = time.perf_counter()
         frames = self.plan_frames(first_frame, info)
+        if self.plan_fn is not None and self.plan_record is None:
+            self.record_plan(frames, time.perf_counter() - t0, info)
         idx = even_goal_indices(len(frames), self.config.num_goals).numpy()
         goals = torch.from_numpy(np.ascontiguousarray(frames[idx])).permute(0, 3, 1, 2)[None]
         with torch.no_grad():
@@ -253,6 +304,109 @@ class ACTRunner(PolicyRunner):
         self.extra_inputs = extra
 
 
+# -- planning in the loop: a shipped video model imagines the plan ---------------------------------
+_VIDEO_CACHE: dict = {}     # (model path, base path, autoencoder path) -> (model, autoencoder)
+
+
+def video_checkpoint(name: str, checkpoints_dir=None) -> Path:
+    """``<checkpoints>/<name>/checkpoint.pt`` of a video model (vdm_VL, vdm_VG, vdm_VLG, the UNet a
+    gesture branch joins, vdm_autoencoder); FileNotFoundError naming the reproduce stage."""
+    path = default_checkpoint(name, checkpoints_dir)
+    if not path.is_file():
+        raise FileNotFoundError(f"no video model checkpoint at {path}: make it with `python -m ttlib "
+                                f"reproduce --stages train_{name}`")
+    return path
+
+
+class VideoPlanner:
+    """The plan function of a video method: ``planner(first_frame, prompt, gesture, seed)`` -> the
+    plan (T, H, W, 3) uint8 by ``ttlib.vdm.generate`` with the profile's sampler settings.
+
+    It holds only checkpoint paths (checked when it is made), so it pickles to worker processes;
+    the models load on the first call or :meth:`load`, once per process (a module-level cache).
+    """
+
+    def __init__(self, name: str, checkpoints_dir=None, steps: int | None = None):
+        from ttlib.vdm.sampling import GESTURE_MODELS
+
+        if name not in VIDEO_MODEL.values():
+            raise ValueError(f"unknown video model {name!r}; expected one of {sorted(VIDEO_MODEL.values())}")
+        self.name, self.steps = name, steps
+        self.gesture = name in GESTURE_MODELS
+        self.paths = (video_checkpoint(name, checkpoints_dir),
+                      video_checkpoint(GESTURE_MODELS[name], checkpoints_dir) if self.gesture else None,
+                      video_checkpoint("vdm_autoencoder", checkpoints_dir))
+
+    def load(self):
+        """(model, autoencoder), loaded once per process; a checkpoint of the wrong kind is refused."""
+        if self.paths not in _VIDEO_CACHE:
+            from ttlib.vdm.training import load_autoencoder, load_video_model
+
+            path, base, ae = self.paths
+            if self.gesture:
+                from ttlib.vdm.controlnet import load_gesture_model
+
+                model = load_gesture_model(path, base=load_video_model(base))
+            else:
+                model = load_video_model(path)
+            if ("gesture_branch" in model.settings) != self.gesture:
+                raise ValueError(f"{path} holds a video model {'without' if self.gesture else 'with'} a "
+                                 f"gesture branch, but {self.name} is {'a' if self.gesture else 'no'} "
+                                 f"gesture model")
+            want = "V" if self.name == "vdm_VG" else "VL"
+            if model.mode != want:
+                raise ValueError(f"{path} holds a {model.mode} video model; {self.name} needs {want}")
+            _VIDEO_CACHE[self.paths] = (model.eval(), load_autoencoder(ae))
+        return _VIDEO_CACHE[self.paths]
+
+    def __call__(self, first_frame, prompt, gesture=None, seed: int = 0) -> np.ndarray:
+        from ttlib import config
+        from ttlib.vdm.sampling import generate
+
+        if gesture is not None and not self.gesture:
+            raise ValueError(f"{self.name} has no gesture branch, so it takes no gesture; the gesture "
+                             f"methods are video-vg and video-vlg")
+        if gesture is None and self.gesture:
+            raise ValueError(f"{self.name} is a gesture model: give gesture=(pick_px, place_px)")
+        if gesture is not None:
+            gesture = tuple(gesture.values()) if isinstance(gesture, dict) else tuple(gesture)
+            if len(gesture) != 2 or any(np.shape(g) != (2,) for g in gesture):
+                raise ValueError(f"a gesture is two (x, y) pixels (pick, place), got {gesture!r}")
+        model, ae = self.load()
+        sampler = config.profile().vdm.sampler
+        return generate(first_frame, prompt if model.mode == "VL" else None,
+                        steps=int(self.steps or sampler.steps), seed=int(seed),
+                        guidance=tuple(sampler.guidance), model=model, autoencoder=ae, gesture=gesture)
+
+
+class VideoPlanRunner(DiVARunner):
+    """DiVA on a video model's plan (``video-vl``, ``video-vg``, ``video-vlg``): the first frame,
+    the method's prompt and, for gesture models, the scene's own task's points go to the planner
+    once per episode; no expert demonstration is run."""
+
+    def __init__(self, model, name: str, planner: VideoPlanner, device: str = "cpu"):
+        super().__init__(model, name, planner, VIDEO_PROMPT[name] or "prompt", device)
+        self.planner, self.prompt_field = planner, VIDEO_PROMPT[name]
+        self.demo = None
+
+    def warm_up(self) -> None:
+        """Load the video model (and the text encoder) now, so no episode's plan seconds hold them."""
+        model, _ = self.planner.load()
+        if model.mode == "VL":
+            from ttlib.text import encode_tokens
+
+            encode_tokens(["warm up"])
+
+    def plan_frames(self, first_frame, info: EpisodeInfo) -> np.ndarray:
+        prompt = getattr(info, self.prompt_field) if self.prompt_field else None
+        gesture = info.task_gesture if self.planner.gesture else None
+        t0 = time.perf_counter()
+        frames = self.check_plan(self.planner(first_frame, prompt, gesture, seed=info.seed))
+        self.record_plan(frames, time.perf_counter() - t0, info, plan_prompt=prompt,
+                         plan_gesture=None if gesture is None else [list(g) for g in gesture])
+        return frames
+
+
 # -- building runners by name ---------------------------------------------------------------------
 def check_method(method: str) -> str:
     if method not in METHODS:
@@ -283,16 +437,20 @@ def resolve_checkpoint(method: str, checkpoint=None, checkpoints_dir=None) -> Pa
 
 
 def make_runner(method: str, checkpoint=None, *, plan_fn: Callable | None = None,
-                plan_prompt: str = "deictic_prompt", checkpoints_dir=None, device: str = "cpu"):
+                plan_prompt: str = "deictic_prompt", checkpoints_dir=None, device: str = "cpu",
+                planner: VideoPlanner | None = None):
     """A policy runner by method name (see the module docstring), its checkpoint loaded once.
 
     ``checkpoint``: a path (default ``data_samples/checkpoints/<kind>/checkpoint.pt``). A checkpoint
     of another kind of policy is refused. ``diva-plan`` needs ``plan_fn``; ``plan_prompt`` names the
-    :class:`EpisodeInfo` prompt it is given (``"deictic_prompt"`` or ``"prompt"``).
+    :class:`EpisodeInfo` prompt it is given (``"deictic_prompt"`` or ``"prompt"``). A video method
+    plans with ``planner`` (default: a :class:`VideoPlanner` of its model under ``checkpoints_dir``).
     """
     check_method(method)
     if method == "expert":
         return ExpertRunner()
+    if planner is not None and method not in VIDEO_MODEL:
+        raise ValueError(f"a planner is for the video methods {tuple(VIDEO_MODEL)}, not {method!r}")
     if method == "diva-plan" and plan_fn is None:
         raise ValueError("method 'diva-plan' needs plan_fn(first_frame, prompt, gesture) -> frames")
     if plan_fn is not None and method != "diva-plan":
@@ -306,6 +464,11 @@ def make_runner(method: str, checkpoint=None, *, plan_fn: Callable | None = None
     kind = POLICY_KIND[method]
     if model.config.kind != kind:
         raise ValueError(f"{path} holds a {model.config.kind} policy; method {method!r} needs {kind}")
+    if method in VIDEO_MODEL:
+        planner = planner or VideoPlanner(VIDEO_MODEL[method], checkpoints_dir)
+        if planner.name != VIDEO_MODEL[method]:
+            raise ValueError(f"method {method!r} plans with {VIDEO_MODEL[method]}, not {planner.name}")
+        return VideoPlanRunner(model, method, planner, device)
     if kind == "diva":
         return DiVARunner(model, method, plan_fn, plan_prompt, device)
     return ACTRunner(model, method, device)
@@ -324,12 +487,13 @@ def make_world():
 def episode_info(world, scene, task, seed: int, demo: str | None) -> EpisodeInfo:
     """The test scene's prompts and goal, plus the expert's demonstration when the method needs it
     (run first, on the same scene; ``demo="gesture"`` skips filming it)."""
+    from ttlib.eval.alignment import intent_from_task
     from ttlib.sim.tasks import deictic_prompt, goal_position, regular_prompt
 
     cam = world.camera
     info = EpisodeInfo(seed=int(seed), ood=bool(scene.ood), prompt=regular_prompt(scene, task, cam),
                        deictic_prompt=deictic_prompt(task), goal=goal_position(scene, task, cam),
-                       camera=cam)
+                       camera=cam, intent=intent_from_task(scene, task, cam))
     if demo is not None:
         from ttlib.sim.demo import run_expert_episode
 
@@ -393,8 +557,13 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
     feed :func:`ttlib.eval.failures.failure_mode`; ``trajectory`` is the picked block's
     (steps + 1, 3) path; ``frames`` (steps + 1, H, W, 3) when ``record_video``. A chunk that is not
     finite, or a :class:`RolloutFailure` from the runner, ends the episode as a failure with the
-    reason, never an exception.
+    reason, never an exception; so does a simulator error (``sim_crash`` True: the world it ran in
+    must be rebuilt). An imagined plan adds ``plan_aligned`` (the judge's verdict against the
+    scene's own task), ``plan_reason`` and ``plan_seconds`` (None for methods without one), and
+    ``plan`` (its frames) when ``record_video``; ``policy_seconds`` never includes the plan.
     """
+    import pybullet
+
     from ttlib import config
     from ttlib.sim.tasks import sample_episode_spec
 
@@ -403,12 +572,14 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
     own_world = world is None
     world = world or make_world()
     t0 = time.perf_counter()
+    steps, t_demo, policy_s, plan, scene_ood = 0, 0.0, 0.0, None, ood
     try:
         scene, task = sample_episode_spec(seed, ood, world.camera)
+        scene_ood = bool(scene.ood)
         config.seed_everything(int(seed))          # any randomness in a plan repeats per seed
-        t_demo = time.perf_counter()
+        t1 = time.perf_counter()
         info = episode_info(world, scene, task, seed, getattr(runner, "demo", None))
-        t_demo = time.perf_counter() - t_demo
+        t_demo = time.perf_counter() - t1
         world.reset(scene)
         obs = world.observation(render=True)
         frames = [obs["frame"]] if record_video else None
@@ -417,13 +588,13 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
         others = [i for i in range(len(start_z)) if i != task.pick]
         closest = float(np.linalg.norm(obs["ee_pose"][:2] - obs["block_poses"][task.pick, :2]))
         other_lift = 0.0                            # for ttlib.eval.failures: why an episode failed
-        policy_s, reason = 0.0, None
+        reason = None
         want_frames = bool(getattr(runner, "needs_frames", True))
         try:
             runner.reset(scene, task, obs["frame"], info)
         except RolloutFailure as e:
             reason = str(e)
-        steps = 0
+        plan = getattr(runner, "plan_record", None) if reason is None else None
         to_world = getattr(runner, "step_action", None)     # a policy's own action frame, per step
         while reason is None and steps < max_steps and not watch.done:
             q0 = time.perf_counter()
@@ -460,13 +631,36 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
                "prompt": info.prompt, "demo_failure": info.demo_failure,
                "trajectory": np.asarray(watch.traj, np.float32),
                "closest_approach_m": closest, "other_lift_m": other_lift,
-               "seconds": time.perf_counter() - t0, "demo_seconds": t_demo, "policy_seconds": policy_s}
+               "seconds": time.perf_counter() - t0, "demo_seconds": t_demo, "policy_seconds": policy_s,
+               "sim_crash": False, **_plan_fields(plan, record_video)}
         if record_video:
             out["frames"] = np.asarray(frames, dtype=np.uint8)
         return out
+    except pybullet.error as e:
+        reason = f"simulator crashed at step {steps}: {type(e).__name__}: {e}"
+        log.warning("seed %s: %s", seed, reason)
+        return {"seed": int(seed), "ood": scene_ood,
+                "method": getattr(runner, "name", None), "pick": False, "place": False,
+                "success": False, "steps": steps, "reason": reason, "first_success": None,
+                "relation": None, "prompt": None, "demo_failure": None,
+                "trajectory": np.zeros((0, 3), np.float32), "closest_approach_m": float("inf"),
+                "other_lift_m": 0.0, "seconds": time.perf_counter() - t0, "demo_seconds": t_demo,
+                "policy_seconds": policy_s, "sim_crash": True, **_plan_fields(plan, record_video),
+                **({"frames": np.zeros((0, world.camera.height, world.camera.width, 3), np.uint8)}
+                   if record_video else {})}
     finally:
         if own_world:
             world.close()
+
+
+def _plan_fields(plan: dict | None, with_frames: bool) -> dict:
+    """An episode's plan entries (None where the method imagines no plan)."""
+    plan = plan or {}
+    out = {k: plan.get(k) for k in ("plan_aligned", "plan_reason", "plan_seconds")}
+    out.update({k: v for k, v in plan.items() if k not in out and k != "plan_frames"})
+    if with_frames and plan.get("plan_frames") is not None:
+        out["plan"] = np.asarray(plan["plan_frames"], np.uint8)
+    return out
 
 
 # -- many episodes, in parallel --------------------------------------------------------------------
@@ -494,7 +688,7 @@ class EpisodeWorker:
     def __init__(self, spec: dict, runner=None):
         self.spec = spec
         self.runner = runner or make_runner(spec["method"], spec["checkpoint"], plan_fn=spec["plan_fn"],
-                                            plan_prompt=spec["plan_prompt"])
+                                            plan_prompt=spec["plan_prompt"], planner=spec.get("planner"))
         self.world = make_world()
         warm_up = getattr(self.runner, "warm_up", None)
         if warm_up is not None:
@@ -506,12 +700,20 @@ class EpisodeWorker:
         record = s["video_dir"] is not None or s["keep_frames"]
         res = rollout_episode(self.runner, seed, ood, s["max_steps"], record, self.world,
                               s["stop_after_success"])
+        if res["sim_crash"]:                 # the physics server is gone: the next episode gets a new one
+            self.world.close()
+            self.world = make_world()
         if s["video_dir"] is not None:
             tag = "ood" if res["ood"] else "in"
-            res["video"] = write_video(res["frames"], Path(s["video_dir"]) / f"{s['method']}_{seed}_{tag}",
-                                       s["video_format"], s["video_fps"])
+            stem = Path(s["video_dir"]) / f"{s['method']}_{seed}_{tag}"
+            res["video"] = write_video(res["frames"], stem, s["video_format"], s["video_fps"]) \
+                if len(res["frames"]) else []
+            if res.get("plan") is not None:       # the imagined plan beside the rollout
+                res["plan_video"] = write_video(res["plan"], stem.with_name(stem.name + "_plan"),
+                                                s["video_format"], s["video_fps"])
             if not s["keep_frames"]:
                 del res["frames"]
+                res.pop("plan", None)
         return res
 
     def close(self) -> None:
@@ -548,15 +750,19 @@ def _ood_flags(seeds: list, ood) -> list:
 def run_rollouts(method: str, seeds, ood=None, workers: int = 2, checkpoint=None,
                  video_dir=None, progress: bool = True, *, max_steps: int | None = None,
                  plan_fn: Callable | None = None, plan_prompt: str = "deictic_prompt",
-                 keep_frames: bool = False, video_format: str = "gif") -> list[dict]:
+                 keep_frames: bool = False, video_format: str = "gif", checkpoints_dir=None,
+                 planner: VideoPlanner | None = None) -> list[dict]:
     """Roll out ``method`` on each seed; returns one :func:`rollout_episode` dict per seed, in order.
 
     ``ood``: True / False / None (by seed range) for all seeds, or one flag per seed (so in- and
     out-of-distribution scenes share one pool). ``workers > 1``: spawned worker processes, each
     with its own simulator, one torch thread, and the checkpoint loaded once; a ``plan_fn`` must
     then be a module-level function (it is pickled). ``video_dir``: each episode's video is written
-    there (``<method>_<seed>_<in|ood>.gif``); ``keep_frames`` returns the frames too.
-    Everything is checked here first (method, checkpoint, plan_fn) so bad input fails at once.
+    there (``<method>_<seed>_<in|ood>.gif``, a video method's plan beside it as ``..._plan.gif``);
+    ``keep_frames`` returns the frames (and plans) too. A video method's models come from
+    ``checkpoints_dir`` (default data_samples/checkpoints) unless ``planner`` is given; each worker
+    loads them once. Everything is checked here first (method, checkpoints, plan_fn) so bad input
+    fails at once.
     """
     import multiprocessing as mp
 
@@ -569,12 +775,15 @@ def run_rollouts(method: str, seeds, ood=None, workers: int = 2, checkpoint=None
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
     roll = config.profile().rollout
+    if planner is None and check_method(method) in VIDEO_MODEL:
+        planner = VideoPlanner(VIDEO_MODEL[method], checkpoints_dir)   # paths checked here, models lazily
     spec = {"method": check_method(method), "checkpoint": resolve_checkpoint(method, checkpoint),
-            "plan_fn": plan_fn, "plan_prompt": plan_prompt,
+            "plan_fn": plan_fn, "plan_prompt": plan_prompt, "planner": planner,
             "max_steps": int(max_steps or roll.max_steps), "stop_after_success": roll.stop_after_success,
             "video_dir": None if video_dir is None else str(video_dir), "keep_frames": bool(keep_frames),
             "video_format": video_format, "video_fps": roll.video_fps}
-    runner = make_runner(method, spec["checkpoint"], plan_fn=plan_fn, plan_prompt=plan_prompt)
+    runner = make_runner(method, spec["checkpoint"], plan_fn=plan_fn, plan_prompt=plan_prompt,
+                         planner=planner)
     jobs = [(i, s, f) for i, (s, f) in enumerate(zip(seeds, flags))]
     workers = min(int(workers), max(1, len(jobs)))
     results: list = [None] * len(jobs)
