@@ -5,7 +5,8 @@ target point is the end effector's link 11 (``panda_grasptarget``, between the f
 into the frame with the episode's camera. That point, not the centre of the dark hand, is what a
 gesture needs: at the close frame it sits on the grasped block (measured on the 32 sample episodes:
 within 0.35 px of the recorded pick point, 0.3 px above it because the fingers close 4 mm above the
-block's centre), while the hand's own centre lies several pixels higher in the image.
+block's centre), while the dark hand's own centre lies about 3 px higher in the image (median
+over the same episodes; notebook 04, section 2).
 
 Network (CenterNet-style, output stride 2): a few 3 x 3 convolutions down to 1/4 resolution, one
 upsampling back to 1/2 with a skip connection, then two 1 x 1 heads on the 32 x 48 grid (at 64 x 96):
