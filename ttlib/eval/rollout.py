@@ -573,6 +573,7 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
     world = world or make_world()
     t0 = time.perf_counter()
     steps, t_demo, policy_s, plan, scene_ood = 0, 0.0, 0.0, None, ood
+    closest, other_lift = float("inf"), 0.0          # kept up to a crash, for ttlib.eval.failures
     try:
         scene, task = sample_episode_spec(seed, ood, world.camera)
         scene_ood = bool(scene.ood)
@@ -643,8 +644,8 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
                 "method": getattr(runner, "name", None), "pick": False, "place": False,
                 "success": False, "steps": steps, "reason": reason, "first_success": None,
                 "relation": None, "prompt": None, "demo_failure": None,
-                "trajectory": np.zeros((0, 3), np.float32), "closest_approach_m": float("inf"),
-                "other_lift_m": 0.0, "seconds": time.perf_counter() - t0, "demo_seconds": t_demo,
+                "trajectory": np.zeros((0, 3), np.float32), "closest_approach_m": closest,
+                "other_lift_m": other_lift, "seconds": time.perf_counter() - t0, "demo_seconds": t_demo,
                 "policy_seconds": policy_s, "sim_crash": True, **_plan_fields(plan, record_video),
                 **({"frames": np.zeros((0, world.camera.height, world.camera.width, 3), np.uint8)}
                    if record_video else {})}
