@@ -318,7 +318,7 @@ _PROFILES: dict[str, dict] = {
             "video_fps": 10,
         },
         "labeling": {  # automatic gesture labels (ttlib.labeling, notebook 04, `bench labeling`)
-            "notebook_steps": 1500,  # the shipped detector's recipe: 2.5 to 4 min on one fp32 core
+            "notebook_steps": 1500,  # the shipped detector's recipe: 2.5 to 5 min on one fp32 core
             "bench_episodes": 100,   # per test set: 6 to 9 min for 100 + 100 on one core (369 s, 557 s)
         },
     },
