@@ -199,3 +199,21 @@ def test_generate_with_a_gesture_model(trained, episodes, ae):
                  autoencoder=ae)
     with pytest.raises(ValueError, match="no gesture branch"):
         generate(ep.frames[0], "put this there", gesture=g, steps=2, model=tiny_base(), autoencoder=ae)
+
+
+def test_a_later_phase_starts_from_the_last_phases_branch(trained, episodes, ae, tmp_path, monkeypatch):
+    import ttlib.train as train_mod
+
+    base_path, shipped = trained
+    start = load_gesture_model(shipped, base=base_path).branch.state_dict()
+    seen = {}
+    real_fit = train_mod.fit
+
+    def spy(model, *args, **kwargs):      # the weights the second phase's training begins with
+        seen.update({k: v.clone() for k, v in model.branch.state_dict().items()})
+        return real_fit(model, *args, **kwargs)
+
+    monkeypatch.setattr(train_mod, "fit", spy)
+    train_gesture_branch(base_path, episodes, ae, run_dir=tmp_path / "phase2", steps=1, progress=False,
+                         profile_name="ci", settings={"batch_size": 2}, cache_dir=None, init=shipped)
+    assert seen and all(torch.allclose(seen[k].float(), v.float()) for k, v in start.items())

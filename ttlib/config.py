@@ -245,7 +245,10 @@ _PROFILES: dict[str, dict] = {
                         "schedule": "cosine", "ema_decay": 0.99, "ckpt_every": 100,
                         "deictic_p": 0.5, "latent_mask_p": 0.2, "conv_in_init": "copy",
                         "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
-                        "end_weight": 6.0, "data": ("train",)},
+                        "end_weight": 6.0, "data": ("train",),
+                        # then a second phase from the first one's branch: after 1,000 steps the plans
+                        # followed the gesture on 1 of 10 validation scenes
+                        "phases": ({}, {"steps": 1500})},
             "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models
         },
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch

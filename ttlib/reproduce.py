@@ -488,16 +488,20 @@ def _train_gesture_stage(name: str, base: str):
         from .data.episodes import load_folder
 
         episodes = [ep for f in folders for ep in load_folder(f, ood=False)]
-        res = train_gesture_branch(checkpoint_path(base), episodes, default_autoencoder(),
-                                   run_dir=config.RUNS / "controlnet" / name)
+        phases = config.profile_dict()["vdm"]["gesture"].get("phases") or ({},)
+        res, wall = None, 0.0
+        for i, phase in enumerate(phases):   # each phase starts from the last one's branch
+            run_dir = config.RUNS / "controlnet" / (name if i == 0 else f"{name}_phase{i + 1}")
+            res = train_gesture_branch(checkpoint_path(base), episodes, default_autoencoder(), run_dir=run_dir,
+                                       settings=phase, init=None if res is None else res.checkpoint)
+            wall += res.wall_time_s
         target = config.DATA_SAMPLES / "checkpoints" / name / "checkpoint.pt"
         export_branch(res.checkpoint, target)
         last = res.losses[-100:]
         from .train import update_metrics
 
-        update_metrics(target, {"train_wall_time_s": res.wall_time_s,
-                                "final_loss_mean_100": sum(last) / max(1, len(last))})
-        return {"checkpoint": str(target.relative_to(config.REPO_ROOT)), "wall_time_s": res.wall_time_s}
+        update_metrics(target, {"train_wall_time_s": wall, "final_loss_mean_100": sum(last) / max(1, len(last))})
+        return {"checkpoint": str(target.relative_to(config.REPO_ROOT)), "wall_time_s": wall}
     run.__doc__ = (f"Train the gesture ControlNet beside {base} ({'V+L+G' if base == 'vdm_VL' else 'V+G'}) "
                    f"on the profile's vdm.gesture data; ship data_samples/checkpoints/{name}.")
     return run

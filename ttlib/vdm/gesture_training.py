@@ -140,7 +140,7 @@ def gesture_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: f
 def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, settings: dict | None = None,
                          branch: dict | None = None, steps: int | None = None, profile_name: str | None = None,
                          progress: bool = True, cache_dir="auto", seed: int = 0, gestures=None,
-                         base_model=None):
+                         base_model=None, init=None):
     """Train a gesture branch beside the video model of ``base_checkpoint`` (V: V+G; V+L: V+L+G)
     with ``ttlib.train.fit``; returns fit's TrainResult (resumes from run_dir's checkpoint).
 
@@ -150,14 +150,16 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
     branch: BranchConfig fields (inputs, conv_in_init, latent_mask_p, square_scale); the inference
     key frames are measured on the episodes. gestures: one gesture dict per episode to train on
     instead of the recorded ones (e.g. automatic labels, notebook 04). base_model: a loaded base
-    instead of reading ``base_checkpoint`` (tests)."""
+    instead of reading ``base_checkpoint`` (tests). init: a gesture-branch checkpoint (a run's or a
+    shipped one) whose branch weights start this run: a later phase of the recipe."""
+    from ttlib import config
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
 
     from .training import _episodes, load_video_model
 
     v = profile_dict(profile_name)["vdm"]
-    s = {**v["gesture"], **(settings or {})}
+    s = {k: val for k, val in {**v["gesture"], **(settings or {})}.items() if k != "phases"}
     base = base_model if base_model is not None else load_video_model(base_checkpoint)
     bcfg = {k: s[k] for k in ("inputs", "conv_in_init", "latent_mask_p", "square_scale") if k in s}
     bcfg.update(branch or {})
@@ -170,6 +172,10 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
                               progress=progress, cache_dir=cache_dir)
     bcfg["frames"] = inference_key_frames(data.key_frame_table())
     model = GestureVideoModel(base, BranchConfig(**bcfg))
+    if init is not None:   # a later phase starts from the last one's branch
+        from .controlnet import load_gesture_model
+
+        model.branch.load_state_dict(load_gesture_model(init, base=base).branch.state_dict())
     tcfg = TrainConfig(steps=steps or s["steps"], batch_size=s["batch_size"], lr=s["lr"],
                        warmup_steps=s.get("warmup_steps", 100), schedule=s.get("schedule", "cosine"),
                        grad_clip=1.0, ckpt_every=s.get("ckpt_every", 200), seed=seed,
@@ -177,6 +183,7 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
                        progress=progress, log_every=10)
     provenance = {**branch_provenance(model, base_checkpoint if base_checkpoint is not None else "given"),
                   "clips": len(data), "stage": "stage2",
+                  "init": None if init is None else str(config.repo_relative(init)),
                   "training": {k: s[k] for k in sorted(s) if k not in ("data",)}}
     drop = float(v.get("cond_dropout", 0.1))
     weights = (float(s.get("motion_weight", 0.0)), float(s.get("block_weight", 0.0)),
