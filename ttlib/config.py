@@ -246,8 +246,10 @@ _PROFILES: dict[str, dict] = {
                         "deictic_p": 0.5, "latent_mask_p": 0.2, "conv_in_init": "copy",
                         "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
                         "end_weight": 6.0, "data": ("train",),
-                        # then a second phase from the first one's branch: after 1,000 steps the plans
-                        # followed the gesture on 1 of 10 validation scenes
+                        # then a second phase from the first one's branch. On one core with bf16 autocast
+                        # the phases took 2,101 s and 1,140 s; their plans followed the gesture on 2 and 3
+                        # of 16 validation scenes (V+L with the deictic prompt: 1): far from enough, so no
+                        # V+L+G is shipped yet (notes/LOG.md)
                         "phases": ({}, {"steps": 1500})},
             "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models
         },

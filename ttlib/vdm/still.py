@@ -1,7 +1,7 @@
 """The static-camera prior: what a plan leaves alone should look exactly like the live frame.
 
 The camera does not move, so every pixel of a plan that shows what the first frame showed should be
-that frame's pixel. Two things keep a sampled plan from it (notebook 02, section 11):
+that frame's pixel. Two things keep a sampled plan from it (notebook 02b, section 8):
 
 1. drift: latent cells of the table that no one touches wander a little from the first frame's
    latent z_0 (a median of about 0.15 per cell, against more than 1 where the arm or a block goes);
