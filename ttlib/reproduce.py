@@ -471,6 +471,13 @@ def stage_train_vdm_features(args) -> dict:
             "wall_time_s": res.wall_time_s}
 
 
+def stage_train_labeling_detector(args) -> dict:
+    """Record runs/labeling/train (the gripper detector's demonstrations) and train and ship data_samples/checkpoints/labeling_detector."""
+    from .labeling.detector import reproduce_stage
+
+    return reproduce_stage(args)
+
+
 def _train_gesture_stage(name: str, base: str):
     """A stage that trains the gesture branch beside the shipped ``base`` video model (vdm_V:
     V+G, vdm_VL: V+L+G) on the profile's ``vdm.gesture.data`` folders and ships it as ``name``."""
@@ -538,9 +545,12 @@ STAGES = {
     "train_vdm_V": _train_vdm_stage("stage1", "V", "train", "vdm_stage0"),
     "train_vdm_VL": _train_vdm_stage("stage1", "VL", "train", "vdm_stage0"),
     "train_vdm_features": stage_train_vdm_features,
+    "train_labeling_detector": stage_train_labeling_detector,
+    "bench_labeling": _bench("labeling", ["--episodes", "100"]),
     "train_vdm_VLG": _train_gesture_stage("vdm_VLG", "vdm_VL"),
     "train_vdm_VG": _train_gesture_stage("vdm_VG", "vdm_V"),
     "bench_vdm": _bench("vdm", []),
+    "bench_align": _bench("align", []),
     "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle,act-v,act-vl,act-vlg", "--episodes", "100",
                                           "--workers", "2"]),
 }
@@ -554,7 +564,8 @@ DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "
                   "record_train_twin", "record_train_twin_pair", "record_train_twin_second",
                   "record_train_twin_second_pair", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
-                  "train_vdm_features", "train_vdm_VLG", "train_vdm_VG", "bench_vdm", "train_diva", "train_act_v", "train_act_vl",
+                  "train_vdm_features", "train_vdm_VLG", "train_vdm_VG", "train_labeling_detector",
+                  "bench_labeling", "bench_vdm", "bench_align", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]
 
 
