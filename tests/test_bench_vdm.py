@@ -10,6 +10,15 @@ from ttlib import config
 from ttlib.data.episodes import load_folder, sample_episodes_dir
 
 
+def use_samples(monkeypatch, root):
+    """The ci profile, with ``root`` standing in for data_samples and no model loaded yet."""
+    from ttlib.vdm import sampling
+
+    monkeypatch.setenv("TT_PROFILE", "ci")
+    monkeypatch.setattr(config, "DATA_SAMPLES", root)
+    monkeypatch.setattr(sampling, "_CACHE", {})
+
+
 @pytest.fixture(scope="module")
 def tiny_checkpoints(tmp_path_factory):
     """vdm_autoencoder, vdm_stage0, vdm_V, vdm_VL and vdm_features, trained for a few steps (ci sizes)."""
@@ -36,11 +45,8 @@ def tiny_checkpoints(tmp_path_factory):
 
 def test_bench_vdm_json(tiny_checkpoints, monkeypatch, tmp_path):
     from ttlib.bench import vdm
-    from ttlib.vdm import sampling
 
-    monkeypatch.setenv("TT_PROFILE", "ci")
-    monkeypatch.setattr(config, "DATA_SAMPLES", tiny_checkpoints)
-    monkeypatch.setattr(sampling, "_CACHE", {})
+    use_samples(monkeypatch, tiny_checkpoints)
     out = tmp_path / "vdm.json"
     rc = vdm.main(["--episodes", "2", "--steps", "2", "--json", str(out), "--no-progress"])
     assert rc == 0
@@ -124,11 +130,8 @@ def tiny_gesture_checkpoints(tiny_checkpoints, tmp_path_factory):
 
 def test_bench_align_json_has_the_tables_shape(tiny_gesture_checkpoints, monkeypatch, tmp_path):
     from ttlib.bench import align
-    from ttlib.vdm import sampling
 
-    monkeypatch.setenv("TT_PROFILE", "ci")
-    monkeypatch.setattr(config, "DATA_SAMPLES", tiny_gesture_checkpoints)
-    monkeypatch.setattr(sampling, "_CACHE", {})
+    use_samples(monkeypatch, tiny_gesture_checkpoints)
     out = tmp_path / "align.json"
     assert align.main(["--episodes", "2", "--steps", "1", "--json", str(out), "--no-progress"]) == 0
     res = json.loads(out.read_text())
@@ -152,11 +155,8 @@ def test_bench_align_json_has_the_tables_shape(tiny_gesture_checkpoints, monkeyp
 
 def test_bench_align_refuses_an_unknown_row_and_names_a_missing_stage(tiny_checkpoints, monkeypatch, capsys):
     from ttlib.bench import align
-    from ttlib.vdm import sampling
 
-    monkeypatch.setenv("TT_PROFILE", "ci")
-    monkeypatch.setattr(config, "DATA_SAMPLES", tiny_checkpoints)
-    monkeypatch.setattr(sampling, "_CACHE", {})
+    use_samples(monkeypatch, tiny_checkpoints)
     assert align.main(["--episodes", "1", "--rows", "VL,XYZ"]) == 2
     assert "unknown rows" in capsys.readouterr().err
     assert align.main(["--episodes", "1", "--rows", "VLG"]) == 2          # not shipped in this folder

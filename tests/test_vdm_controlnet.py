@@ -3,9 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from ttlib.data.episodes import load_folder, sample_episodes_dir
 from ttlib.data.gestures import GREEN, RED, check_gesture, gesture_clip, key_frames, square_side
-from ttlib.vdm.autoencoder import AutoencoderConfig, KLAutoencoder
 from ttlib.vdm.controlnet import (BranchConfig, GestureVideoModel, export_branch, gesture_latents,
                                   load_gesture_model)
 from ttlib.vdm.gesture_training import GestureClipDataset, gesture_loss, inference_key_frames, train_gesture_branch
@@ -13,19 +11,9 @@ from ttlib.vdm.model import VideoModel
 from ttlib.vdm.sampling import generate
 from ttlib.vdm.unet import concat_first_frame
 
-TINY_UNET = {"channels": (8, 16), "attention": (False, True), "head_dim": 8}
+from test_vdm_training import TINY_UNET, ae, episodes  # noqa: F401 (the same tiny fixtures)
+
 HW = (64, 96)
-
-
-@pytest.fixture(scope="module")
-def episodes():
-    return load_folder(sample_episodes_dir(), ood=False, limit=4)
-
-
-@pytest.fixture(scope="module")
-def ae():
-    torch.manual_seed(0)
-    return KLAutoencoder(AutoencoderConfig(channels=(8, 16), decoder_blocks=1)).eval().requires_grad_(False)
 
 
 def tiny_base(mode="VL", seed=0, **unet):

@@ -266,7 +266,7 @@ stage_record_perturbed_turn = _record_stage("perturbed_turn", PERTURBED_TURN_EPI
 HALF_MIN_NUMEL = 1024   # weight tensors at least this big ship in float16
 
 
-def _half_weights(state: dict) -> dict:
+def half_weights(state: dict) -> dict:
     """Large float tensors as float16 (half the bytes; load_state_dict casts them back). Small
     ones (biases, norms, the action normalisers' tiny stds, the latent scale) stay float32."""
     import torch
@@ -288,7 +288,7 @@ def export_checkpoint(run_ckpt: Path, target: Path, half: bool = True) -> Path:
     if slim.get("ema") is not None:          # ship the averaged weights only
         slim["model"], slim["ema"] = slim["ema"], None
     if half:
-        slim["model"] = _half_weights(slim["model"])
+        slim["model"] = half_weights(slim["model"])
     target.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(target, slim)
     shutil.copyfile(run_ckpt.with_suffix(".json"), target.with_suffix(".json"))

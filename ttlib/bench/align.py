@@ -33,15 +33,11 @@ import time
 import numpy as np
 
 from ttlib.bench import write_json
+from ttlib.bench.vdm import plan_for, recorded_gesture
 
 ROWS = ("stage0", "V", "VL", "VG", "VLG")
 CHECKPOINTS = {"stage0": "vdm_stage0", "V": "vdm_V", "VL": "vdm_VL", "VG": "vdm_VG", "VLG": "vdm_VLG"}
 CLICK_NOISE_PX = 3.0
-
-
-def recorded_gesture(ep) -> tuple:
-    """The gesture a user would give for an episode's own task: (pick_px, place_px)."""
-    return tuple(ep.gesture["pick_px"]), tuple(ep.gesture["place_px"])
 
 
 def jitter_point(point, radius: float, rng: np.random.Generator, image_hw) -> tuple[float, float]:
@@ -69,14 +65,6 @@ def counterfactual_tasks(episodes, seed: int = 0):
             continue
         out.append((task, intent_from_task(Scene.from_dict(ep.scene), task, Camera.from_dict(ep.camera))))
     return out
-
-
-def plan(model, ae, ep, prompt, gesture, steps):
-    from ttlib.vdm.sampling import generate
-
-    has_branch = "gesture_branch" in model.settings
-    return generate(ep.frames[0], prompt if model.mode == "VL" else None, steps=steps, seed=int(ep.seed),
-                    model=model, autoencoder=ae, gesture=gesture if has_branch else None)
 
 
 def _rate(flags) -> float | None:
@@ -122,7 +110,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None, row
                 flags_k = []
                 for ep in eps:
                     t0 = time.perf_counter()
-                    video = plan(model, ae, ep, getattr(ep, kind) if kind else None, recorded_gesture(ep), steps)
+                    video = plan_for(model, ae, ep, getattr(ep, kind) if kind else None, recorded_gesture(ep), steps)
                     if r in times and kind == "prompt" and name == "in_distribution":
                         times[r].append(time.perf_counter() - t0)
                     flags_k.append(bool(judge(video, intent_of(ep)).aligned))
@@ -150,11 +138,11 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None, row
                 continue
             task, intent = ct
             g = (intent.pick_px, intent.goal_px)
-            clean.append(bool(judge(plan(models[r], ae, ep, deictic_prompt(task), g, steps), intent).aligned))
+            clean.append(bool(judge(plan_for(models[r], ae, ep, deictic_prompt(task), g, steps), intent).aligned))
             if r == "VLG":
                 hw = intent.image_hw
                 gn = (jitter_point(g[0], CLICK_NOISE_PX, rng, hw), jitter_point(g[1], CLICK_NOISE_PX, rng, hw))
-                noisy.append(bool(judge(plan(models[r], ae, ep, deictic_prompt(task), gn, steps), intent).aligned))
+                noisy.append(bool(judge(plan_for(models[r], ae, ep, deictic_prompt(task), gn, steps), intent).aligned))
         result["counterfactual"][r] = _rate(clean)
         if r == "VLG":
             result["click_noise_3px"][r] = _rate(noisy)

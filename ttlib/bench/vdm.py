@@ -74,20 +74,30 @@ def plans_for(model, ae, episodes, prompt_field: str | None, steps: int, progres
     latents are appended to ``latents`` where one is given (to decode them another way)."""
     from tqdm.auto import tqdm
 
-    from ttlib.vdm.sampling import generate
-
     out = []
     for ep in tqdm(episodes, desc=f"plans {model.mode} {prompt_field or ''}", disable=not progress,
                    leave=False):
         prompt = getattr(ep, prompt_field) if prompt_field else None
-        gesture = ((ep.gesture["pick_px"], ep.gesture["place_px"]) if "gesture_branch" in model.settings
-                   else None)   # a gesture model gets the recorded points of the scene's own task
-        plan, z = generate(ep.frames[0], prompt, steps=steps, seed=int(ep.seed), model=model,
-                           autoencoder=ae, return_latents=True, gesture=gesture)
+        plan, z = plan_for(model, ae, ep, prompt, recorded_gesture(ep), steps, return_latents=True)
         out.append(plan)
         if latents is not None:
             latents.append(z)
     return np.stack(out)
+
+
+def recorded_gesture(ep) -> tuple:
+    """The gesture a user would give for an episode's own task: (pick_px, place_px)."""
+    return tuple(ep.gesture["pick_px"]), tuple(ep.gesture["place_px"])
+
+
+def plan_for(model, ae, ep, prompt, gesture, steps: int, return_latents: bool = False):
+    """One plan from an episode's first frame, seeded by its seed: the prompt reaches a V+L model
+    only, the gesture a gesture model only."""
+    from ttlib.vdm.sampling import generate
+
+    return generate(ep.frames[0], prompt if model.mode == "VL" else None, steps=steps, seed=int(ep.seed),
+                    model=model, autoencoder=ae, return_latents=return_latents,
+                    gesture=gesture if "gesture_branch" in model.settings else None)
 
 
 def _chw(videos: np.ndarray) -> torch.Tensor:

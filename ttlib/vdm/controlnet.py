@@ -315,8 +315,9 @@ def export_branch(run_ckpt, target, half: bool = True):
     branch = {BRANCH_PREFIX + k[len("denoiser.net.branch."):]: v for k, v in state.items()
               if k.startswith("denoiser.net.branch.")}
     if half:
-        branch = {k: v.half() if v.is_floating_point() and v.numel() >= 1024 else v
-                  for k, v in branch.items()}
+        from ttlib.reproduce import half_weights
+
+        branch = half_weights(branch)
     slim = {**ckpt, "model": branch, "ema": None, "optimizer": None}
     target.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(target, slim)

@@ -111,7 +111,7 @@ def gesture_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: f
     from ttlib.diffusion.precond import edm_loss
 
     from .conditioning import apply_dropout, conditioning_dropout
-    from .model import P_MEAN, P_STD, _times, block_weights, end_weights, motion_weights
+    from .model import P_MEAN, P_STD, cell_weights
 
     net = getattr(model, "module", model)
     x0 = batch["latents"].float()
@@ -124,13 +124,7 @@ def gesture_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: f
         context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
     p = float(net.settings["gesture_branch"]["latent_mask_p"])
     keep = (torch.rand(b) >= p).to(x0.device) if p else None
-    cells = motion_weights(x0, motion_weight) if motion_weight else None
-    if block_weight:
-        key = "blocks" if block_weight_all else "track"
-        image_hw = batch["first_frames"].shape[-2:]
-        cells = _times(cells, block_weights(batch[key], image_hw, x0.shape[-2:], block_weight).to(x0.device))
-    if end_weight:
-        cells = _times(cells, end_weights(x0, end_weight))
+    cells = cell_weights(batch, x0, motion_weight, block_weight, block_weight_all, end_weight)
     gesture = batch["gesture"].float()
     loss = edm_loss(lambda x, s: net.denoise(x, s, first_latent, context, mask, gesture, keep), x0, sigmas,
                     weight=net.denoiser.loss_weight, element_weight=cells)

@@ -237,6 +237,33 @@ def _times(cells, more: torch.Tensor) -> torch.Tensor:
     return both / both.mean(dim=(1, 2, 3, 4), keepdim=True)
 
 
+def cell_weights(batch: dict, x0: torch.Tensor, motion_weight: float = 0.0, block_weight: float = 0.0,
+                 block_weight_all: bool = False, end_weight: float = 0.0,
+                 block_contrast: bool = False) -> torch.Tensor | None:
+    """The per-cell loss weights of a batch (B, T, 1, h, w), or None where every weight is off: the
+    motion weights (:func:`motion_weights`, on the batch's latents), times the block weights on the
+    named block or on every block (:func:`block_weights`, with ``block_contrast`` each block's bump
+    scaled by :func:`contrast_emphasis`), times the end weights (:func:`end_weights`), scaled back
+    to mean 1. x0: what is diffused (its latent size and device)."""
+    cells = motion_weights(batch["latents"].float(), motion_weight) if motion_weight else None
+    if block_weight:
+        key = "blocks" if block_weight_all else "track"
+        if key not in batch:
+            raise ValueError(f"block_weight > 0 needs clips with their {key} (ClipDataset(points=True))")
+        if block_contrast and not block_weight_all:
+            raise ValueError("block_contrast weighs each block against the scene's others: it needs "
+                             "block_weight_all")
+        image_hw = batch["first_frames"].shape[-2:]
+        emphasis = (contrast_emphasis(batch["latents"][:, 0], batch[key][:, 0], image_hw)
+                    if block_contrast else None)
+        on_blocks = block_weights(batch[key], image_hw, x0.shape[-2:], block_weight,
+                                  emphasis=emphasis).to(x0.device)
+        cells = _times(cells, on_blocks)
+    if end_weight:
+        cells = _times(cells, end_weights(x0, end_weight))
+    return cells
+
+
 LOCATOR_SIGMAS = (20.0, 80.0)   # the locator's clips: noise at which the frames say nothing
 
 
@@ -290,22 +317,7 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
         context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
         if not k:
             keep = ~(drop_ctx | drop_lat)
-    cells = motion_weights(batch["latents"].float(), motion_weight) if motion_weight else None
-    if block_weight:
-        key = "blocks" if block_weight_all else "track"
-        if key not in batch:
-            raise ValueError(f"block_weight > 0 needs clips with their {key} (ClipDataset(points=True))")
-        if block_contrast and not block_weight_all:
-            raise ValueError("block_contrast weighs each block against the scene's others: it needs "
-                             "block_weight_all")
-        image_hw = batch["first_frames"].shape[-2:]
-        emphasis = (contrast_emphasis(batch["latents"][:, 0], batch[key][:, 0], image_hw)
-                    if block_contrast else None)
-        on_blocks = block_weights(batch[key], image_hw, x0.shape[-2:], block_weight,
-                                  emphasis=emphasis).to(x0.device)
-        cells = _times(cells, on_blocks)
-    if end_weight:
-        cells = _times(cells, end_weights(x0, end_weight))
+    cells = cell_weights(batch, x0, motion_weight, block_weight, block_weight_all, end_weight, block_contrast)
     weight = net.denoiser.loss_weight
     if k and not locator_diffuse:   # the locator's clips count nothing in the diffusion loss
         in_diffusion = (torch.arange(b, device=x0.device) < b - k).float() * b / (b - k)
