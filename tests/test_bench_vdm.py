@@ -172,3 +172,24 @@ def test_jittered_clicks_stay_within_the_radius_and_the_frame():
     assert max(d) <= 3.0 + 1e-9 and max(d) > 2.0
     edge = [jitter_point((0.0, 63.0), 3.0, rng, (64, 96)) for _ in range(50)]
     assert all(0 <= x <= 95 and 0 <= y <= 63 for x, y in edge)
+
+
+def test_bench_align_measures_a_row_from_a_checkpoint_of_ones_own(tiny_gesture_checkpoints, monkeypatch,
+                                                                  tmp_path, capsys):
+    from ttlib.bench import align
+
+    use_samples(monkeypatch, tiny_gesture_checkpoints)
+    own = tiny_gesture_checkpoints / "checkpoints" / "vdm_VLG" / "checkpoint.pt"
+    out = tmp_path / "val.json"
+    assert align.main(["--episodes", "1", "--steps", "1", "--rows", "VLG", "--checkpoint", f"VLG={own}",
+                       "--json", str(out), "--no-progress"]) == 0
+    res = json.loads(out.read_text())
+    assert res["checkpoints"]["VLG"].endswith("checkpoint.pt") and set(res["rows"]) == {"VLG"}
+    with pytest.raises(SystemExit):
+        align.main(["--rows", "VLG", "--checkpoint", "XYZ=a.pt"])
+    assert "ROW=PATH" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        align.main(["--rows", "VLG", "--checkpoint", f"VLG={tmp_path / 'none.pt'}"])
+    assert "does not exist" in capsys.readouterr().err
+    assert align.main(["--episodes", "1", "--rows", "VL", "--checkpoint", f"VLG={own}"]) == 2
+    assert "not among --rows" in capsys.readouterr().err

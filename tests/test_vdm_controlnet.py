@@ -205,3 +205,51 @@ def test_a_later_phase_starts_from_the_last_phases_branch(trained, episodes, ae,
     train_gesture_branch(base_path, episodes, ae, run_dir=tmp_path / "phase2", steps=1, progress=False,
                          profile_name="ci", settings={"batch_size": 2}, cache_dir=None, init=shipped)
     assert seen and all(torch.allclose(seen[k].float(), v.float()) for k, v in start.items())
+
+
+# -- the locator's losses through the branch, and the tuned UNet ---------------------------------------
+def test_the_locator_losses_reach_the_branch_through_the_frozen_unet(episodes, ae):
+    model = GestureVideoModel(tiny_base(locator=True)).train()
+    data = GestureClipDataset(episodes, ae, num_frames=4, progress=False, deictic_p=1.0)
+    batch = data.sample(3, torch.Generator().manual_seed(0))
+    torch.manual_seed(0)
+    loss, info = gesture_loss(model, batch, cond_dropout=0.0, locator_weight=1.0, track_weight=1.0,
+                              locator_clips=1)
+    assert info["locator_loss"] > 0 and info["track_loss"] > 0
+    # the locator's part alone: the UNet's frozen head reads features the branch's residuals change
+    model.zero_grad()
+    torch.manual_seed(0)
+    l1, _ = gesture_loss(model, batch, cond_dropout=0.0, locator_weight=1.0, locator_clips=1)
+    l1.backward()
+    assert model.branch.zero_convs[0].weight.grad.abs().sum() > 0
+    assert all(p.grad is None for p in model.unet.parameters())
+    with pytest.raises(ValueError, match="locator_clips"):
+        gesture_loss(model, batch, locator_weight=1.0, locator_clips=3)
+    with pytest.raises(ValueError, match="locator=True"):
+        gesture_loss(GestureVideoModel(tiny_base()), batch, locator_weight=1.0)
+
+
+def test_a_tuned_unet_trains_its_own_copy_and_ships_with_the_branch(episodes, ae, tmp_path):
+    from ttlib.train import CHECKPOINT_FORMAT, save_checkpoint
+    from ttlib.vdm.controlnet import unet_fingerprint
+
+    base = tiny_base()
+    base_path = tmp_path / "base.pt"
+    save_checkpoint(base_path, {"format": CHECKPOINT_FORMAT, "step": 0, "model": base.state_dict(),
+                                "optimizer": None, "ema": None, "config": {"video_model": base.settings}})
+    res = train_gesture_branch(base_path, episodes, ae, run_dir=tmp_path / "run", steps=2, progress=False,
+                               profile_name="ci", settings={"batch_size": 2, "lr": 1e-2, "ema_decay": None},
+                               branch={"tune_unet": True}, cache_dir=None)
+    shipped = export_branch(res.checkpoint, tmp_path / "ship" / "checkpoint.pt")
+    raw = torch.load(shipped, weights_only=True)["model"]
+    assert any(k.startswith("unet.") for k in raw) and any(k.startswith("branch.") for k in raw)
+    fresh = tiny_base()
+    before = unet_fingerprint(fresh.denoiser.net.unet)
+    model = load_gesture_model(shipped, base=fresh)
+    assert model.settings["gesture_branch"]["tune_unet"] is True
+    assert unet_fingerprint(fresh.denoiser.net.unet) == before          # the base keeps its own UNet
+    assert model.unet is not fresh.denoiser.net.unet
+    tuned = torch.load(res.checkpoint, weights_only=True)["model"]
+    w = "denoiser.net.unet.conv_out.weight"
+    assert not torch.equal(tuned[w], fresh.denoiser.net.unet.conv_out.weight)      # it trained
+    assert torch.allclose(model.unet.conv_out.weight, tuned[w].float(), atol=1e-3)   # and shipped

@@ -22,6 +22,9 @@ task's kind (near: in front of, behind, left of, right of; stack: on top of).
 against the gestured intent. ``click_noise_3px``: the same counterfactual gestures with each point
 moved by up to 3 px in a random direction (a learner's click): V+L+G's alignment must hold.
 
+``--checkpoint ROW=PATH`` measures a row from a checkpoint of one's own (a training run's), as a
+ship rule is fixed on validation seeds before the shipped model is measured on the test seeds.
+
 ``seconds_per_plan``: the mean time of one V+L and one V+L+G plan in this run, on this machine.
 """
 from __future__ import annotations
@@ -29,6 +32,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -71,8 +75,22 @@ def _rate(flags) -> float | None:
     return float(np.mean(flags)) if len(flags) else None
 
 
+def load_row(row: str, path):
+    """A row's model from a checkpoint of one's own instead of the shipped one (a training run's
+    checkpoint, to fix a ship rule on validation seeds): a gesture row's branch goes beside the
+    shipped UNet it names."""
+    from ttlib.vdm.controlnet import load_gesture_model
+    from ttlib.vdm.sampling import GESTURE_MODELS, default_model
+    from ttlib.vdm.training import load_video_model
+
+    name = CHECKPOINTS[row]
+    if name in GESTURE_MODELS:
+        return load_gesture_model(path, base=default_model(GESTURE_MODELS[name]))
+    return load_video_model(path)
+
+
 def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None, rows=ROWS,
-        progress: bool = True) -> dict:
+        progress: bool = True, checkpoints: dict | None = None) -> dict:
     from tqdm.auto import tqdm
 
     from ttlib import config
@@ -87,9 +105,14 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None, row
     unknown = [r for r in rows if r not in ROWS]
     if unknown:
         raise ValueError(f"unknown rows {unknown}: choose from {list(ROWS)}")
-    paths = {r: checkpoint_path(CHECKPOINTS[r]) for r in rows}    # fail early, naming the stage
+    checkpoints = dict(checkpoints or {})
+    unknown = [r for r in checkpoints if r not in rows]
+    if unknown:
+        raise ValueError(f"--checkpoint names rows {unknown} that are not among --rows {list(rows)}")
+    # fail early, naming the stage
+    paths = {r: checkpoints[r] if r in checkpoints else checkpoint_path(CHECKPOINTS[r]) for r in rows}
     ae = default_autoencoder()
-    models = {r: default_model(CHECKPOINTS[r]) for r in rows}
+    models = {r: load_row(r, paths[r]) if r in checkpoints else default_model(CHECKPOINTS[r]) for r in rows}
     all_seeds, flags = choose_seeds(episodes, seeds, ood_seeds)
     ind, failed_ind = record_scenes([s for s, f in zip(all_seeds, flags) if not f], False, progress)
     ood, failed_ood = record_scenes([s for s, f in zip(all_seeds, flags) if f], True, progress)
@@ -194,15 +217,26 @@ def main(argv=None) -> int:
     ap.add_argument("--ood-seeds", help="OOD scenes C:D from their own range")
     ap.add_argument("--steps", type=int, help="Heun steps per plan (default: the profile's)")
     ap.add_argument("--rows", default=",".join(ROWS), help=f"which models (default: {','.join(ROWS)})")
+    ap.add_argument("--checkpoint", action="append", default=[], metavar="ROW=PATH",
+                    help="measure ROW from this checkpoint instead of the shipped one (a training run's, "
+                         "on validation seeds); repeatable")
     ap.add_argument("--json", help="write the result to this file")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
+    checkpoints = {}
+    for item in args.checkpoint:
+        row, sep, path = item.partition("=")
+        if not sep or row not in ROWS:
+            ap.error(f"--checkpoint takes ROW=PATH with ROW one of {', '.join(ROWS)}, got {item!r}")
+        if not Path(path).exists():
+            ap.error(f"--checkpoint {row}: {path} does not exist")
+        checkpoints[row] = Path(path)
     try:
         res = run(args.episodes, _range(args.seeds), _range(args.ood_seeds), args.steps,
                   rows=tuple(r.strip() for r in args.rows.split(",") if r.strip()),
-                  progress=not args.no_progress)
+                  progress=not args.no_progress, checkpoints=checkpoints)
     except (FileNotFoundError, ValueError) as err:
         print(f"bench align: {err}", file=sys.stderr)
         return 2

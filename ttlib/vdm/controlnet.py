@@ -52,15 +52,19 @@ class BranchConfig:
     that a training clip's first-frame latent is zeroed on the branch side. ``square_scale``: the
     gesture squares' size against the official code's (0.5 and 2 for the ablations). ``frames``: the
     clip frames that carry the two points at inference (set from the training data: the median key
-    frames of its clips, see :func:`inference_key_frames`)."""
+    frames of its clips, see :func:`inference_key_frames`). ``tune_unet``: False (the paper's
+    stage 2) keeps the UNet frozen; True trains a copy of it beside the branch, and the checkpoint
+    then carries that copy (the base it started from is left as it was)."""
     inputs: str = "concat"
     conv_in_init: str = "copy"
     latent_mask_p: float = 0.2
     square_scale: float = 1.0
     frames: tuple = (2, 5)
+    tune_unet: bool = False
 
     def __post_init__(self):
         self.frames = tuple(int(f) for f in self.frames)
+        self.tune_unet = bool(self.tune_unet)
         if self.inputs not in INPUTS:
             raise ValueError(f"inputs must be one of {INPUTS}, got {self.inputs!r}")
         if self.conv_in_init not in CONV_IN_INITS:
@@ -153,7 +157,8 @@ class GestureUNet(nn.Module):
 class GestureVideoModel(nn.Module):
     """A trained video model (V or V+L) with a gesture branch: V+G or V+L+G.
 
-    The base's conditioner and UNet are frozen (``requires_grad`` off); only ``branch`` trains.
+    The base's conditioner and UNet are frozen (``requires_grad`` off); only ``branch`` trains, and
+    with ``tune_unet`` a copy of the UNet beside it (the base keeps its own).
     ``denoise(x, sigma, first_latent, context, mask, gesture, branch_keep=None)`` is D(x; sigma)."""
 
     def __init__(self, base, cfg: BranchConfig | dict | None = None):
@@ -164,6 +169,8 @@ class GestureVideoModel(nn.Module):
                              "themselves (target 'latents')")
         base.requires_grad_(False)
         unet = base.denoiser.net.unet
+        if cfg.tune_unet:   # its own copy: a cached base model (sampling.default_model) stays as it was
+            unet = copy.deepcopy(unet).requires_grad_(True)
         self.conditioner = base.conditioner
         branch = GestureBranch(unet, cfg).requires_grad_(True)   # the copies of frozen weights train
         self.denoiser = Precond(GestureUNet(unet, branch), sigma_data=1.0, scaling="v")
@@ -255,6 +262,7 @@ def branch_provenance(model: GestureVideoModel, base_checkpoint) -> dict:
 
 
 BRANCH_PREFIX = "branch."
+UNET_PREFIX = "unet."   # a tuned UNet (``tune_unet``) ships beside its branch
 
 
 def load_gesture_model(path, base=None) -> GestureVideoModel:
@@ -293,17 +301,23 @@ def load_gesture_model(path, base=None) -> GestureVideoModel:
                          f"names, {info['base_checkpoint']}, or retrain the branch")
     model = GestureVideoModel(base, info["gesture_branch"])
     state = ckpt["ema"] if ckpt.get("ema") is not None else ckpt["model"]
-    branch = {k[len(BRANCH_PREFIX):]: v for k, v in state.items() if k.startswith(BRANCH_PREFIX)}
-    if not branch:   # a training run's checkpoint holds the whole model
-        branch = {k[len("denoiser.net.branch."):]: v for k, v in state.items()
-                  if k.startswith("denoiser.net.branch.")}
-    model.branch.load_state_dict(branch)
+    model.branch.load_state_dict(_part(state, BRANCH_PREFIX, "denoiser.net.branch."))
+    if model.settings["gesture_branch"].get("tune_unet"):
+        model.unet.load_state_dict({k: v.float() for k, v in _part(state, UNET_PREFIX, "denoiser.net.unet.").items()})
     return model.eval().requires_grad_(False)
+
+
+def _part(state: dict, shipped: str, run: str) -> dict:
+    """One part's weights from a shipped checkpoint (keys ``shipped``...) or a training run's (the
+    whole model: keys ``run``...), without the prefix."""
+    got = {k[len(shipped):]: v for k, v in state.items() if k.startswith(shipped)}
+    return got or {k[len(run):]: v for k, v in state.items() if k.startswith(run)}
 
 
 def export_branch(run_ckpt, target, half: bool = True):
     """Ship a training run's gesture branch: its averaged weights alone (the UNet it goes beside is
-    shipped on its own), large tensors in float16, with the run's provenance JSON beside it."""
+    shipped on its own; a tuned UNet, ``tune_unet``, ships with it), large tensors in float16, with
+    the run's provenance JSON beside it."""
     import shutil
     from pathlib import Path
 
@@ -314,6 +328,9 @@ def export_branch(run_ckpt, target, half: bool = True):
     state = ckpt["ema"] if ckpt.get("ema") is not None else ckpt["model"]
     branch = {BRANCH_PREFIX + k[len("denoiser.net.branch."):]: v for k, v in state.items()
               if k.startswith("denoiser.net.branch.")}
+    if ckpt.get("config", {}).get(CHECKPOINT_KEY, {}).get("gesture_branch", {}).get("tune_unet"):
+        branch.update({UNET_PREFIX + k[len("denoiser.net.unet."):]: v for k, v in state.items()
+                       if k.startswith("denoiser.net.unet.")})
     if half:
         from ttlib.reproduce import half_weights
 

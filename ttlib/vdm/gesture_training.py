@@ -98,7 +98,8 @@ def inference_key_frames(table: torch.Tensor) -> tuple[int, int]:
 
 def gesture_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: float = 0.0,
                  block_weight: float = 0.0, block_weight_all: bool = False,
-                 end_weight: float = 0.0) -> tuple[torch.Tensor, dict]:
+                 end_weight: float = 0.0, locator_weight: float = 0.0, track_weight: float = 0.0,
+                 locator_clips: int = 0) -> tuple[torch.Tensor, dict]:
     """The EDM loss of a gesture model on one batch of :class:`GestureClipDataset`.
 
     As ``ttlib.vdm.model.video_loss``: ln sigma ~ N(0.7, 1.6^2), weight 1 / c_out^2, conditioning
@@ -106,29 +107,46 @@ def gesture_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: f
     the branch alike, as guidance's unconditional branch does at sampling), and the optional cell
     weights. Besides, each clip's first-frame latent is masked on the branch side with probability
     ``latent_mask_p`` (the branch's config). The gesture itself is never dropped: a gesture model
-    is always given one."""
+    is always given one.
+
+    locator_weight / track_weight > 0 add the UNet's locator losses (``ttlib.vdm.model.
+    locator_terms``), read on the UNet's features *with* the branch's residuals: with the deictic
+    prompt only the gesture can say which block moves, where it goes and where it is in every frame,
+    so these losses ask the branch for exactly that. ``locator_clips`` = k: the batch's last k clips
+    are noised at sigma 20-80 (where the frames say nothing), never dropped, and the locator's
+    losses read them alone (k = 0: every clip that kept its conditioning); they count in the
+    diffusion loss too."""
     from ttlib.diffusion.noise import sample_log_normal_sigmas
     from ttlib.diffusion.precond import edm_loss
 
     from .conditioning import apply_dropout, conditioning_dropout
-    from .model import P_MEAN, P_STD, cell_weights
+    from .model import P_MEAN, P_STD, cell_weights, locator_sigmas, locator_terms
 
     net = getattr(model, "module", model)
     x0 = batch["latents"].float()
     b = x0.shape[0]
-    sigmas = sample_log_normal_sigmas(b, P_MEAN, P_STD, device=x0.device)
+    k = int(locator_clips) if (locator_weight or track_weight) else 0
+    if not 0 <= k < b:
+        raise ValueError(f"locator_clips must be in [0, {b}) for a batch of {b} clips, got {locator_clips}")
+    sigmas = locator_sigmas(sample_log_normal_sigmas(b, P_MEAN, P_STD, device=x0.device), k)
     context, mask = net.context(batch["first_frames"], batch["prompts"])
     first_latent = batch["first_latent"].float()
+    keep_loc = torch.arange(b) >= b - k if k else torch.ones(b, dtype=torch.bool)
     if cond_dropout:
         drop_ctx, drop_lat = conditioning_dropout(b, cond_dropout)
+        drop_ctx[b - k:], drop_lat[b - k:] = False, False
         context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
+        if not k:
+            keep_loc = ~(drop_ctx | drop_lat)
     p = float(net.settings["gesture_branch"]["latent_mask_p"])
     keep = (torch.rand(b) >= p).to(x0.device) if p else None
     cells = cell_weights(batch, x0, motion_weight, block_weight, block_weight_all, end_weight)
     gesture = batch["gesture"].float()
     loss = edm_loss(lambda x, s: net.denoise(x, s, first_latent, context, mask, gesture, keep), x0, sigmas,
                     weight=net.denoiser.loss_weight, element_weight=cells)
-    return loss, {"sigma_median": float(sigmas.median())}
+    extra, info = locator_terms(net.unet, batch, x0.shape[-2:], keep_loc, locator_weight, track_weight)
+    info["sigma_median"] = float(sigmas.median())
+    return loss + extra, info
 
 
 def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, settings: dict | None = None,
@@ -140,8 +158,9 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
 
     episodes: demonstrations (a folder or a list, each with its gesture). settings: replace the
     profile's ``vdm.gesture`` training settings (steps, batch_size, lr, warmup_steps, schedule,
-    ema_decay, ckpt_every, deictic_p, motion_weight, block_weight, block_weight_all, end_weight).
-    branch: BranchConfig fields (inputs, conv_in_init, latent_mask_p, square_scale); the inference
+    ema_decay, ckpt_every, deictic_p, motion_weight, block_weight, block_weight_all, end_weight,
+    locator_weight, track_weight, locator_clips).
+    branch: BranchConfig fields (inputs, conv_in_init, latent_mask_p, square_scale, tune_unet); the inference
     key frames are measured on the episodes. gestures: one gesture dict per episode to train on
     instead of the recorded ones (e.g. automatic labels, notebook 04). base_model: a loaded base
     instead of reading ``base_checkpoint`` (tests). init: a gesture-branch checkpoint (a run's or a
@@ -155,7 +174,7 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
     v = profile_dict(profile_name)["vdm"]
     s = {k: val for k, val in {**v["gesture"], **(settings or {})}.items() if k != "phases"}
     base = base_model if base_model is not None else load_video_model(base_checkpoint)
-    bcfg = {k: s[k] for k in ("inputs", "conv_in_init", "latent_mask_p", "square_scale") if k in s}
+    bcfg = {k: s[k] for k in ("inputs", "conv_in_init", "latent_mask_p", "square_scale", "tune_unet") if k in s}
     bcfg.update(branch or {})
     if cache_dir == "auto":
         cache_dir = Path(run_dir).parent / "latent_cache" if run_dir is not None else None
@@ -169,7 +188,10 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
     if init is not None:   # a later phase starts from the last one's branch
         from .controlnet import load_gesture_model
 
-        model.branch.load_state_dict(load_gesture_model(init, base=base).branch.state_dict())
+        start = load_gesture_model(init, base=base)
+        model.branch.load_state_dict(start.branch.state_dict())
+        if model.settings["gesture_branch"]["tune_unet"]:   # a tuned UNet goes on from its last phase
+            model.unet.load_state_dict(start.unet.state_dict())
     tcfg = TrainConfig(steps=steps or s["steps"], batch_size=s["batch_size"], lr=s["lr"],
                        warmup_steps=s.get("warmup_steps", 100), schedule=s.get("schedule", "cosine"),
                        grad_clip=1.0, ckpt_every=s.get("ckpt_every", 200), seed=seed,
@@ -181,6 +203,8 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
                   "training": {k: s[k] for k in sorted(s) if k not in ("data",)}}
     drop = float(v.get("cond_dropout", 0.1))
     weights = (float(s.get("motion_weight", 0.0)), float(s.get("block_weight", 0.0)),
-               bool(s.get("block_weight_all", False)), float(s.get("end_weight", 0.0)))
+               bool(s.get("block_weight_all", False)), float(s.get("end_weight", 0.0)),
+               float(s.get("locator_weight", 0.0)), float(s.get("track_weight", 0.0)),
+               int(s.get("locator_clips", 0)))
     return fit(model, lambda m, batch: gesture_loss(m, batch, drop, *weights), data.sample, tcfg,
                run_dir=run_dir, config=provenance)

@@ -267,6 +267,36 @@ def cell_weights(batch: dict, x0: torch.Tensor, motion_weight: float = 0.0, bloc
 LOCATOR_SIGMAS = (20.0, 80.0)   # the locator's clips: noise at which the frames say nothing
 
 
+def locator_sigmas(sigmas: torch.Tensor, k: int) -> torch.Tensor:
+    """The batch's sigmas with its last k clips redrawn log-uniform in LOCATOR_SIGMAS (in place)."""
+    if k:
+        lo, hi = (math.log(v) for v in LOCATOR_SIGMAS)
+        sigmas[-k:] = torch.exp(lo + (hi - lo) * torch.rand(k, device=sigmas.device))
+    return sigmas
+
+
+def locator_terms(unet, batch: dict, latent_hw, keep, locator_weight: float = 0.0,
+                  track_weight: float = 0.0) -> tuple[torch.Tensor, dict]:
+    """The locator's two losses after a forward pass of ``unet`` (``ttlib.vdm.locator``): its two
+    points against the batch's ``points`` and its track against the batch's ``track``, each times
+    its weight, on the clips ``keep`` (B,) bool. Returns (their weighted sum, their values)."""
+    from .locator import locator_loss, point_maps
+
+    total, info = torch.zeros(()), {}
+    for w, key, name in ((locator_weight, "points", "locator"), (track_weight, "track", "track")):
+        if not w:
+            continue
+        if unet.locator is None or key not in batch:
+            raise ValueError(f"{name}_weight > 0 needs a UNet with locator=True and clips with their "
+                             f"{key} (ClipDataset(points=True))")
+        targets = point_maps(batch[key], batch["first_frames"].shape[-2:], latent_hw)
+        logits = unet.last_locator if key == "points" else unet.last_track
+        part = locator_loss(logits, targets.to(logits.device), keep)
+        total = total.to(part.device) + float(w) * part
+        info[f"{name}_loss"] = float(part.detach())
+    return total, info
+
+
 def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: float = 0.0,
                locator_weight: float = 0.0, locator_clips: int = 0,
                locator_diffuse: bool = False, track_weight: float = 0.0,
@@ -304,9 +334,7 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
     if not 0 <= k < b:
         raise ValueError(f"locator_clips must be in [0, {b}) for a batch of {b} clips, got {locator_clips}")
     sigmas = sample_log_normal_sigmas(b, P_MEAN, P_STD, device=x0.device)
-    if k:
-        lo, hi = (math.log(v) for v in LOCATOR_SIGMAS)
-        sigmas[b - k:] = torch.exp(lo + (hi - lo) * torch.rand(k, device=x0.device))
+    locator_sigmas(sigmas, k)
     context, mask = net.context(batch["first_frames"], batch["prompts"])
     first_latent = batch["first_latent"].float()
     # the clips the locator's loss reads: its own k, or (k = 0) every clip that keeps its conditioning
@@ -324,20 +352,7 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
         weight = net.denoiser.loss_weight(sigmas) * in_diffusion
     loss = edm_loss(lambda x, sigma: net.denoise(x, sigma, first_latent, context, mask), x0, sigmas,
                     weight=weight, element_weight=cells)
-    info = {"sigma_median": float(sigmas.median())}
-    # the locator's two points and its track: the same head, the same clips, one loss each
-    for w, key, name in ((locator_weight, "points", "locator"), (track_weight, "track", "track")):
-        if not w:
-            continue
-        from .locator import locator_loss, point_maps
-
-        unet = net.denoiser.net.unet
-        if unet.locator is None or key not in batch:
-            raise ValueError(f"{name}_weight > 0 needs a UNet with locator=True and clips with their "
-                             f"{key} (ClipDataset(points=True))")
-        targets = point_maps(batch[key], batch["first_frames"].shape[-2:], x0.shape[-2:])
-        logits = unet.last_locator if key == "points" else unet.last_track
-        part = locator_loss(logits, targets.to(x0.device), keep)
-        loss = loss + float(w) * part
-        info[f"{name}_loss"] = float(part.detach())
+    extra, info = locator_terms(net.denoiser.net.unet, batch, x0.shape[-2:], keep, locator_weight, track_weight)
+    info["sigma_median"] = float(sigmas.median())
+    loss = loss + extra
     return loss, info
