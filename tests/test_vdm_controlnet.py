@@ -78,10 +78,10 @@ def test_bad_gestures_say_what_to_pass():
 
 
 # -- the branch --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("init", ["copy", "zero"])
-def test_a_fresh_branch_leaves_the_unet_output_unchanged(init):
+@pytest.mark.parametrize("init,pointer", [("copy", False), ("zero", False), ("copy", True)])
+def test_a_fresh_branch_leaves_the_unet_output_unchanged(init, pointer):
     base = tiny_base(pooled_context=True)
-    model = GestureVideoModel(base, BranchConfig(conv_in_init=init)).eval()
+    model = GestureVideoModel(base, BranchConfig(conv_in_init=init, pointer=pointer)).eval()
     x, first, ctx, mask, gest = random_inputs(model)
     for sigma in (0.05, 1.0, 30.0):
         want = base.denoiser(x, sigma, first_latent=first, context=ctx,
@@ -253,3 +253,29 @@ def test_a_tuned_unet_trains_its_own_copy_and_ships_with_the_branch(episodes, ae
     w = "denoiser.net.unet.conv_out.weight"
     assert not torch.equal(tuned[w], fresh.denoiser.net.unet.conv_out.weight)      # it trained
     assert torch.allclose(model.unet.conv_out.weight, tuned[w].float(), atol=1e-3)   # and shipped
+
+
+def test_the_pointer_reads_the_first_frame_under_this():
+    from ttlib.vdm.pointer import PointerToken, this_weights
+    from ttlib.vdm.sampling import default_autoencoder
+
+    ae = default_autoencoder()     # the shipped one: the tiny fixture's latents are too blurred to find a square
+    images, frames = gesture_clip(HW, (20, 30), (70, 10), (1, 3), num_frames=4)
+    gest = gesture_latents(ae, images[None], frames[None], 4)
+    a = this_weights(gest)
+    assert a.shape == (1, 16, 24) and float(a.sum()) == pytest.approx(1.0, abs=1e-5)
+    r, c = divmod(int(a.flatten().argmax()), 24)
+    assert abs(r - 7.125) <= 1.5 and abs(c - 4.625) <= 1.5             # "this" (its cell), not "there"
+    assert torch.allclose(this_weights(torch.zeros(2, 4, 4, 16, 24)), torch.full((2, 16, 24), 1 / 384))
+    ptr = PointerToken(4, 384)
+    first = torch.randn(1, 4, 16, 24)
+    assert torch.equal(ptr(first, gest), torch.zeros(1, 384))          # zero until trained
+    torch.nn.init.normal_(ptr.mlp[-1].weight)
+    moved = first.clone()
+    moved[:, :, 7, 5] += 5.0                                           # the block under "this" changed
+    far = first.clone()
+    far[:, :, 2, 20] += 5.0                                            # a block far away changed
+    base = ptr(first, gest)
+    near_change = float((ptr(moved, gest) - base).abs().max())
+    far_change = float((ptr(far, gest) - base).abs().max())
+    assert near_change > 0 and far_change < 0.02 * near_change

@@ -38,6 +38,7 @@ from torch import nn
 
 from ttlib.diffusion.precond import Precond
 
+from .pointer import PointerToken
 from .unet import VideoUNet, concat_first_frame
 
 INPUTS = ("concat", "gesture")
@@ -54,17 +55,19 @@ class BranchConfig:
     clip frames that carry the two points at inference (set from the training data: the median key
     frames of its clips, see :func:`inference_key_frames`). ``tune_unet``: False (the paper's
     stage 2) keeps the UNet frozen; True trains a copy of it beside the branch, and the checkpoint
-    then carries that copy (the base it started from is left as it was)."""
+    then carries that copy (the base it started from is left as it was). ``pointer``: the branch
+    also adds the look of the block under "this" to the context (``ttlib.vdm.pointer``)."""
     inputs: str = "concat"
     conv_in_init: str = "copy"
     latent_mask_p: float = 0.2
     square_scale: float = 1.0
     frames: tuple = (2, 5)
     tune_unet: bool = False
+    pointer: bool = False
 
     def __post_init__(self):
         self.frames = tuple(int(f) for f in self.frames)
-        self.tune_unet = bool(self.tune_unet)
+        self.tune_unet, self.pointer = bool(self.tune_unet), bool(self.pointer)
         if self.inputs not in INPUTS:
             raise ValueError(f"inputs must be one of {INPUTS}, got {self.inputs!r}")
         if self.conv_in_init not in CONV_IN_INITS:
@@ -112,6 +115,7 @@ class GestureBranch(nn.Module):
                 self.conv_in.bias.copy_(unet.conv_in.bias)
         self.zero_convs = nn.ModuleList([zero_conv(c, c) for c in unet.skip_channels])
         self.mid_zero = zero_conv(ch[-1], ch[-1])
+        self.pointer = PointerToken(latent, unet.cfg.context_dim) if cfg.pointer else None
 
     # the UNet's own embedding, encoder and middle, run on the branch's copies of their weights
     embed, down, middle = VideoUNet.embed, VideoUNet.down, VideoUNet.middle
@@ -148,6 +152,8 @@ class GestureUNet(nn.Module):
 
     def forward(self, x_in, c_noise, first_latent, context, time_ids, gesture, context_mask=None,
                 branch_keep=None):
+        if self.branch.pointer is not None:   # the look of "this", on every token the UNet reads
+            context = context + self.branch.pointer(first_latent, gesture).to(context.dtype)[:, None]
         down, mid = self.branch(x_in, c_noise, first_latent, gesture, context, time_ids,
                                 context_mask, branch_keep)
         return self.unet(concat_first_frame(x_in, first_latent), c_noise, context, time_ids,

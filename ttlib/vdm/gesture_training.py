@@ -160,7 +160,8 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
     profile's ``vdm.gesture`` training settings (steps, batch_size, lr, warmup_steps, schedule,
     ema_decay, ckpt_every, deictic_p, motion_weight, block_weight, block_weight_all, end_weight,
     locator_weight, track_weight, locator_clips).
-    branch: BranchConfig fields (inputs, conv_in_init, latent_mask_p, square_scale, tune_unet); the inference
+    branch: BranchConfig fields (inputs, conv_in_init, latent_mask_p, square_scale, tune_unet,
+    pointer); a later phase may add the pointer (it starts at zero); the inference
     key frames are measured on the episodes. gestures: one gesture dict per episode to train on
     instead of the recorded ones (e.g. automatic labels, notebook 04). base_model: a loaded base
     instead of reading ``base_checkpoint`` (tests). init: a gesture-branch checkpoint (a run's or a
@@ -174,7 +175,7 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
     v = profile_dict(profile_name)["vdm"]
     s = {k: val for k, val in {**v["gesture"], **(settings or {})}.items() if k != "phases"}
     base = base_model if base_model is not None else load_video_model(base_checkpoint)
-    bcfg = {k: s[k] for k in ("inputs", "conv_in_init", "latent_mask_p", "square_scale", "tune_unet") if k in s}
+    bcfg = {k: s[k] for k in ("inputs", "conv_in_init", "latent_mask_p", "square_scale", "tune_unet", "pointer") if k in s}
     bcfg.update(branch or {})
     if cache_dir == "auto":
         cache_dir = Path(run_dir).parent / "latent_cache" if run_dir is not None else None
@@ -189,7 +190,10 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
         from .controlnet import load_gesture_model
 
         start = load_gesture_model(init, base=base)
-        model.branch.load_state_dict(start.branch.state_dict())
+        missing, unexpected = model.branch.load_state_dict(start.branch.state_dict(), strict=False)
+        if unexpected or any(not k.startswith("pointer.") for k in missing):
+            raise ValueError(f"{init}'s branch does not fit this one (missing {missing}, unexpected "
+                             f"{unexpected}); only a pointer may be new in a later phase")
         if model.settings["gesture_branch"]["tune_unet"]:   # a tuned UNet goes on from its last phase
             model.unet.load_state_dict(start.unet.state_dict())
     tcfg = TrainConfig(steps=steps or s["steps"], batch_size=s["batch_size"], lr=s["lr"],
