@@ -175,6 +175,7 @@ class GestureVideoModel(nn.Module):
                              "themselves (target 'latents')")
         base.requires_grad_(False)
         unet = base.denoiser.net.unet
+        self.base_fingerprint = unet_fingerprint(unet)   # before any tuning: the UNet a checkpoint names
         if cfg.tune_unet:   # its own copy: a cached base model (sampling.default_model) stays as it was
             unet = copy.deepcopy(unet).requires_grad_(True)
         self.conditioner = base.conditioner
@@ -264,7 +265,7 @@ def branch_provenance(model: GestureVideoModel, base_checkpoint) -> dict:
     return {CHECKPOINT_KEY: {"video_model": model.base_settings,
                              "gesture_branch": model.settings["gesture_branch"],
                              "base_checkpoint": str(config.repo_relative(base_checkpoint)),
-                             "base_fingerprint": unet_fingerprint(model.unet)}}
+                             "base_fingerprint": model.base_fingerprint}}
 
 
 BRANCH_PREFIX = "branch."

@@ -17,7 +17,7 @@ so a fresh pointer changes nothing (the combined model is still the stage-1 UNet
 
 Where "this" is comes from the gesture latents themselves (no extra input): of the frames that
 carry a point the earliest is "this" (the red point comes first, ``ttlib.data.gestures``), and in
-its latent the square stands out from the black background; the pointer reads a softmax over the
+its latent the square stands out from the blank background; the pointer reads a softmax over the
 cells of that contrast:
 
     a(cell) = softmax_cells( ||z_this(cell) - median_cells z_this|| / (tau * max) )
