@@ -279,3 +279,23 @@ def test_the_pointer_reads_the_first_frame_under_this():
     near_change = float((ptr(moved, gest) - base).abs().max())
     far_change = float((ptr(far, gest) - base).abs().max())
     assert near_change > 0 and far_change < 0.02 * near_change
+
+
+def test_a_later_tuned_phase_may_add_the_pointer_and_still_names_its_base(episodes, ae, tmp_path):
+    from ttlib.train import CHECKPOINT_FORMAT, save_checkpoint
+
+    base = tiny_base()
+    base_path = tmp_path / "base.pt"
+    save_checkpoint(base_path, {"format": CHECKPOINT_FORMAT, "step": 0, "model": base.state_dict(),
+                                "optimizer": None, "ema": None, "config": {"video_model": base.settings}})
+    common = dict(progress=False, profile_name="ci", cache_dir=None,
+                  settings={"batch_size": 2, "lr": 1e-2, "ema_decay": None})
+    first = train_gesture_branch(base_path, episodes, ae, run_dir=tmp_path / "p1", steps=1,
+                                 branch={"tune_unet": True}, **common)
+    second = train_gesture_branch(base_path, episodes, ae, run_dir=tmp_path / "p2", steps=1,
+                                  branch={"tune_unet": True, "pointer": True}, init=first.checkpoint, **common)
+    model = load_gesture_model(second.checkpoint, base=tiny_base())      # the base's fingerprint, not the tuned one's
+    assert model.branch.pointer is not None and model.settings["gesture_branch"]["pointer"] is True
+    with pytest.raises(ValueError, match="only a pointer may be new"):
+        train_gesture_branch(base_path, episodes, ae, run_dir=tmp_path / "p3", steps=1,
+                             branch={"tune_unet": True, "inputs": "gesture"}, init=first.checkpoint, **common)

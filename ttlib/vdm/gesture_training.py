@@ -190,7 +190,10 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
         from .controlnet import load_gesture_model
 
         start = load_gesture_model(init, base=base)
-        missing, unexpected = model.branch.load_state_dict(start.branch.state_dict(), strict=False)
+        try:
+            missing, unexpected = model.branch.load_state_dict(start.branch.state_dict(), strict=False)
+        except RuntimeError as err:   # a weight of another shape
+            missing, unexpected = [str(err).splitlines()[0]], []
         if unexpected or any(not k.startswith("pointer.") for k in missing):
             raise ValueError(f"{init}'s branch does not fit this one (missing {missing}, unexpected "
                              f"{unexpected}); only a pointer may be new in a later phase")
