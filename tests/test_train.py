@@ -121,3 +121,14 @@ def test_uses_bf16_says_what_auto_means_here():
 
     assert uses_bf16("cpu", True) and not uses_bf16("cpu", False)
     assert uses_bf16("cpu", "auto") == config.bf16_supported()
+
+
+def test_a_phase_may_stop_part_way_down_a_longer_cosine():
+    from ttlib.train import TrainConfig, _lr_factor
+
+    full = TrainConfig(steps=400, schedule="cosine", warmup_steps=100)
+    half = TrainConfig(steps=200, schedule="cosine", warmup_steps=100, schedule_steps=400)
+    assert all(_lr_factor(s, half) == _lr_factor(s, full) for s in range(200))
+    assert _lr_factor(199, half) > 0.5 > _lr_factor(399, full)
+    with pytest.raises(ValueError, match="schedule_steps"):
+        TrainConfig(steps=400, schedule_steps=200)

@@ -48,6 +48,7 @@ class TrainConfig:
     betas: tuple = (0.9, 0.999)
     warmup_steps: int = 0
     schedule: str = "constant"          # "constant" after warm-up (as SVD fine-tuning) or "cosine"
+    schedule_steps: int | None = None   # the steps the cosine spans (None: steps); more: stop part-way down
     grad_clip: float | None = None
     ema_decay: float | None = None      # keep an exponential moving average of the weights
     seed: int = 0
@@ -62,6 +63,8 @@ class TrainConfig:
             raise ValueError(f"steps must be >= 0, got {self.steps}")
         if self.batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {self.batch_size}")
+        if self.schedule_steps is not None and self.schedule_steps < self.steps:
+            raise ValueError(f"schedule_steps ({self.schedule_steps}) must be >= steps ({self.steps})")
         if self.schedule not in ("constant", "cosine"):
             raise ValueError(f"schedule must be 'constant' or 'cosine', got {self.schedule!r}")
         if self.bf16 not in (True, False, "auto"):
@@ -223,7 +226,7 @@ def _lr_factor(step: int, cfg: TrainConfig) -> float:
     if cfg.warmup_steps and step < cfg.warmup_steps:
         return (step + 1) / cfg.warmup_steps
     if cfg.schedule == "cosine":
-        span = max(1, cfg.steps - cfg.warmup_steps)
+        span = max(1, (cfg.schedule_steps or cfg.steps) - cfg.warmup_steps)
         t = min(1.0, (step - cfg.warmup_steps) / span)
         return 0.5 * (1 + math.cos(math.pi * t))
     return 1.0

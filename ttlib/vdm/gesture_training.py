@@ -159,7 +159,7 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
     episodes: demonstrations (a folder or a list, each with its gesture). settings: replace the
     profile's ``vdm.gesture`` training settings (steps, batch_size, lr, warmup_steps, schedule,
     ema_decay, ckpt_every, deictic_p, motion_weight, block_weight, block_weight_all, end_weight,
-    locator_weight, track_weight, locator_clips).
+    locator_weight, track_weight, locator_clips, schedule_steps).
     branch: BranchConfig fields (inputs, conv_in_init, latent_mask_p, square_scale, tune_unet,
     pointer); a later phase may add the pointer (it starts at zero); the inference
     key frames are measured on the episodes. gestures: one gesture dict per episode to train on
@@ -201,6 +201,7 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
             model.unet.load_state_dict(start.unet.state_dict())
     tcfg = TrainConfig(steps=steps or s["steps"], batch_size=s["batch_size"], lr=s["lr"],
                        warmup_steps=s.get("warmup_steps", 100), schedule=s.get("schedule", "cosine"),
+                       schedule_steps=s.get("schedule_steps"),
                        grad_clip=1.0, ckpt_every=s.get("ckpt_every", 200), seed=seed,
                        ema_decay=s.get("ema_decay"), desc=f"gesture branch ({base.settings['mode']}+G)",
                        progress=progress, log_every=10)
