@@ -87,6 +87,23 @@ def seed_everything(seed: int) -> None:
         pass
 
 
+# The laptop profile's V+L+G recipe (vdm.gesture.phases), each phase from the last one's weights;
+# "deictic" is the share of 8 validation scenes whose plan, with "put this to there" and the
+# recorded gesture, moved the gestured block to its goal (notes/LOG.md; one core each, bf16).
+# 1-3. The paper's stage 2, the UNet frozen: 1,000 + 1,500 + 2,000 steps (2,101 s, 1,140 s, 1,250 s).
+#    The plans take the gestured block but draw nothing of its colour at the goal: 1 of 16 deictic
+#    (V+L alone: 1 of 16); with the regular prompt 16 of 16, as V+L.
+# 4. The UNet's own copy trains beside the branch (``tune_unet``), the locator's losses read
+#    through it, more deictic clips; the first half of a 4,000-step cosine (2,084 s). A block now
+#    reaches the goal, of the wrong colour: 2 of 8 (at 4,000 steps still 2 of 8).
+# 5. The pointer (ttlib.vdm.pointer): the look of the block under "this" added to the words,
+#    2,500 steps (2,650 s): 7 of 8 at 1,750 steps.
+_GESTURE_TUNED = {"tune_unet": True, "lr": 1e-4, "deictic_p": 0.7, "locator_weight": 1.0,
+                  "track_weight": 1.0, "locator_clips": 1, "ckpt_every": 250}
+_GESTURE_PHASES = ({}, {"steps": 1500}, {"steps": 2000},
+                   {**_GESTURE_TUNED, "steps": 2000, "schedule_steps": 4000},
+                   {**_GESTURE_TUNED, "steps": 2500, "pointer": True})
+
 # ---------------------------------------------------------------------------------------------
 # Profiles. Every stage adds its own section; the three profiles share the same keys.
 # The laptop profile's V+L recipe after stage1_long (vdm.stage1_locate): 19 legs in five phases, each
@@ -236,21 +253,17 @@ _PROFILES: dict[str, dict] = {
                         "keep_still": {"kappa": 0.6, "tau": 0.1}},
             "fps": 7, "motion_bucket_id": 200, "noise_aug_strength": 0.1, "cond_dropout": 0.1,
             "feature_net": {"steps": 1000, "batch_size": 16},
-            # The gesture ControlNet (stage 2, ttlib.vdm.controlnet): the branch beside the frozen V
-            # (V+G) or V+L (V+L+G) UNet, on the demonstrations with their recorded gesture points,
-            # half of the clips with the deictic prompt; the V+L model's loss weights (the same few
-            # latent cells decide whether the right block moved). EMA 0.99: at 0.999 the average
-            # would still hold 0.999^1000 = 37 % of the zero-initialised branch after the run.
+            # The gesture ControlNet (stage 2, ttlib.vdm.controlnet): the branch beside the V (V+G) or
+            # V+L (V+L+G) UNet, on the demonstrations with their recorded gesture points, half of the
+            # clips with the deictic prompt; the V+L model's loss weights (the same few latent cells
+            # decide whether the right block moved). EMA 0.99: at 0.999 the average would still hold
+            # 0.999^1000 = 37 % of the zero-initialised branch after the run.
             "gesture": {"steps": 1000, "batch_size": 4, "lr": 2e-4, "warmup_steps": 100,
                         "schedule": "cosine", "ema_decay": 0.99, "ckpt_every": 100,
                         "deictic_p": 0.5, "latent_mask_p": 0.2, "conv_in_init": "copy",
                         "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
                         "end_weight": 6.0, "data": ("train",),
-                        # then a second phase from the first one's branch. On one core with bf16 autocast
-                        # the phases took 2,101 s and 1,140 s; their plans followed the gesture on 2 and 3
-                        # of 16 validation scenes (V+L with the deictic prompt: 1): far from enough, so no
-                        # V+L+G is shipped yet (notes/LOG.md)
-                        "phases": ({}, {"steps": 1500})},
+                        "phases": _GESTURE_PHASES},
             "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models
         },
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
