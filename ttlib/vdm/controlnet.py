@@ -1,4 +1,4 @@
-"""The gesture ControlNet: a branch beside the frozen stage-1 UNet that reads "this" and "there".
+"""The gesture ControlNet: a branch beside the stage-1 UNet that reads "this" and "there".
 
 This&That's stage 2 (the paper's "Gesture Conditioning Branch Details"): the branch is a copy of the
 UNet's time embedding, encoder (down blocks) and middle block; its input is a new convolution over
@@ -11,7 +11,16 @@ probability p, on the branch side only: the UNet always sees it), and the gestur
 encoded gesture images of ``ttlib.data.gestures``: two frames carry a point, the others are zeros).
 The branch hears the same context (text ; image token) as the UNet. Each of its skip maps, and its
 middle output, goes through a zero-initialised 1 x 1 convolution and is added to the UNet's
-matching skip (and middle), as diffusers' ControlNet adds its residuals. The UNet stays frozen.
+matching skip (and middle), as diffusers' ControlNet adds its residuals. In the paper the UNet
+stays frozen (``BranchConfig.tune_unet=False``, the default).
+
+What the course's shipped V+L+G adds (measured in notes/LOG.md, the recipe in ``ttlib.config``):
+a frozen UNet trained on 400 scenes draws the carried block from the prompt's colour words, so with
+"put this to there" the branch's plans took the right block and drew nothing at the goal. Its
+later phases train a copy of the UNet beside the branch (``tune_unet``) and add the pointer
+(``pointer``, ``ttlib.vdm.pointer``): the look of the block under "this", read from the first
+frame and added to the context. Of 16 validation scenes the deictic plans aligned 1 to 3 with
+the UNet frozen, 3 with it tuned, and 12 with it tuned and the pointer.
 
 Why the concatenation: a gesture is two blobs in two of T frames; a branch that saw only those
 (the naive ControlNet, ``inputs="gesture"``) has nothing to relate them to, while with the noisy
