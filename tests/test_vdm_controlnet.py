@@ -299,3 +299,13 @@ def test_a_later_tuned_phase_may_add_the_pointer_and_still_names_its_base(episod
     with pytest.raises(ValueError, match="only a pointer may be new"):
         train_gesture_branch(base_path, episodes, ae, run_dir=tmp_path / "p3", steps=1,
                              branch={"tune_unet": True, "inputs": "gesture"}, init=first.checkpoint, **common)
+
+
+def test_a_tuned_copy_can_be_made_after_the_base_has_run_with_gradients():
+    base = tiny_base(locator=True)
+    x, first, ctx, mask, _ = random_inputs(base)
+    base.denoiser.net.unet.requires_grad_(True)
+    base.denoiser(x, 1.0, first_latent=first, context=ctx, time_ids=base.time_ids(2), context_mask=mask)
+    assert base.denoiser.net.unet.last_locator is not None          # a non-leaf tensor, kept by the UNet
+    model = GestureVideoModel(base, BranchConfig(tune_unet=True))
+    assert model.unet is not base.denoiser.net.unet

@@ -186,6 +186,7 @@ class GestureVideoModel(nn.Module):
         unet = base.denoiser.net.unet
         self.base_fingerprint = unet_fingerprint(unet)   # before any tuning: the UNet a checkpoint names
         if cfg.tune_unet:   # its own copy: a cached base model (sampling.default_model) stays as it was
+            unet.last_locator = unet.last_track = None   # a forward's outputs, not weights (no deepcopy)
             unet = copy.deepcopy(unet).requires_grad_(True)
         self.conditioner = base.conditioner
         branch = GestureBranch(unet, cfg).requires_grad_(True)   # the copies of frozen weights train
