@@ -119,8 +119,7 @@ def gesture_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: f
     from ttlib.diffusion.noise import sample_log_normal_sigmas
     from ttlib.diffusion.precond import edm_loss
 
-    from .conditioning import apply_dropout, conditioning_dropout
-    from .model import P_MEAN, P_STD, cell_weights, locator_sigmas, locator_terms
+    from .model import P_MEAN, P_STD, cell_weights, dropout_but_locator, locator_sigmas, locator_terms
 
     net = getattr(model, "module", model)
     x0 = batch["latents"].float()
@@ -130,14 +129,8 @@ def gesture_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: f
         raise ValueError(f"locator_clips must be in [0, {b}) for a batch of {b} clips, got {locator_clips}")
     sigmas = locator_sigmas(sample_log_normal_sigmas(b, P_MEAN, P_STD, device=x0.device), k)
     context, mask = net.context(batch["first_frames"], batch["prompts"])
-    first_latent = batch["first_latent"].float()
-    keep_loc = torch.arange(b) >= b - k if k else torch.ones(b, dtype=torch.bool)
-    if cond_dropout:
-        drop_ctx, drop_lat = conditioning_dropout(b, cond_dropout)
-        drop_ctx[b - k:], drop_lat[b - k:] = False, False
-        context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
-        if not k:
-            keep_loc = ~(drop_ctx | drop_lat)
+    context, mask, first_latent, keep_loc = dropout_but_locator(context, mask, batch["first_latent"].float(),
+                                                                cond_dropout, k)
     p = float(net.settings["gesture_branch"]["latent_mask_p"])
     keep = (torch.rand(b) >= p).to(x0.device) if p else None
     cells = cell_weights(batch, x0, motion_weight, block_weight, block_weight_all, end_weight)

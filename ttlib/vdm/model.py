@@ -275,6 +275,21 @@ def locator_sigmas(sigmas: torch.Tensor, k: int) -> torch.Tensor:
     return sigmas
 
 
+def dropout_but_locator(context, mask, first_latent, cond_dropout: float, k: int):
+    """Conditioning dropout on a batch whose last k clips are the locator's (never dropped).
+    Returns (context, mask, first_latent, keep): keep (B,) bool, the clips the locator's losses
+    read: its own k, or (k = 0) every clip that kept its conditioning."""
+    b = first_latent.shape[0]
+    keep = torch.arange(b) >= b - k if k else torch.ones(b, dtype=torch.bool)
+    if cond_dropout:
+        drop_ctx, drop_lat = conditioning_dropout(b, cond_dropout)
+        drop_ctx[b - k:], drop_lat[b - k:] = False, False
+        context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
+        if not k:
+            keep = ~(drop_ctx | drop_lat)
+    return context, mask, first_latent, keep
+
+
 def locator_terms(unet, batch: dict, latent_hw, keep, locator_weight: float = 0.0,
                   track_weight: float = 0.0) -> tuple[torch.Tensor, dict]:
     """The locator's two losses after a forward pass of ``unet`` (``ttlib.vdm.locator``): its two
@@ -336,15 +351,8 @@ def video_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: flo
     sigmas = sample_log_normal_sigmas(b, P_MEAN, P_STD, device=x0.device)
     locator_sigmas(sigmas, k)
     context, mask = net.context(batch["first_frames"], batch["prompts"])
-    first_latent = batch["first_latent"].float()
-    # the clips the locator's loss reads: its own k, or (k = 0) every clip that keeps its conditioning
-    keep = torch.arange(b) >= b - k if k else torch.ones(b, dtype=torch.bool)
-    if cond_dropout:
-        drop_ctx, drop_lat = conditioning_dropout(b, cond_dropout)
-        drop_ctx[b - k:], drop_lat[b - k:] = False, False
-        context, mask, first_latent = apply_dropout(context, mask, first_latent, drop_ctx, drop_lat)
-        if not k:
-            keep = ~(drop_ctx | drop_lat)
+    context, mask, first_latent, keep = dropout_but_locator(context, mask, batch["first_latent"].float(),
+                                                            cond_dropout, k)
     cells = cell_weights(batch, x0, motion_weight, block_weight, block_weight_all, end_weight, block_contrast)
     weight = net.denoiser.loss_weight
     if k and not locator_diffuse:   # the locator's clips count nothing in the diffusion loss
