@@ -268,8 +268,12 @@ def test_bench_alignment_is_null_without_its_file(tmp_path):
 
     a = alignment_entry(tmp_path / "missing.json")
     assert a["auto"] is None and a["recorded"] is None and "not measured" in a["reason"]
-    (tmp_path / "a.json").write_text(json.dumps({"auto": 0.5, "recorded": 0.52}))
-    assert alignment_entry(tmp_path / "a.json")["auto"] == 0.5
+    cell = lambda i, o: {"in_distribution": {"deictic": i}, "ood": {"deictic": o}}
+    (tmp_path / "a.json").write_text(json.dumps({"variants": {"full": cell(0.52, 0.4)}}))
+    assert alignment_entry(tmp_path / "a.json")["auto"] is None   # the auto-label row is still missing
+    (tmp_path / "a.json").write_text(json.dumps({"variants": {"full": cell(0.52, 0.4), "auto_labels": cell(0.5, 0.45)}}))
+    a = alignment_entry(tmp_path / "a.json")
+    assert (a["auto"], a["recorded"]) == (0.5, 0.52) and a["ood"] == {"auto": 0.45, "recorded": 0.4}
 
 
 def test_bench_refuses_seeds_outside_the_test_ranges():

@@ -2,7 +2,7 @@
 
   demo [--seed S] ...    "put this there": one held-out scene, a plan, DiVA doing it (a GIF, a JSON)
   data record ...        record expert demonstrations; generic motion (--kind motion); perturbed demos (--kind perturbed)
-  bench NAME ...         a benchmark: sim, edm, vdm, align, rollouts, labeling
+  bench NAME ...         a benchmark: sim, edm, vdm, align, ablations, rollouts, labeling
   reproduce [--stages]   the course's main job: every stage, in order
   course build|check     write notebooks/ from solutions/, or check it is up to date
   doctor                 what this setup has and lacks
@@ -19,6 +19,7 @@ BENCHES = {
     "align": "ttlib.bench.align",
     "rollouts": "ttlib.bench.rollouts",
     "labeling": "ttlib.bench.labeling",
+    "ablations": "ttlib.bench.ablations",
 }
 
 

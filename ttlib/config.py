@@ -185,7 +185,8 @@ _PROFILES: dict[str, dict] = {
             "feature_net": {"steps": 30, "batch_size": 8},
             # the gesture ControlNet (ttlib.vdm.controlnet, notebook 03): a few real steps
             "gesture": {"steps": 6, "batch_size": 2, "lr": 2e-4, "warmup_steps": 2, "ckpt_every": 3,
-                        "deictic_p": 0.5, "latent_mask_p": 0.2, "data": ("train",)},
+                        "deictic_p": 0.5, "latent_mask_p": 0.2, "data": ("train",),
+                        "reduced": {**_GESTURE_TUNED, "steps": 4, "ckpt_every": 2, "pointer": True}},
             "bench_episodes": 2,
         },
         "policy": {  # DiVA and the ACT baselines (ttlib.policy): tiny, trains for real in seconds
@@ -263,7 +264,11 @@ _PROFILES: dict[str, dict] = {
                         "deictic_p": 0.5, "latent_mask_p": 0.2, "conv_in_init": "copy",
                         "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
                         "end_weight": 6.0, "data": ("train",),
-                        "phases": _GESTURE_PHASES},
+                        "phases": _GESTURE_PHASES,
+                        # the ablations' and the automatic labels' one budget (ttlib.vdm.ablations):
+                        # a fresh branch, the tuned UNet and the pointer from the first step, 800
+                        # steps (about 27 minutes on one core)
+                        "reduced": {**_GESTURE_TUNED, "steps": 800, "ckpt_every": 200, "pointer": True}},
             "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models
         },
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
@@ -371,7 +376,8 @@ _PROFILES: dict[str, dict] = {
                         "schedule": "cosine", "ema_decay": 0.999, "ckpt_every": 500,
                         "deictic_p": 0.5, "latent_mask_p": 0.2, "conv_in_init": "copy",
                         "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
-                        "end_weight": 6.0, "data": ("train", "train_wide")},
+                        "end_weight": 6.0, "data": ("train", "train_wide"),
+                        "reduced": {**_GESTURE_TUNED, "steps": 4000, "ckpt_every": 500, "pointer": True}},
         },
         "policy": {  # the paper's width: ResNet-18's own channels (64 .. 512) and 512-wide tokens
             "chunk": 10, "num_goals": 14, "dim": 512, "resnet_width": 64, "tokens": 16,

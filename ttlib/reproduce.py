@@ -514,6 +514,18 @@ def _train_gesture_stage(name: str, base: str):
     return run
 
 
+def stage_train_gesture_ablations(args) -> dict:
+    """Train every gesture-branch variant of ttlib.vdm.ablations at the profile's reduced budget
+    (the ablations and the automatic-label branch; each run resumes, a finished one is kept)."""
+    from .vdm.ablations import VARIANTS, train_variant
+
+    out = {}
+    for name in VARIANTS:
+        res = train_variant(name)
+        out[name] = {"checkpoint": str(config.repo_relative(res.checkpoint)), "wall_time_s": res.wall_time_s}
+    return out
+
+
 STAGES = {
     "sample_episodes": stage_sample_episodes,
     "bench_sim": _bench("sim", ["--episodes", "200", "--workers", "2"]),
@@ -549,6 +561,8 @@ STAGES = {
     "bench_labeling": _bench("labeling", ["--episodes", "100"]),
     "train_vdm_VLG": _train_gesture_stage("vdm_VLG", "vdm_VL"),
     "train_vdm_VG": _train_gesture_stage("vdm_VG", "vdm_V"),
+    "train_gesture_ablations": stage_train_gesture_ablations,
+    "bench_ablations": _bench("ablations", []),
     "bench_vdm": _bench("vdm", []),
     "bench_align": _bench("align", []),
     "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle,act-v,act-vl,act-vlg", "--episodes", "100",
@@ -565,7 +579,7 @@ DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "
                   "record_train_twin_second_pair", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "train_vdm_VLG", "train_vdm_VG", "train_labeling_detector",
-                  "bench_labeling", "bench_vdm", "bench_align", "train_diva", "train_act_v", "train_act_vl",
+                  "train_gesture_ablations", "bench_ablations", "bench_labeling", "bench_vdm", "bench_align", "train_diva", "train_act_v", "train_act_vl",
                   "train_act_vlg", "bench_rollouts"]
 
 

@@ -17,8 +17,9 @@ JSON::
 
 ``median_px`` / ``p90_px`` are the worse of the two points (pick, place); ``points`` gives each,
 and the landing point (the tracked resting place) against the block's resting centre.
-``alignment_auto_vs_recorded`` is read from ``results/labeling_alignment.json`` (the gesture
-branch trained on automatic labels beside the one trained on recorded labels) when that exists;
+``alignment_auto_vs_recorded`` is read from ``results/ablations.json`` (``bench ablations``: the
+gesture branch trained on automatic labels beside the one trained on recorded labels, at one
+budget; the in-distribution deictic plans, and under ``ood`` the OOD ones) when that holds both;
 otherwise both are null with the reason.
 """
 from __future__ import annotations
@@ -28,6 +29,7 @@ import json
 import multiprocessing as mp
 import sys
 import time
+from pathlib import Path
 
 from ttlib.bench import write_json
 
@@ -37,19 +39,22 @@ TARGETS = {"median_px": 1.5, "p90_px": 3.0, "yield_in_distribution": 0.90, "yiel
 
 
 def alignment_entry(path=None) -> dict:
-    """``alignment_auto_vs_recorded``: from results/labeling_alignment.json, or nulls and why."""
+    """``alignment_auto_vs_recorded``: the deictic alignment of the branch trained on automatic
+    labels (``auto_labels``) and of the one on recorded labels (``full``), both at the ablations'
+    reduced budget, from ``bench ablations``' results/ablations.json; nulls and why before that."""
     from ttlib import config
 
-    path = path or config.REPO_ROOT / "results" / "labeling_alignment.json"
-    if path.exists():
-        data = json.loads(path.read_text())
-        return {"auto": data.get("auto"), "recorded": data.get("recorded"),
-                "source": config.repo_relative(path), **{k: v for k, v in data.items()
-                                                         if k not in ("auto", "recorded")}}
+    path = Path(path or config.REPO_ROOT / "results" / "ablations.json")
+    rows = json.loads(path.read_text()).get("variants", {}) if path.exists() else {}
+    if "auto_labels" in rows and "full" in rows:
+        auto, rec = rows["auto_labels"], rows["full"]
+        return {"auto": auto["in_distribution"]["deictic"], "recorded": rec["in_distribution"]["deictic"],
+                "ood": {"auto": auto["ood"]["deictic"], "recorded": rec["ood"]["deictic"]},
+                "prompt": "deictic", "source": str(config.repo_relative(path))}
     return {"auto": None, "recorded": None,
-            "reason": ("not measured yet: the gesture branch trained on automatic labels "
-                       "(ttlib.labeling.auto_labelled) beside the one trained on recorded labels "
-                       f"writes {config.repo_relative(path)}")}
+            "reason": ("not measured yet: `python -m ttlib bench ablations --variants full,auto_labels "
+                       f"--json {config.repo_relative(path)}` after the reproduce stage "
+                       "train_gesture_ablations")}
 
 
 _DETECTORS = None
