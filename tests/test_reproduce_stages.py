@@ -287,3 +287,28 @@ def test_paths_inside_the_repo_are_written_from_its_root():
     assert config.repo_relative(str(inside)) == "data_samples/checkpoints/vdm_VL/checkpoint.pt"
     assert config.repo_relative("/elsewhere/ck.pt") == "/elsewhere/ck.pt"
     assert config.repo_relative(3) == 3 and config.repo_relative(None) is None
+
+
+def test_the_vg_stage_trains_its_own_recipe_without_the_locator(tmp_path, monkeypatch):
+    """The V UNet has no locator head: V+G's phases ask for no locator loss; V+L+G's keep theirs."""
+    import ttlib.vdm.controlnet as controlnet
+    import ttlib.vdm.gesture_training as gt
+    from ttlib.data.episodes import sample_episodes_dir
+    import shutil
+
+    (tmp_path / "data").mkdir()
+    shutil.copytree(sample_episodes_dir(), tmp_path / "data" / "train")
+    monkeypatch.setattr(config, "RUNS", tmp_path)
+    monkeypatch.setenv("TT_PROFILE", "laptop")
+    seen = []
+
+    class Result:
+        checkpoint, wall_time_s, losses = tmp_path / "ck.pt", 1.0, [0.5]
+
+    monkeypatch.setattr(gt, "train_gesture_branch", lambda *a, **kw: seen.append((a[0], kw["settings"])) or Result)
+    monkeypatch.setattr(controlnet, "export_branch", lambda src, dst: None)
+    monkeypatch.setattr("ttlib.train.update_metrics", lambda *a, **kw: None)
+    reproduce.STAGES["train_vdm_VG"](None)
+    assert seen and all("vdm_V/" in str(base) for base, _ in seen)
+    assert all(not s.get("locator_weight") and not s.get("track_weight") for _, s in seen)
+    assert config.profile_dict("laptop")["vdm"]["gesture"]["phases"][-1]["locator_weight"] > 0

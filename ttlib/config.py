@@ -103,6 +103,10 @@ _GESTURE_TUNED = {"tune_unet": True, "lr": 1e-4, "deictic_p": 0.7, "locator_weig
 _GESTURE_PHASES = ({}, {"steps": 1500}, {"steps": 2000},
                    {**_GESTURE_TUNED, "steps": 2000, "schedule_steps": 4000},
                    {**_GESTURE_TUNED, "steps": 2500, "pointer": True})
+# V+G: the V UNet has no locator head and no words for the pointer to join; one phase of the
+# ablations' budget (ttlib.vdm.ablations): a fresh branch, the tuned UNet and the pointer, 800 steps.
+_GESTURE_V_PHASES = ({**_GESTURE_TUNED, "locator_weight": 0.0, "track_weight": 0.0, "steps": 800,
+                      "pointer": True},)
 
 # ---------------------------------------------------------------------------------------------
 # Profiles. Every stage adds its own section; the three profiles share the same keys.
@@ -264,7 +268,7 @@ _PROFILES: dict[str, dict] = {
                         "deictic_p": 0.5, "latent_mask_p": 0.2, "conv_in_init": "copy",
                         "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
                         "end_weight": 6.0, "data": ("train",),
-                        "phases": _GESTURE_PHASES,
+                        "phases": _GESTURE_PHASES, "phases_V": _GESTURE_V_PHASES,
                         # the ablations' and the automatic labels' one budget (ttlib.vdm.ablations):
                         # a fresh branch, the tuned UNet and the pointer from the first step, 800
                         # steps (about 27 minutes on one core)

@@ -495,7 +495,9 @@ def _train_gesture_stage(name: str, base: str):
         from .data.episodes import load_folder
 
         episodes = [ep for f in folders for ep in load_folder(f, ood=False)]
-        phases = config.profile_dict()["vdm"]["gesture"].get("phases") or ({},)
+        g = config.profile_dict()["vdm"]["gesture"]
+        # V+G has its own recipe where a profile gives one (the V UNet has no locator head)
+        phases = (g.get("phases_V") if base == "vdm_V" else None) or g.get("phases") or ({},)
         res, wall = None, 0.0
         for i, phase in enumerate(phases):   # each phase starts from the last one's branch
             run_dir = config.RUNS / "controlnet" / (name if i == 0 else f"{name}_phase{i + 1}")
