@@ -26,10 +26,15 @@ moved by up to 3 px in a random direction (a learner's click): V+L+G's alignment
 ship rule is fixed on validation seeds before the shipped model is measured on the test seeds.
 
 ``seconds_per_plan``: the mean time of one V+L and one V+L+G plan in this run, on this machine.
+
+With ``--json`` naming an earlier result of the same scenes and sampler steps, the rows measured
+there and not here are kept (their counterfactual and plan times too), so a new row joins the
+table without re-planning the others; ``filled_from`` lists the rows kept.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -179,6 +184,23 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None, row
     return result
 
 
+def merge(old: dict | None, new: dict) -> dict:
+    """``new`` with the rows of ``old`` it did not measure, when both planned the same scenes."""
+    same = old is not None and all(old.get(k) == new[k] for k in ("in_distribution_seeds", "ood_seeds", "sampler_steps"))
+    if not same:
+        return new
+    kept = [r for r in old["rows"] if r not in new["rows"]]
+    out = dict(new)
+    for key in ("rows", "verdicts", "checkpoints"):
+        out[key] = {**{r: old.get(key, {})[r] for r in kept if r in old.get(key, {})}, **new[key]}
+    out["rows"] = {r: out["rows"][r] for r in ROWS if r in out["rows"]}   # the table's order
+    for key in ("counterfactual", "click_noise_3px", "seconds_per_plan"):
+        out[key] = {**{r: v for r, v in old.get(key, {}).items() if r in kept}, **{r: v for r, v in new[key].items()
+                                                                                    if v is not None}}
+    out["filled_from"] = kept
+    return out
+
+
 def _fmt(x) -> str:
     return "  -  " if x is None else f"{x:5.2f}"
 
@@ -240,9 +262,11 @@ def main(argv=None) -> int:
     except (FileNotFoundError, ValueError) as err:
         print(f"bench align: {err}", file=sys.stderr)
         return 2
-    print(report(res))
     if args.json:
+        old = Path(args.json)
+        res = merge(json.loads(old.read_text()) if old.exists() else None, res)
         write_json(args.json, res)
+    print(report(res))
     return 0
 
 
