@@ -18,6 +18,7 @@ def test_each_variant_changes_one_thing_of_the_full_design():
         differs = {k for k in full if got[k] != full[k]}
         assert differs == set(change), name
     assert ablations.VARIANTS["auto_labels"] == {}   # the same branch; only its labels differ
+    assert ablations.VARIANTS["full_seed1"] == {} and ablations.SEEDS == {"full_seed1": 1}
 
 
 def test_every_profile_has_one_reduced_budget_with_the_tuned_unet_and_the_pointer():
@@ -64,7 +65,9 @@ def test_train_variant_passes_its_one_change_and_the_shared_budget(tmp_path, mon
     assert ablations.train_variant("naive", profile_name="laptop") == "result"
     assert seen["branch"] == {"inputs": "gesture"}
     assert seen["steps"] == ablations.reduced_settings("laptop")["steps"]
-    assert seen["run_dir"] == tmp_path / "ablations" / "naive"
+    assert seen["run_dir"] == tmp_path / "ablations" / "naive" and seen["seed"] == 0
+    ablations.train_variant("full_seed1", profile_name="laptop")
+    assert seen["seed"] == 1 and seen["branch"] == {}
     with pytest.raises(ValueError, match="unknown variant"):
         ablations.train_variant("no_such")
 

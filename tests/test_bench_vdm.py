@@ -151,6 +151,15 @@ def test_bench_align_json_has_the_tables_shape(tiny_gesture_checkpoints, monkeyp
     # the verdicts behind each rate
     v = res["verdicts"]["VLG"]["in_distribution"]
     assert np.mean(v["deictic"]) == pytest.approx(res["rows"]["VLG"]["in_distribution"]["deictic"])
+    # one row measured again fills the same file: the other rows stay, in the table's order
+    assert align.main(["--episodes", "2", "--steps", "1", "--rows", "VG", "--json", str(out), "--no-progress"]) == 0
+    again = json.loads(out.read_text())
+    assert list(again["rows"]) == list(res["rows"]) and again["rows"]["VL"] == res["rows"]["VL"]
+    assert set(again["filled_from"]) == {"stage0", "V", "VL", "VLG"}
+    assert again["seconds_per_plan"] == res["seconds_per_plan"] and set(again["counterfactual"]) == {"VG", "VLG"}
+    # other scenes: a fresh table
+    assert align.main(["--episodes", "1", "--steps", "1", "--rows", "VG", "--json", str(out), "--no-progress"]) == 0
+    assert set(json.loads(out.read_text())["rows"]) == {"VG"}
 
 
 def test_bench_align_refuses_an_unknown_row_and_names_a_missing_stage(tiny_checkpoints, monkeypatch, capsys):

@@ -16,6 +16,8 @@ and a short cosine. The variants change one thing each:
 ``double_squares`` gesture squares of twice the side
 ``auto_labels``    the full design on the automatic labels of ``ttlib.labeling`` (the episodes
                    its filters reject are left out), instead of the recorded points
+``full_seed1``     the full design again from another seed: how far two runs of one design differ,
+                   the yardstick for every other row
 =================  =====================================================================
 
 ``measure`` plans every held-out scene with the deictic prompt and the recorded gesture and asks the
@@ -33,7 +35,9 @@ VARIANTS = {
     "half_squares": {"square_scale": 0.5},
     "double_squares": {"square_scale": 2.0},
     "auto_labels": {},
+    "full_seed1": {},
 }
+SEEDS = {"full_seed1": 1}   # every other variant trains from seed 0
 
 
 def _check(name: str) -> None:
@@ -95,4 +99,4 @@ def train_variant(name: str, profile_name: str | None = None, progress: bool = T
     return train_gesture_branch(checkpoint_path("vdm_VL"), eps, default_autoencoder(),
                                 run_dir=directory or run_dir(name), settings=s, branch=dict(VARIANTS[name]),
                                 steps=s["steps"], profile_name=profile_name, progress=progress,
-                                cache_dir=cache)
+                                cache_dir=cache, seed=SEEDS.get(name, 0))
