@@ -248,7 +248,7 @@ def test_bench_json_on_the_sample_folder(tmp_path):
     from ttlib.bench import labeling
 
     out = tmp_path / "labeling.json"
-    assert labeling.main(["--episodes", "2", "--data", str(sample_episodes_dir()), "--json", str(out)]) == 0
+    assert labeling.main(["--episodes", "2", "--data", str(sample_episodes_dir()), "--json", str(out), "--no-progress"]) == 0
     res = json.loads(out.read_text())
     _check_shape(res)
     assert res["in_distribution"]["episodes"] == 2 and res["ood"]["episodes"] == 2

@@ -206,6 +206,7 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default=None, help="label this recorded episode folder instead of recording")
     ap.add_argument("--detector", default=None, help="a detector checkpoint (default: the shipped one)")
     ap.add_argument("--json", default=None, help="also write the result here")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bars (a run kept in a log)")
     args = ap.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
         ap.error("--episodes and --workers must be at least 1")
@@ -216,7 +217,8 @@ def main(argv=None) -> int:
                      else range(OOD_SEEDS_FROM, OOD_SEEDS_FROM + 10 * args.episodes))
     except ValueError as err:
         ap.error(str(err))
-    res = run(args.episodes, seeds, ood_seeds, args.workers, data=args.data, detector_path=args.detector)
+    res = run(args.episodes, seeds, ood_seeds, args.workers, data=args.data, detector_path=args.detector,
+              progress=not args.no_progress)
     print(table(res))
     for key in ("in_distribution", "ood", "classical_baseline", "classical_baseline_ood"):
         if res[key]["rejected"]:
