@@ -483,18 +483,10 @@ def _train_gesture_stage(name: str, base: str):
     V+G, vdm_VL: V+L+G) on the profile's ``vdm.gesture.data`` folders and ships it as ``name``."""
     def run(args) -> dict:
         from .vdm.controlnet import export_branch
-        from .vdm.gesture_training import train_gesture_branch
+        from .vdm.gesture_training import gesture_demonstrations, train_gesture_branch
         from .vdm.sampling import checkpoint_path, default_autoencoder
 
-        data = config.profile_dict()["vdm"]["gesture"]["data"]
-        folders = [config.RUNS / "data" / d for d in data]
-        for d, f in zip(data, folders):
-            if not f.is_dir():
-                raise FileNotFoundError(f"the gesture branch trains on runs/data/{d}, which is not there: "
-                                        f"run `python -m ttlib reproduce --stages record_{d}` first")
-        from .data.episodes import load_folder
-
-        episodes = [ep for f in folders for ep in load_folder(f, ood=False)]
+        episodes = gesture_demonstrations()
         g = config.profile_dict()["vdm"]["gesture"]
         # V+G has its own recipe where a profile gives one (the V UNet has no locator head)
         phases = (g.get("phases_V") if base == "vdm_V" else None) or g.get("phases") or ({},)

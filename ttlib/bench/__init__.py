@@ -11,6 +11,19 @@ def write_json(path, result: dict) -> Path:
     return path
 
 
+def earlier_result(path) -> dict | None:
+    """The result a ``--json`` file already holds (None when there is none yet)."""
+    path = Path(path)
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def same_scenes(old: dict | None, new: dict) -> bool:
+    """Whether two results planned the same scenes with the same sampler steps, so that the rows
+    of one may fill the table of the other (``bench align``, ``bench ablations``)."""
+    return old is not None and all(old.get(k) == new[k] for k in ("in_distribution_seeds", "ood_seeds",
+                                                                    "sampler_steps"))
+
+
 def cpu_times() -> tuple[int, int] | None:
     """(all CPU time, stolen CPU time) in clock ticks since boot, from /proc/stat; None off Linux.
 

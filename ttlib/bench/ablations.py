@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ttlib.bench import write_json
+from ttlib.bench import earlier_result, same_scenes, write_json
 
 
 def checkpoint_of(name: str) -> Path:
@@ -112,8 +112,7 @@ def run(variants, episodes: int, seeds=None, ood_seeds=None, steps: int | None =
 
 def merge(old: dict | None, new: dict) -> dict:
     """``new`` with the variants of ``old`` it did not measure, when both used the same scenes."""
-    if not old or old.get("in_distribution_seeds") != new["in_distribution_seeds"] \
-            or old.get("ood_seeds") != new["ood_seeds"] or old.get("sampler_steps") != new["sampler_steps"]:
+    if not same_scenes(old, new):
         return new
     out = dict(new)
     out["variants"] = {**{k: c for k, c in old["variants"].items() if k not in new["variants"]}, **new["variants"]}
@@ -159,8 +158,7 @@ def main(argv=None) -> int:
         print(f"bench ablations: {err}", file=sys.stderr)
         return 2
     if args.json:
-        old = json.loads(Path(args.json).read_text()) if Path(args.json).exists() else None
-        res = merge(old, res)
+        res = merge(earlier_result(args.json), res)
         write_json(args.json, res)
     print(report(res))
     return 0

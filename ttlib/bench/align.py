@@ -34,14 +34,13 @@ table without re-planning the others; ``filled_from`` lists the rows kept.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from ttlib.bench import write_json
+from ttlib.bench import earlier_result, same_scenes, write_json
 from ttlib.bench.vdm import plan_for, recorded_gesture
 
 ROWS = ("stage0", "V", "VL", "VG", "VLG")
@@ -186,8 +185,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None, row
 
 def merge(old: dict | None, new: dict) -> dict:
     """``new`` with the rows of ``old`` it did not measure, when both planned the same scenes."""
-    same = old is not None and all(old.get(k) == new[k] for k in ("in_distribution_seeds", "ood_seeds", "sampler_steps"))
-    if not same:
+    if not same_scenes(old, new):
         return new
     kept = [r for r in old["rows"] if r not in new["rows"]]
     out = dict(new)
@@ -263,8 +261,7 @@ def main(argv=None) -> int:
         print(f"bench align: {err}", file=sys.stderr)
         return 2
     if args.json:
-        old = Path(args.json)
-        res = merge(json.loads(old.read_text()) if old.exists() else None, res)
+        res = merge(earlier_result(args.json), res)
         write_json(args.json, res)
     print(report(res))
     return 0

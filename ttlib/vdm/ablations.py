@@ -20,9 +20,10 @@ and a short cosine. The variants change one thing each:
                    the yardstick for every other row
 =================  =====================================================================
 
-``measure`` plans every held-out scene with the deictic prompt and the recorded gesture and asks the
-judge whether the plan moved the gestured block to its goal, in distribution and OOD, and scores
-the in-distribution plans' video quality (PSNR, SSIM) against the expert's video.
+``python -m ttlib bench ablations`` (``ttlib.bench.ablations``) plans every held-out scene with the
+deictic prompt and the recorded gesture and asks the judge whether the plan moved the gestured block
+to its goal, in distribution and OOD, and scores the in-distribution plans' video quality (PSNR,
+SSIM, FD) against the expert's video.
 """
 from __future__ import annotations
 
@@ -62,19 +63,10 @@ def reduced_settings(profile_name: str | None = None) -> dict:
 
 def training_episodes(name: str, profile_name: str | None = None):
     """The demonstrations a variant trains on, and for ``auto_labels`` the labels' yield."""
-    from ttlib import config
-    from ttlib.config import profile_dict
-    from ttlib.vdm.training import _episodes
+    from ttlib.vdm.gesture_training import gesture_demonstrations
 
     _check(name)
-    folders = profile_dict(profile_name)["vdm"]["gesture"]["data"]
-    eps = []
-    for d in folders:
-        path = config.RUNS / "data" / d
-        if not path.exists():
-            raise FileNotFoundError(f"the gesture ablations train on runs/data/{d}, which is not there: "
-                                    f"run `python -m ttlib reproduce --stages record_{d}` first")
-        eps.extend(_episodes(path))
+    eps = gesture_demonstrations(profile_name)
     if name != "auto_labels":
         return eps, None
     from ttlib.labeling.pipeline import auto_labelled

@@ -142,6 +142,23 @@ def gesture_loss(model, batch: dict, cond_dropout: float = 0.1, motion_weight: f
     return loss + extra, info
 
 
+def gesture_demonstrations(profile_name: str | None = None) -> list:
+    """The demonstrations the gesture branch trains on: the profile's ``vdm.gesture.data`` folders
+    under runs/data, in-distribution episodes (FileNotFoundError naming the stage that records one)."""
+    from ttlib import config
+    from ttlib.config import profile_dict
+    from ttlib.data.episodes import load_folder
+
+    episodes = []
+    for d in profile_dict(profile_name)["vdm"]["gesture"]["data"]:
+        folder = config.RUNS / "data" / d
+        if not folder.is_dir():
+            raise FileNotFoundError(f"the gesture branch trains on runs/data/{d}, which is not there: "
+                                    f"run `python -m ttlib reproduce --stages record_{d}` first")
+        episodes.extend(load_folder(folder, ood=False))
+    return episodes
+
+
 def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, settings: dict | None = None,
                          branch: dict | None = None, steps: int | None = None, profile_name: str | None = None,
                          progress: bool = True, cache_dir="auto", seed: int = 0, gestures=None,
