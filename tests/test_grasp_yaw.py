@@ -56,8 +56,42 @@ def test_config_checks_and_storage():
         PolicyConfig(yaw_control="head")
     with pytest.raises(ValueError, match="yaw_control"):
         PolicyConfig(grasp_yaw_head=True, yaw_control="expert")
-    with pytest.raises(ValueError, match="DiVA output"):
-        PolicyConfig(kind="act_v", grasp_yaw_head=True)
+    assert PolicyConfig(kind="act_v", grasp_yaw_head=True, yaw_control="head").grasp_yaw_head   # DiVA's recipe
+
+
+def test_act_head_learns_from_the_same_labels_and_ignores_text_padding():
+    from ttlib.policy.act import ACT
+
+    eps = [episode(0.3, 6), episode(-0.2, 5), episode(0.0, None)]
+    for ep in eps:
+        ep["instruction"] = "pick up the red block and put it on the blue one"
+    data = PolicyDataset(eps, kind="act_vl", chunk=4, num_goals=2, prompt_field="instruction")
+    data.grasp_yaw_labels, data.samples_per_plan, data.start_samples = True, 3, (1, 2)
+    batch = data.sample(6, torch.Generator().manual_seed(0))
+    assert "goal_frames" not in batch and batch["grasp_yaw"].shape == (6, 2)
+    torch.manual_seed(0)
+    model = ACT(PolicyConfig(**{**TINY, "kind": "act_vl"}, grasp_yaw_head=True)).eval()
+    model.fit_normalizers(data.all_actions(), data.all_poses())
+    _, logs = policy_loss(model, batch, grasp_yaw_weight=1.0)
+    first = logs["grasp_yaw"]
+    assert model.predicted_grasp_yaw().shape == (6,)
+    # padding tokens do not move the head: the same prompt padded further gives the same yaw
+    b2 = dict(batch)
+    pad = torch.zeros_like(b2["text_tokens"][:, :3]) + 5.0
+    b2["text_tokens"] = torch.cat([b2["text_tokens"], pad], 1)
+    b2["text_mask"] = torch.cat([b2["text_mask"], torch.zeros(6, 3, dtype=torch.bool)], 1)
+    with torch.no_grad():
+        model(*model.batch_inputs(batch))
+        y1 = model.last_grasp_yaw.clone()
+        model(*model.batch_inputs(b2))
+    assert torch.allclose(y1, model.last_grasp_yaw, atol=1e-5)
+    opt = torch.optim.Adam(model.grasp_yaw.parameters(), lr=3e-2)
+    for _ in range(40):
+        loss, logs = policy_loss(model, batch, grasp_yaw_weight=1.0)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert logs["grasp_yaw"] < 0.5 * first
 
 
 def test_head_loss_and_labels_in_batches():

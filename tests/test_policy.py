@@ -250,6 +250,36 @@ def test_shared_plans_are_encoded_once_with_the_same_result():
     assert torch.allclose(plain, shared, atol=1e-5)
 
 
+def test_act_encodes_an_episode_gesture_once_with_the_same_result():
+    """An ACT batch drawn by episode (samples_per_plan): one gesture encoding per episode, the
+    same actions as encoding every sample's gesture image."""
+    cfg = tiny("act_vlg")
+    model = ACT(cfg).eval()
+    b = batch_for(cfg, B=4)
+    b["gesture_image"] = b["gesture_image"][[0, 0, 1, 1]]
+    b["text_tokens"], b["text_mask"] = torch.randn(4, 6, 384), torch.ones(4, 6, dtype=torch.bool)
+    args = (b["obs_image"], b["ee_pose"], b["text_tokens"], b["text_mask"], b["gesture_image"])
+    with torch.no_grad():
+        plain = model(*args)
+        shared = model(*args, group=torch.tensor([3, 3, 7, 7]))
+    assert torch.allclose(plain, shared, atol=1e-5)
+
+
+def test_act_dataset_draws_timesteps_by_episode_with_its_text_and_gesture():
+    from ttlib.data.episodes import load_folder, sample_episodes_dir
+    from ttlib.policy.dataset import PolicyDataset
+
+    eps = load_folder(sample_episodes_dir(), limit=3)
+    ds = PolicyDataset(eps, kind="act_vlg", chunk=10, num_goals=4)
+    ds.samples_per_plan, ds.start_samples = 4, (2, 3)
+    batch = ds.sample(8, torch.Generator().manual_seed(0))
+    assert "goal_frames" not in batch and batch["goal_group"].tolist() == [0, 0, 0, 0, 1, 1, 1, 1]
+    ts = [t for _, t in _sampled_timesteps(ds, batch)]
+    assert all(t < 3 for t in ts[0:2] + ts[4:6])
+    assert torch.equal(batch["gesture_image"][0], batch["gesture_image"][3])
+    assert torch.equal(batch["text_tokens"][4], batch["text_tokens"][7])
+
+
 def test_dataset_groups_samples_by_plan():
     from ttlib.data.episodes import load_folder, sample_episodes_dir
     from ttlib.policy.dataset import PolicyDataset

@@ -75,6 +75,7 @@ def test_a_scratch_phase_replaces_the_five_and_passes_its_model_settings(tmp_pat
     calls = []
 
     def fake_train(kind, folders, run_dir=None, init=None, phase=None, **model):
+        folders = folders if isinstance(folders, list) else [folders]   # phase 1: runs/data/train alone
         calls.append(dict(kind=kind, folders=[p.name for p in folders], init=init, phase=phase, model=model))
         return types.SimpleNamespace(checkpoint=tmp_path / "ck.pt", wall_time_s=3.0, losses=[0.5, 0.25])
 
@@ -96,6 +97,22 @@ def test_a_scratch_phase_replaces_the_five_and_passes_its_model_settings(tmp_pat
     monkeypatch.setattr(config, "profile_dict", lambda name=None: {"policy": {"scratch": (spec, {**spec, "steps": 3})}})
     reproduce.STAGES["train_diva"](None)
     assert [c["init"] for c in calls] == [None, tmp_path / "ck.pt"] and calls[1]["phase"]["steps"] == 3
+
+    # an ACT baseline trains on DiVA's legs only where the profile's act_recipe names them
+    for recipe, legs in ((None, 1), ("scratch", 2)):
+        calls.clear()
+        policy = {"scratch": (spec, {**spec, "steps": 3}), "act_recipe": recipe}
+        monkeypatch.setattr(config, "profile_dict", lambda name=None, policy=policy: {"policy": policy})
+        out = reproduce.STAGES["train_act_vlg"](None)
+        assert len(calls) == legs and {c["kind"] for c in calls} == {"act_vlg"}
+        assert out["checkpoint"][0] == "act_vlg"
+        if recipe:
+            assert calls[0]["model"] == spec["model"] and calls[0]["folders"] == ["train", "perturbed_turn"]
+
+
+def test_the_laptop_act_baselines_train_with_divas_recipe():
+    p = config.profile_dict("laptop")["policy"]
+    assert p["act_recipe"] == "scratch" and p["scratch"]
 
 
 @pytest.mark.parametrize("profile", ["ci", "laptop", "gpu"])

@@ -336,8 +336,10 @@ _PROFILES: dict[str, dict] = {
                               "model": {"action_frame": "start", "grasp_yaw_head": True, "yaw_control": "head"}}
                              for steps, lr, warmup, head in ((5000, 3e-4, 200, 1.0), (1500, 2e-4, 50, 0.3),
                                                              (2000, 2e-4, 50, 0.3))),
-            # The ACT baselines get phase 1's recipe for fewer steps: what the 2-core budget left.
-            "act_steps": 600,
+            # The ACT baselines train with the shipped DiVA's recipe above (the same legs, data,
+            # steps, batch and losses, the grasp-yaw head included): as many samples as DiVA, and
+            # the settings that served DiVA best on validation seeds (reproduce: train_act_*).
+            "act_recipe": "scratch",
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
             "max_steps": 250, "stop_after_success": 5, "workers": 2,

@@ -296,13 +296,13 @@ def export_checkpoint(run_ckpt: Path, target: Path, half: bool = True) -> Path:
 
 
 def _train_phase(kind: str, name: str, spec: dict, run_dir: Path, init):
-    """One DiVA phase of the profile: its episode folders (``data``), its model settings (``model``,
+    """One policy phase of the profile: its episode folders (``data``), its model settings (``model``,
     e.g. the action frame), the rest its training settings (ttlib.policy.training.train_policy)."""
     from .policy.training import train_policy
 
     for d in spec["data"]:
         if not (config.RUNS / "data" / d).is_dir():
-            raise FileNotFoundError(f"DiVA's {name} phase trains on runs/data/{d}, which is not "
+            raise FileNotFoundError(f"The {kind} policy's {name} phase trains on runs/data/{d}, which is not "
                                     f"there: run `python -m ttlib reproduce --stages record_{d}` first")
     phase = {k: v for k, v in spec.items() if k not in ("data", "model")}
     return train_policy(kind, [config.RUNS / "data" / d for d in spec["data"]], run_dir=run_dir,
@@ -322,12 +322,14 @@ def _train_policy_stage(kind: str):
         from .policy.training import train_policy
 
         run_dir = config.RUNS / "policy" / kind
-        scratch = config.profile_dict()["policy"].get("scratch")
-        if kind == "diva" and scratch:   # one run from scratch, in legs, instead of phases 1-5
+        settings = config.profile_dict()["policy"]
+        scratch = settings.get("scratch")
+        if scratch and (kind == "diva" or settings.get("act_recipe") == "scratch"):
+            # one run from scratch, in legs, instead of phases 1-5 (ACT: DiVA's own legs)
             legs = [scratch] if isinstance(scratch, dict) else list(scratch)
             res, wall = None, 0.0
             for i, leg in enumerate(legs):   # each leg starts from the last one's weights
-                res = _train_phase(kind, "scratch", leg, config.RUNS / "policy" / f"diva_scratch_{i}",
+                res = _train_phase(kind, "scratch", leg, config.RUNS / "policy" / f"{kind}_scratch_{i}",
                                    None if res is None else res.checkpoint)
                 wall += res.wall_time_s
             return _ship_policy(res, kind, wall)
@@ -350,7 +352,8 @@ def _train_policy_stage(kind: str):
         return _ship_policy(res, kind, wall)
     run.__doc__ = (f"Train the {kind} policy on runs/data/train"
                    + (" and more (the profile's policy.scratch phase where it has one, else phases 1-5)"
-                      if kind == "diva" else "")
+                      if kind == "diva" else
+                      " and more (DiVA's policy.scratch legs where the profile's act_recipe names them)")
                    + f"; ship it to data_samples/checkpoints/{kind}.")
     return run
 

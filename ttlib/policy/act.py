@@ -46,9 +46,10 @@ class ACT(PolicyBase):
 
     def forward(self, obs_image: torch.Tensor, ee_pose: torch.Tensor,
                 text_tokens: torch.Tensor | None = None, text_mask: torch.Tensor | None = None,
-                gesture_image: torch.Tensor | None = None) -> torch.Tensor:
+                gesture_image: torch.Tensor | None = None, group: torch.Tensor | None = None) -> torch.Tensor:
         """-> (B, k, 7) normalised actions. text_tokens (B, L, 384) with text_mask (B, L), True = a
-        real token (from ttlib.text.encode_tokens); gesture_image (B, 3, H, W)."""
+        real token (from ttlib.text.encode_tokens); gesture_image (B, 3, H, W). ``group`` (B,) marks
+        samples of one episode (the same gesture image), whose gesture is then encoded once."""
         cfg = self.config
         self._check_obs(obs_image, ee_pose)
         B = obs_image.shape[0]
@@ -67,16 +68,17 @@ class ACT(PolicyBase):
             if gesture_image is None:
                 raise ValueError(f"{cfg.kind} needs gesture_image (B, 3, H, W)")
             check_shape("gesture_image", gesture_image, (B, 3, *cfg.image_hw))
-            g = self.gesture_encoder(gesture_image) + self.gesture_embed
+            g = self.encode_once_per_group(self.gesture_encoder, gesture_image, group) + self.gesture_embed
             parts.append(self._note("gesture features (+ 2D positions)", g))
             keep.append(torch.ones(B, g.shape[1], dtype=torch.bool, device=g.device))
         tokens = self._note("encoder input", torch.cat(parts, dim=1))
         pad = ~torch.cat(keep, dim=1)                                   # True = ignore (text padding)
         memory = self._note("encoder output", self.encoder(tokens, pad_mask=pad))
+        self._predict_grasp_yaw(memory, keep=~pad)
         q = self.queries.expand(B, -1, -1)
         out = self._note("decoder output", self.decoder(q, context=memory, context_pad_mask=pad))
         return self._note("actions (normalised)", self.head(out))
 
     def batch_inputs(self, batch: dict) -> tuple:
         return (batch["obs_image"], batch["ee_pose"], batch.get("text_tokens"),
-                batch.get("text_mask"), batch.get("gesture_image"))
+                batch.get("text_mask"), batch.get("gesture_image"), batch.get("goal_group"))

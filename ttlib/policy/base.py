@@ -85,7 +85,41 @@ class PolicyBase(nn.Module):
         # never tilt the gripper, and a floor of 1e-4 blew a closed-loop tilt up into 1,000s of std;
         # the components that never varied are held at their training value (see normalizer.py).
         self.pose_norm = ActionNormalizer(cfg.state_dim, min_std=POSE_MIN_STD, hold_constant=True)
+        if cfg.grasp_yaw_head:   # (cos 4 yaw, sin 4 yaw) of the block to pick, from the encoder's output
+            self.grasp_yaw = nn.Sequential(nn.Linear(cfg.dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, 2))
+        self.last_grasp_yaw: torch.Tensor | None = None        # the head's output of the last forward
         self._trace: list | None = None
+
+    def _predict_grasp_yaw(self, memory: torch.Tensor, keep: torch.Tensor | None = None) -> None:
+        """With a grasp-yaw head, its output from the mean of the encoder's tokens (B, T, dim; ``keep``
+        (B, T) True for the real ones, not padding), kept for the loss and `predicted_grasp_yaw`."""
+        if not self.config.grasp_yaw_head:
+            return
+        if keep is None:
+            pooled = memory.mean(1)
+        else:
+            w = keep.to(memory.dtype)[..., None]
+            pooled = (memory * w).sum(1) / w.sum(1).clamp_min(1.0)
+        self.last_grasp_yaw = self._note("grasp yaw (cos 4y, sin 4y)", self.grasp_yaw(pooled))
+
+    @staticmethod
+    def encode_once_per_group(encode, x: torch.Tensor, group: torch.Tensor | None) -> torch.Tensor:
+        """``encode(x)``, with the samples that share a ``group`` (B,) number (the same plan, the same
+        gesture image) encoded once and the result shared."""
+        if group is None:
+            return encode(x)
+        _, inverse = torch.unique(group, return_inverse=True)
+        B = x.shape[0]
+        first = torch.full((int(inverse.max()) + 1,), B, dtype=torch.long, device=inverse.device)
+        first = first.scatter_reduce(0, inverse, torch.arange(B, device=inverse.device), "amin")
+        return encode(x[first])[inverse]
+
+    def predicted_grasp_yaw(self) -> torch.Tensor:
+        """(B,) the grasp yaw (radians, in (-pi/4, pi/4]) the head gave in the last forward pass."""
+        if self.last_grasp_yaw is None:
+            raise ValueError("no grasp yaw yet: the config needs grasp_yaw_head=True and a forward pass")
+        c, s = self.last_grasp_yaw.float().unbind(-1)
+        return torch.atan2(s, c) / 4
 
     def fit_normalizers(self, actions: torch.Tensor, poses: torch.Tensor) -> None:
         """Set the action and pose mean/std from the training data (before training)."""

@@ -128,22 +128,7 @@ class PolicyDataset:
     def item(self, i: int, generator: torch.Generator | None = None) -> dict:
         """Sample i; the goal frames' temporal noise is drawn from `generator`."""
         e, t = self.index[i]
-        acts = self.actions[e]
-        steps = torch.arange(t, t + self.chunk)
-        out = {
-            "obs_image": self.frames[e][t],
-            "ee_pose": self._state(e, t, generator),
-            "actions": acts[steps.clamp(max=len(acts) - 1)],     # repeat the last action past the end
-            "action_mask": steps < len(acts),
-        }
-        if self.kind == "diva":
-            out["goal_frames"] = self.frames[e][self.goal_indices(e, generator)]
-        self._add_grasp_yaw(out, e)
-        if self.text_tokens is not None:
-            out["text_tokens"], out["text_mask"] = self.text_tokens[e], self.text_mask[e]
-        if self.gestures is not None:
-            out["gesture_image"] = self.gestures[e]
-        return out
+        return self._item_at(e, t, None, generator)
 
     def __getitem__(self, i: int) -> dict:
         return self.item(i)
@@ -154,7 +139,8 @@ class PolicyDataset:
 
         With ``samples_per_plan = g > 1`` the batch holds ``batch_size / g`` episodes, g timesteps of
         each sharing one draw of goal frames, and ``goal_group`` says which samples share a plan: DiVA
-        then encodes each plan's goal frames once, which is most of a training step's cost.
+        then encodes each plan's goal frames once, which is most of a training step's cost (an ACT
+        baseline draws g timesteps of each episode the same way and encodes its gesture image once).
 
         With ``start_samples = (n, w)`` (n < g), n of each plan's g timesteps are drawn from the
         episode's first w steps instead of all of it. The expert turns the gripper to a cube's yaw
@@ -163,10 +149,10 @@ class PolicyDataset:
         """
         g = max(1, int(getattr(self, "samples_per_plan", 1)))
         n_start, window = getattr(self, "start_samples", None) or (0, 1)
-        if n_start and (g == 1 or self.kind != "diva" or not 0 < n_start < g or window < 1):
-            raise ValueError(f"start_samples (n, w) needs DiVA with samples_per_plan g > n >= 1 and "
-                             f"w >= 1; got {(n_start, window)} with g = {g}, kind {self.kind!r}")
-        if g == 1 or self.kind != "diva":
+        if n_start and (g == 1 or not 0 < n_start < g or window < 1):
+            raise ValueError(f"start_samples (n, w) needs samples_per_plan g > n >= 1 and w >= 1; "
+                             f"got {(n_start, window)} with g = {g}")
+        if g == 1:
             idx = torch.randint(0, len(self), (batch_size,), generator=generator)
             items = [self.item(int(i), generator) for i in idx]
             return {k: torch.stack([it[k] for it in items]) for k in items[0]}
@@ -174,7 +160,7 @@ class PolicyDataset:
         anchors = torch.randint(0, len(self), ((batch_size + g - 1) // g,), generator=generator)
         for a, i in enumerate(anchors):
             e, _ = self.index[int(i)]
-            goals = self.goal_indices(e, generator)
+            goals = self.goal_indices(e, generator) if self.kind == "diva" else None
             L = len(self.actions[e])
             ts = torch.randint(0, L, (g - n_start,), generator=generator)
             if n_start:
@@ -187,13 +173,23 @@ class PolicyDataset:
         out["goal_group"] = torch.tensor(groups)
         return out
 
-    def _item_at(self, e: int, t: int, goals: torch.Tensor, generator=None) -> dict:
+    def _item_at(self, e: int, t: int, goals: torch.Tensor | None, generator=None) -> dict:
+        """Timestep t of episode e; a DiVA sample's goal frames are ``goals`` (drawn here if None)."""
         acts = self.actions[e]
         steps = torch.arange(t, t + self.chunk)
-        out = {"obs_image": self.frames[e][t], "ee_pose": self._state(e, t, generator),
-               "actions": acts[steps.clamp(max=len(acts) - 1)], "action_mask": steps < len(acts),
-               "goal_frames": self.frames[e][goals]}
+        out = {
+            "obs_image": self.frames[e][t],
+            "ee_pose": self._state(e, t, generator),
+            "actions": acts[steps.clamp(max=len(acts) - 1)],     # repeat the last action past the end
+            "action_mask": steps < len(acts),
+        }
+        if self.kind == "diva":
+            out["goal_frames"] = self.frames[e][self.goal_indices(e, generator) if goals is None else goals]
         self._add_grasp_yaw(out, e)
+        if self.text_tokens is not None:
+            out["text_tokens"], out["text_mask"] = self.text_tokens[e], self.text_mask[e]
+        if self.gestures is not None:
+            out["gesture_image"] = self.gestures[e]
         return out
 
     def _add_grasp_yaw(self, out: dict, e: int) -> None:

@@ -55,9 +55,6 @@ class DiVA(PolicyBase):
         self.register_buffer("queries", sinusoidal_1d(cfg.chunk, D), persistent=False)
         self.decoder = Stack(cfg.dec_layers, D, cfg.heads, cfg.ffn, cross=True, dropout=cfg.dropout)
         self.heads = ChunkHeads(cfg.chunk, D, cfg.action_dim)
-        if cfg.grasp_yaw_head:   # (cos 4 yaw, sin 4 yaw) of the block to pick, from the encoder's output
-            self.grasp_yaw = nn.Sequential(nn.Linear(D, D), nn.GELU(), nn.Linear(D, 2))
-        self.last_grasp_yaw: torch.Tensor | None = None        # the head's output of the last forward
         self.last_attention: dict = {}                          # TokenLearner maps, for plotting
 
     # -- the two halves ---------------------------------------------------------------------
@@ -94,13 +91,7 @@ class DiVA(PolicyBase):
             self._check_goals(goal_frames)
             if goal_frames.shape[0] != B:
                 raise ValueError(f"goal_frames has batch {goal_frames.shape[0]} but obs_image has {B}")
-            if goal_group is None:
-                goal_tokens = self.encode_goals(goal_frames)
-            else:
-                _, inverse = torch.unique(goal_group, return_inverse=True)
-                first = torch.full((int(inverse.max()) + 1,), B, dtype=torch.long, device=inverse.device)
-                first = first.scatter_reduce(0, inverse, torch.arange(B, device=inverse.device), "amin")
-                goal_tokens = self.encode_goals(goal_frames[first])[inverse]
+            goal_tokens = self.encode_once_per_group(self.encode_goals, goal_frames, goal_group)
         n_goal_tokens = self.config.num_goals * self.config.tokens
         check_shape("goal_tokens", goal_tokens, (B, n_goal_tokens, self.config.dim))
 
@@ -111,18 +102,10 @@ class DiVA(PolicyBase):
         pose = self._note("pose token", self.pose_token(self.pose_norm.normalize(ee_pose.float()))[:, None])
         O = self._note("O = obs tokens + pose token", torch.cat([obs_tok, pose], dim=1) + self.slot_embed)
         memory = self._note("encoder output", self.encoder(O, context=goal_tokens))
-        if self.config.grasp_yaw_head:
-            self.last_grasp_yaw = self._note("grasp yaw (cos 4y, sin 4y)", self.grasp_yaw(memory.mean(1)))
+        self._predict_grasp_yaw(memory)
         q = self._note("decoder queries", self.queries.expand(B, -1, -1))
         out = self._note("decoder output", self.decoder(q, context=memory))
         return self._note("actions (normalised)", self.heads(out))
-
-    def predicted_grasp_yaw(self) -> torch.Tensor:
-        """(B,) the grasp yaw (radians, in (-pi/4, pi/4]) the head gave in the last forward pass."""
-        if self.last_grasp_yaw is None:
-            raise ValueError("no grasp yaw yet: the config needs grasp_yaw_head=True and a forward pass")
-        c, s = self.last_grasp_yaw.float().unbind(-1)
-        return torch.atan2(s, c) / 4
 
     def batch_inputs(self, batch: dict) -> tuple:
         return batch["obs_image"], batch["ee_pose"], batch["goal_frames"], None, batch.get("goal_group")

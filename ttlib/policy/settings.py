@@ -62,11 +62,12 @@ class PolicyConfig:
     # The frame of the predicted translations (ttlib.policy.action_frame): "hand" (the world's own:
     # it turns with the gripper) or "start" (the hand's start pose, which does not turn).
     action_frame: str = "hand"
-    # A second output of DiVA: the grasp yaw of the block to pick (the hand's yaw, about the world's
-    # z, when the expert's fingers first close; cos and sin of 4 x yaw, as a cube looks the same
-    # every 90 degrees), read from the encoder's output and trained with a squared error on every
-    # sample (phase key ``grasp_yaw_weight``). The turn is ~3% of the recorded actions and DiVA never
-    # learned it from them; the yaw is the same label at every step of a demonstration.
+    # A second output of the policy: the grasp yaw of the block to pick (the hand's yaw, about the
+    # world's z, when the expert's fingers first close; cos and sin of 4 x yaw, as a cube looks the
+    # same every 90 degrees), read from the encoder's output and trained with a squared error on
+    # every sample (phase key ``grasp_yaw_weight``). The turn is ~3% of the recorded actions and DiVA
+    # never learned it from them; the yaw is the same label at every step of a demonstration. The
+    # ACT baselines may have it too, so that they can be trained with DiVA's recipe.
     grasp_yaw_head: bool = False
     # How the executed chunk turns the hand: "chunk" (the chunk's own turn) or "head" (each step
     # turns towards the grasp yaw the head predicted at the episode's first query, at the expert's
@@ -81,10 +82,8 @@ class PolicyConfig:
         check_frame(self.action_frame)
         if self.yaw_control not in YAW_CONTROLS:
             raise ValueError(f"yaw_control must be one of {YAW_CONTROLS}, got {self.yaw_control!r}")
-        if self.grasp_yaw_head and self.kind != "diva":
-            raise ValueError(f"grasp_yaw_head is a DiVA output; the {self.kind} policy has none")
         if self.yaw_control == "head" and not self.grasp_yaw_head:
-            raise ValueError("yaw_control='head' needs a DiVA with a grasp-yaw head (grasp_yaw_head=True)")
+            raise ValueError("yaw_control='head' needs a grasp-yaw head (grasp_yaw_head=True)")
         self.image_hw = tuple(self.image_hw)
         self.resnet_strides = tuple(self.resnet_strides)
 
