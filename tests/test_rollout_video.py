@@ -236,3 +236,55 @@ def test_a_simulator_crash_fails_one_episode_and_the_run_goes_on(monkeypatch):
     assert res[0]["reason"].startswith("simulator crashed at step 4: error:")
     assert not res[1]["sim_crash"] and res[1]["reason"] == "no success within 8 steps"
     assert len(made) == 2                            # the worker built a new world after the crash
+
+
+def test_a_cached_planner_makes_each_plan_once(tiny_root, tmp_path, monkeypatch):
+    """With cache_dir, the same inputs read the kept plan back; another seed or gesture makes a new one."""
+    from ttlib.vdm import sampling
+
+    calls = []
+    real = sampling.generate
+
+    def counting(*args, **kw):
+        calls.append(kw.get("seed"))
+        return real(*args, **kw)
+
+    monkeypatch.setattr(sampling, "generate", counting)
+    frame = np.random.default_rng(0).integers(0, 255, (*config.profile().sim.image_hw, 3), dtype=np.uint8)
+    planner = VideoPlanner("vdm_VLG", tiny_root, steps=1, cache_dir=tmp_path)
+    g = ((10.0, 12.0), (30.0, 20.0))
+    a = planner(frame, "put this to there", g, seed=3)
+    b = planner(frame, "put this to there", g, seed=3)
+    assert calls == [3] and np.array_equal(a, b) and b.dtype == np.uint8
+    assert len(list((tmp_path / "vdm_VLG").glob("*.npy"))) == 1
+    planner(frame, "put this to there", g, seed=4)
+    planner(frame, "put this to there", ((11.0, 12.0), (30.0, 20.0)), seed=3)
+    assert calls == [3, 4, 3]
+    again = VideoPlanner("vdm_VLG", tiny_root, steps=1, cache_dir=tmp_path)   # a new process's planner
+    assert np.array_equal(again(frame, "put this to there", g, seed=3), a) and len(calls) == 3
+
+
+def test_the_diva_ablation_rows_act_on_the_same_cached_plans(tiny_root, tmp_path, monkeypatch, capsys):
+    from ttlib.bench import rollouts as bench
+
+    monkeypatch.setattr(config, "RUNS", tmp_path)
+    args = ["--ablation", "temporal-noise", "--episodes", "1", "--seeds", f"{TEST_SEED}:{TEST_SEED + 1}",
+            "--workers", "1", "--max-steps", "3", "--checkpoints", str(tiny_root)]
+    assert bench.main(args) == 2                      # no variant trained yet: the stage is named
+    assert "train_diva_ablations" in capsys.readouterr().err
+    for v in ("n8", "n8_no_noise"):
+        (tmp_path / "diva_ablations" / v).mkdir(parents=True)
+        shutil.copy(tiny_root / "diva" / "checkpoint.pt", tmp_path / "diva_ablations" / v / "checkpoint.pt")
+    out = tmp_path / "r.json"
+    assert bench.main([*args, "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert list(res["rows"]) == ["diva-n8", "diva-n8_no_noise"]
+    assert res["ablation"] == {"temporal-noise": ["diva-n8", "diva-n8_no_noise"]}
+    a, b = (res["rows"][r] for r in res["ablation"]["temporal-noise"])
+    assert a["variant"] == {"name": "n8", "num_goals": 8}
+    assert b["variant"] == {"name": "n8_no_noise", "num_goals": 8, "temporal_noise": False}
+    assert a["plans_aligned"] == b["plans_aligned"]   # the same plans, so the same verdicts
+    assert len(list((tmp_path / "plans" / "vdm_VLG").glob("*.npy"))) == 2     # one per scene
+    assert "| DiVA n8_no_noise on V+L+G plans |" in capsys.readouterr().out
+    assert bench.main(["--episodes", "1"]) == 2       # neither methods nor an ablation
+    assert "nothing to run" in capsys.readouterr().err

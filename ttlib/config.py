@@ -199,6 +199,9 @@ _PROFILES: dict[str, dict] = {
             "constant_action_std": 1e-3,   # roll / pitch left out of the loss (ttlib.policy.settings)
             "gripper_state": True,         # the fingers' opening with the pose (see the laptop profile)
             "steps": 60, "batch_size": 8, "lr": 1e-3, "weight_decay": 1e-4, "grad_clip": 1.0,
+            # the DiVA ablations' one budget (ttlib.policy.ablations): a few real steps
+            "ablation": {"steps": 4, "batch_size": 8, "samples_per_plan": 4, "lr": 1e-3, "ckpt_every": 2,
+                         "data": ("train",)},
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
             "max_steps": 250, "stop_after_success": 5, "workers": 2,
@@ -340,6 +343,14 @@ _PROFILES: dict[str, dict] = {
             # steps, batch and losses, the grasp-yaw head included): as many samples as DiVA, and
             # the settings that served DiVA best on validation seeds (reproduce: train_act_*).
             "act_recipe": "scratch",
+            # The DiVA ablations' one budget (ttlib.policy.ablations: N goal frames, temporal noise):
+            # the first scratch leg's recipe and data, for half its steps (about 45 minutes a
+            # variant on one core).
+            "ablation": {"steps": 2500, "batch_size": 32, "samples_per_plan": 8, "start_samples": (2, 4),
+                         "lr": 3e-4, "schedule": "cosine", "warmup_steps": 200, "ckpt_every": 250,
+                         "action_weights": (1, 1, 1, 1, 1, 0, 1), "l2_weights": (0, 0, 0, 0, 0, 0.3, 0),
+                         "grasp_yaw_weight": 1.0, "data": ("train", "train_more", "perturbed", "perturbed_turn"),
+                         "model": {"action_frame": "start", "grasp_yaw_head": True, "yaw_control": "head"}},
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
             "max_steps": 250, "stop_after_success": 5, "workers": 2,
@@ -391,6 +402,8 @@ _PROFILES: dict[str, dict] = {
             "constant_action_std": 1e-3,   # roll / pitch left out of the loss (ttlib.policy.settings)
             "gripper_state": True,         # the fingers' opening with the pose (see the laptop profile)
             "steps": 20000, "batch_size": 32, "lr": 1e-4, "weight_decay": 1e-4, "grad_clip": 1.0,
+            "ablation": {"steps": 10000, "batch_size": 32, "samples_per_plan": 8, "lr": 1e-4,
+                         "schedule": "cosine", "warmup_steps": 500, "ckpt_every": 1000, "data": ("train",)},
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
             "max_steps": 250, "stop_after_success": 5, "workers": 2,

@@ -36,18 +36,19 @@ def stage_sample_episodes(args) -> dict:
     return {"episodes_dir": str(out.relative_to(config.REPO_ROOT))}
 
 
-def _bench(name: str, extra: list[str]):
+def _bench(name: str, extra: list[str], json_name: str | None = None):
     def run(args) -> dict:
         import importlib
 
         RESULTS.mkdir(exist_ok=True)
-        out = RESULTS / f"{name}.json"
+        out = RESULTS / f"{json_name or name}.json"
         module = importlib.import_module(f"ttlib.bench.{name}")
         rc = module.main([*extra, "--json", str(out)])
         if rc:
             raise RuntimeError(f"bench {name} failed with exit code {rc}")
         return {"json": str(out.relative_to(config.REPO_ROOT))}
-    run.__doc__ = f"Run `python -m ttlib bench {name}` and keep its JSON in results/{name}.json."
+    run.__doc__ = (f"Run `python -m ttlib bench {name}{' ' + ' '.join(extra[:2]) if json_name else ''}` and keep "
+                   f"its JSON in results/{json_name or name}.json.")
     return run
 
 
@@ -523,6 +524,18 @@ def stage_train_gesture_ablations(args) -> dict:
     return out
 
 
+def stage_train_diva_ablations(args) -> dict:
+    """Train every DiVA variant of ttlib.policy.ablations (N goal frames, temporal noise) at the
+    profile's one budget (each run resumes, a finished one is kept)."""
+    from .policy.ablations import VARIANTS, train_variant
+
+    out = {}
+    for name in VARIANTS:
+        res = train_variant(name)
+        out[name] = {"checkpoint": str(config.repo_relative(res.checkpoint)), "wall_time_s": res.wall_time_s}
+    return out
+
+
 STAGES = {
     "sample_episodes": stage_sample_episodes,
     "bench_sim": _bench("sim", ["--episodes", "200", "--workers", "2"]),
@@ -564,6 +577,9 @@ STAGES = {
     "bench_align": _bench("align", []),
     "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle,act-v,act-vl,act-vlg", "--episodes", "100",
                                           "--workers", "2"]),
+    "train_diva_ablations": stage_train_diva_ablations,
+    "bench_diva_ablations": _bench("rollouts", ["--ablation", "n-goals,temporal-noise", "--episodes", "100", "--workers", "2"],
+                                   json_name="rollouts_diva_ablations"),
 }
 # What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
 # that need them. On 2 fp32 cores the logged stages take about 15 hours, 11 of them the video
@@ -577,13 +593,14 @@ DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "train_vdm_VLG", "train_vdm_VG", "train_labeling_detector",
                   "train_gesture_ablations", "bench_ablations", "bench_labeling", "bench_vdm", "bench_align", "train_diva", "train_act_v", "train_act_vl",
-                  "train_act_vlg", "bench_rollouts"]
+                  "train_act_vlg", "bench_rollouts", "train_diva_ablations", "bench_diva_ablations"]
 
 
 def folders_read(profile: dict | None = None) -> set[str]:
     """The runs/data folders a profile's training reads, as the training stages choose them: train
     (the autoencoder, V, V+L, the policies), motion (stage 0), the video model's locator legs'
-    ``data``, and DiVA's: its scratch legs' ``data`` where the profile has them, else phases 3-5's."""
+    ``data``, and DiVA's: its scratch legs' ``data`` where the profile has them, else phases 3-5's,
+    and the DiVA ablations' budget's."""
     p = config.profile_dict() if profile is None else profile
     found = {"train", "motion"}
     for leg in p["vdm"].get("stage1_locate") or ():
@@ -595,8 +612,10 @@ def folders_read(profile: dict | None = None) -> set[str]:
         specs = [scratch] if isinstance(scratch, dict) else list(scratch)
     else:
         specs = [policy[name] for name in ("recover", "more", "extra") if policy.get(name)]
+    if policy.get("ablation"):
+        specs.append(policy["ablation"])
     for spec in specs:
-        found.update(spec["data"])
+        found.update(spec.get("data", ("train",)))
     return found
 
 

@@ -1,11 +1,17 @@
 """Benchmark of closed-loop rollouts: the paper's Table 3 (pick / place, in distribution / OOD).
 
-``python -m ttlib bench rollouts --methods M[,M...] [--episodes N] [--seeds A:B] [--ood-seeds C:D]
-[--workers W] [--json FILE] [--checkpoints DIR]``
+``python -m ttlib bench rollouts --methods M[,M...] [--ablation n-goals,temporal-noise] [--episodes N]
+[--seeds A:B] [--ood-seeds C:D] [--workers W] [--json FILE] [--checkpoints DIR]``
 
 Methods: ``expert``, ``diva-oracle``, ``act-v``, ``act-vl``, ``act-vlg``, and DiVA on a video
 model's plan, ``video-vl`` (the regular prompt), ``video-vg`` (the scene's gesture points, no text)
 and ``video-vlg`` (the deictic prompt and the gesture points), see ttlib.eval.rollout.
+
+``--ablation n-goals`` adds a row per DiVA variant of ttlib.policy.ablations (N = 1, 2, 4, 8 goal
+frames; ``temporal-noise``: N = 8 with and without temporal noise), each trained at one budget and
+rolled out on the V+L+G model's plans (the deictic prompt, the scene's gesture), rows
+``diva-<variant>``. The plans are made once and kept in runs/plans, so every variant acts on the
+same plans (a cached plan's ``seconds_per_plan`` is the time to read it back).
 
 Seeds. By default the in-distribution scenes are the first N seeds of ``config.seed_range("test")``
 and the OOD scenes the first N of ``config.seed_range("ood_test")`` (OOD by their range, four
@@ -52,6 +58,13 @@ LABELS = {"expert": "Scripted expert (upper bound)", "act-v": "ACT (V.: Vision-o
           "act-vl": "ACT (V.+Lang.)", "act-vlg": "ACT (V.+Lang.+Gesture)",
           "diva-oracle": "DiVA on oracle plans (GT video)", "video-vl": "Video (V.+Lang.) + DiVA",
           "video-vg": "Video (V.+Gesture) + DiVA", "video-vlg": "Video (V.+Lang.+Gesture) + DiVA"}
+
+
+def label(row: str) -> str:
+    """A row's name in the tables: the paper's for a method, the variant's for a DiVA ablation."""
+    if row.startswith("diva-") and row not in LABELS:
+        return f"DiVA {row[len('diva-'):]} on V+L+G plans"
+    return LABELS.get(row, row)
 
 
 def parse_methods(text: str) -> list[str]:
@@ -147,27 +160,54 @@ def plan_judge(results: list[dict]) -> dict | None:
     return out
 
 
+ABLATION_METHOD = "video-vlg"   # the DiVA ablations act on the V+L+G model's plans
+
+
+def ablation_rows(studies: list[str]) -> dict[str, str]:
+    """``{"diva-<variant>": variant}`` for the variants the named ablations compare, in order."""
+    from ttlib.policy.ablations import study_variants
+
+    rows = {}
+    for study in studies:
+        for v in study_variants(study):
+            rows[f"diva-{v}"] = v
+    return rows
+
+
 def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: int = 2,
-        checkpoints_dir=None, progress: bool = True, max_steps: int | None = None) -> dict:
-    """Run every method on both test sets; returns the JSON result."""
+        checkpoints_dir=None, progress: bool = True, max_steps: int | None = None,
+        ablation: list[str] | None = None) -> dict:
+    """Run every method (and every DiVA variant of the named ablations) on both test sets;
+    returns the JSON result."""
     from ttlib.bench import cpu_times, steal_fraction
     from ttlib import config
     from ttlib.eval.rollout import (POLICY_KIND, VIDEO_MODEL, VideoPlanner, default_checkpoint,
                                     resolve_checkpoint, run_rollouts)
+    from ttlib.policy import ablations
 
-    ckpts, planners = {}, {}
+    ckpts, planners, runs = {}, {}, {}
     for m in methods:                       # every checkpoint is checked before anything runs
         kind = POLICY_KIND.get(m)
         ckpts[m] = None if kind is None else resolve_checkpoint(m, default_checkpoint(kind, checkpoints_dir))
         if m in VIDEO_MODEL:
             planners[m] = VideoPlanner(VIDEO_MODEL[m], checkpoints_dir)
+        runs[m] = m
+    variants = ablation_rows(ablation or [])
+    if variants:
+        shared = VideoPlanner(VIDEO_MODEL[ABLATION_METHOD], checkpoints_dir, cache_dir=config.RUNS / "plans")
+        for row, v in variants.items():
+            ckpts[row], planners[row], runs[row] = ablations.checkpoint(v), shared, ABLATION_METHOD
+    if not runs:
+        raise ValueError("nothing to run: give --methods, --ablation or both")
     all_seeds, flags = choose_seeds(episodes, seeds, ood_seeds)
     rows, t_all, eps, cpu_start = {}, time.perf_counter(), [], cpu_times()
-    for m in methods:
+    for m, method in runs.items():
         t0 = time.perf_counter()
-        results = run_rollouts(m, all_seeds, flags, workers=workers, checkpoint=ckpts[m],
+        results = run_rollouts(method, all_seeds, flags, workers=workers, checkpoint=ckpts[m],
                                progress=progress, max_steps=max_steps, planner=planners.get(m))
         rows[m] = method_row(results, time.perf_counter() - t0)
+        if m in variants:
+            rows[m]["variant"] = {"name": variants[m], **ablations.VARIANTS[variants[m]]}
         eps += results
     try:
         load = os.getloadavg()[0]
@@ -180,6 +220,8 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
             "ood_seeds": _span([s for s, f in zip(all_seeds, flags) if f]),
             "checkpoints": {m: None if p is None else str(p) for m, p in ckpts.items()},
             "video_checkpoints": {m: [str(p) for p in pl.paths if p is not None] for m, pl in planners.items()},
+            "ablation": {study: [f"diva-{v}" for v in ablations.study_variants(study)]
+                         for study in ablation or []},
             "profile": config.profile_name(), "cpu_count": os.cpu_count(),
             "load_average_1min_at_end": load,
             "cpu_steal_fraction": steal_fraction(cpu_start)}
@@ -194,7 +236,7 @@ def table(res: dict) -> str:
     lines = ["| Goal-conditioning | Pick (%) | Place (%) | episodes |", "|---|---|---|---|"]
     for m, row in res["rows"].items():
         a, b = row["in_distribution"], row["ood"]
-        lines.append(f"| {LABELS.get(m, m)} | {100 * a['pick']:.0f}/{100 * b['pick']:.0f} | "
+        lines.append(f"| {label(m)} | {100 * a['pick']:.0f}/{100 * b['pick']:.0f} | "
                      f"{100 * a['place']:.0f}/{100 * b['place']:.0f} | {a['episodes']}/{b['episodes']} |")
     lines.append("")
     lines.append(f"in-distribution / OOD; place = pick and place. {res['seconds_per_episode']:.1f} s per "
@@ -216,7 +258,7 @@ def plan_table(res: dict) -> str:
     for m, row in rows:
         a, j = row["plans_aligned"], row["plan_judge"]
         split = [(j["in_distribution"] or {}), (j["ood"] or {})]
-        lines.append(f"| {LABELS.get(m, m)} | {pct(a['in_distribution'])}/{pct(a['ood'])} | "
+        lines.append(f"| {label(m)} | {pct(a['in_distribution'])}/{pct(a['ood'])} | "
                      f"{row['seconds_per_plan']:.1f} | {row['rollout_seconds_per_episode']:.1f} | "
                      + " | ".join("/".join(str(s.get(k, 0)) for s in split)
                                   for k in ("aligned_failed", "misaligned_succeeded")) + " |")
@@ -232,7 +274,7 @@ def failure_table(res: dict) -> str:
     for m, row in res["rows"].items():
         f = row.get("failure_modes")
         if f:
-            lines.append(f"| {LABELS.get(m, m)} | " + " | ".join(
+            lines.append(f"| {label(m)} | " + " | ".join(
                 f"{f['in_distribution'][k]}/{f['ood'][k]}" for k in modes) + " |")
     return "\n".join(lines)
 
@@ -243,7 +285,10 @@ def build_parser() -> argparse.ArgumentParser:
     roll = config.profile().rollout
     ap = argparse.ArgumentParser(prog="python -m ttlib bench rollouts",
                                  description=__doc__.split("\n")[0])
-    ap.add_argument("--methods", required=True, help=f"comma-separated, of {','.join(BENCH_METHODS)}")
+    ap.add_argument("--methods", default="", help=f"comma-separated, of {','.join(BENCH_METHODS)}")
+    ap.add_argument("--ablation", default="",
+                    help="comma-separated DiVA ablations, of n-goals,temporal-noise: a row per variant "
+                         "on the V+L+G model's plans")
     ap.add_argument("--episodes", type=int, default=roll.bench_episodes,
                     help="N: scenes per test set (in distribution and OOD each)")
     ap.add_argument("--seeds", default=None,
@@ -266,11 +311,12 @@ def main(argv=None) -> int:
     if args.episodes < 1 or args.workers < 1 or (args.max_steps is not None and args.max_steps < 1):
         ap.error("--episodes, --workers and --max-steps must be at least 1")
     try:
-        methods = parse_methods(args.methods)
+        methods = parse_methods(args.methods) if args.methods.strip() else []
+        studies = [a.strip() for a in args.ablation.split(",") if a.strip()]
         seeds = config.parse_seeds(args.seeds) if args.seeds else None
         ood_seeds = config.parse_seeds(args.ood_seeds) if args.ood_seeds else None
         res = run(methods, args.episodes, seeds, ood_seeds, args.workers, args.checkpoints,
-                  max_steps=args.max_steps)
+                  max_steps=args.max_steps, ablation=studies)
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -49,6 +49,7 @@ simulator and one copy of the policy each).
 from __future__ import annotations
 
 import logging
+import os
 import pickle
 import time
 from dataclasses import dataclass
@@ -326,12 +327,16 @@ class VideoPlanner:
     the models load on the first call or :meth:`load`, once per process (a module-level cache).
     """
 
-    def __init__(self, name: str, checkpoints_dir=None, steps: int | None = None):
+    def __init__(self, name: str, checkpoints_dir=None, steps: int | None = None, cache_dir=None):
         from ttlib.vdm.sampling import GESTURE_MODELS
 
         if name not in VIDEO_MODEL.values():
             raise ValueError(f"unknown video model {name!r}; expected one of {sorted(VIDEO_MODEL.values())}")
         self.name, self.steps = name, steps
+        # with cache_dir, each plan is kept there (keyed by everything that makes it) and a later
+        # call with the same inputs reads it back: the DiVA ablations all act on the same plans
+        self.cache_dir = None if cache_dir is None else Path(cache_dir)
+        self._weights_digest = None
         self.gesture = name in GESTURE_MODELS
         self.paths = (video_checkpoint(name, checkpoints_dir),
                       video_checkpoint(GESTURE_MODELS[name], checkpoints_dir) if self.gesture else None,
@@ -372,11 +377,38 @@ class VideoPlanner:
             gesture = tuple(gesture.values()) if isinstance(gesture, dict) else tuple(gesture)
             if len(gesture) != 2 or any(np.shape(g) != (2,) for g in gesture):
                 raise ValueError(f"a gesture is two (x, y) pixels (pick, place), got {gesture!r}")
-        model, ae = self.load()
         sampler = config.profile().vdm.sampler
-        return generate(first_frame, prompt if model.mode == "VL" else None,
-                        steps=int(self.steps or sampler.steps), seed=int(seed),
-                        guidance=tuple(sampler.guidance), model=model, autoencoder=ae, gesture=gesture)
+        steps, guidance = int(self.steps or sampler.steps), tuple(sampler.guidance)
+        cached = None if self.cache_dir is None else self.cache_dir / self.name / (
+            self._cache_key(first_frame, prompt, gesture, seed, steps, guidance) + ".npy")
+        if cached is not None and cached.is_file():
+            return np.load(cached)
+        model, ae = self.load()
+        frames = generate(first_frame, prompt if model.mode == "VL" else None, steps=steps, seed=int(seed),
+                          guidance=guidance, model=model, autoencoder=ae, gesture=gesture)
+        if cached is not None:
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            tmp = cached.with_name(cached.stem + f".{os.getpid()}.tmp.npy")
+            np.save(tmp, np.asarray(frames))
+            os.replace(tmp, cached)              # atomic: a parallel worker never reads half a plan
+        return frames
+
+    def _cache_key(self, first_frame, prompt, gesture, seed, steps, guidance) -> str:
+        """A digest of everything a plan depends on: the weights, the first frame, the prompt, the
+        gesture, the seed and the sampler's settings."""
+        import hashlib
+
+        if self._weights_digest is None:
+            h = hashlib.sha1()
+            for p in self.paths:
+                if p is not None:
+                    h.update(Path(p).read_bytes())
+            self._weights_digest = h.hexdigest()
+        h = hashlib.sha1(self._weights_digest.encode())
+        h.update(np.ascontiguousarray(first_frame, dtype=np.uint8).tobytes())
+        g = None if gesture is None else [[float(v) for v in pt] for pt in gesture]
+        h.update(repr((prompt, g, int(seed), steps, [float(v) for v in guidance])).encode())
+        return h.hexdigest()[:20]
 
 
 class VideoPlanRunner(DiVARunner):
