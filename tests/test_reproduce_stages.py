@@ -33,10 +33,11 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
     assert {"train_more", "train_extra", "train_more_second", "train_wide", "train_wide_second",
             "train_vast", "train_twin", "train_twin_pair", "train_twin_second",
             "train_twin_second_pair"} <= reproduce.folders_read(laptop)
-    # without scratch legs, phases 3-5 read them again
-    phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k != "scratch"}}
+    # without scratch legs (and the DiVA ablations, whose budget is the first leg's), phases 3-5
+    # read them again
+    phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k not in ("scratch", "ablation")}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
-        "record_perturbed_turn"]                  # read by the scratch legs alone
+        "record_perturbed_turn"]                  # read by the scratch legs and the ablations alone
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)
     ci = config.profile_dict("ci")    # no DiVA phases and no locator legs: train and motion alone
     assert reproduce.folders_read(ci) == {"train", "motion"}

@@ -191,6 +191,8 @@ _PROFILES: dict[str, dict] = {
             "gesture": {"steps": 6, "batch_size": 2, "lr": 2e-4, "warmup_steps": 2, "ckpt_every": 3,
                         "deictic_p": 0.5, "latent_mask_p": 0.2, "data": ("train",),
                         "reduced": {**_GESTURE_TUNED, "steps": 4, "ckpt_every": 2, "pointer": True}},
+            # the AVDC-like baseline (ttlib.vdm.pixel): a few real steps
+            "avdc_like": {"steps": 4, "batch_size": 2, "lr": 1e-3, "warmup_steps": 1, "ckpt_every": 2},
             "bench_episodes": 2,
         },
         "policy": {  # DiVA and the ACT baselines (ttlib.policy): tiny, trains for real in seconds
@@ -276,6 +278,12 @@ _PROFILES: dict[str, dict] = {
                         # a fresh branch, the tuned UNet and the pointer from the first step, 800
                         # steps (about 27 minutes on one core)
                         "reduced": {**_GESTURE_TUNED, "steps": 800, "ckpt_every": 200, "pointer": True}},
+            # The AVDC-like baseline (ttlib.vdm.pixel): the same UNet on the camera's frames averaged
+            # to 16 x 24, V+L from scratch (AVDC has no pretraining), stage 0's rate. A budget of
+            # about 2 hours on one core: 1.5-1.8 s a step (CPU seconds, one torch thread, bf16
+            # autocast, batch 4), so 4,000 steps.
+            "avdc_like": {"steps": 4000, "batch_size": 4, "lr": 4e-4, "warmup_steps": 100,
+                          "schedule": "cosine", "ema_decay": 0.999, "ckpt_every": 250},
             "bench_episodes": 16,   # per test set: 4 plans a scene (stage 0, V, V+L regular and deictic); 8 could not rank close models
         },
         "policy": {  # paper's layout (4 + 7 layers, 16 tokens, k = 10) at width 128, from scratch
@@ -395,6 +403,9 @@ _PROFILES: dict[str, dict] = {
                         "motion_weight": 4.0, "block_weight": 16.0, "block_weight_all": True,
                         "end_weight": 6.0, "data": ("train", "train_wide"),
                         "reduced": {**_GESTURE_TUNED, "steps": 4000, "ckpt_every": 500, "pointer": True}},
+            # the AVDC-like baseline (ttlib.vdm.pixel): stage 0's budget, from scratch
+            "avdc_like": {"steps": 30000, "batch_size": 32, "lr": 1e-4, "warmup_steps": 500,
+                          "schedule": "cosine", "ema_decay": 0.999, "ckpt_every": 1000},
         },
         "policy": {  # the paper's width: ResNet-18's own channels (64 .. 512) and 512-wide tokens
             "chunk": 10, "num_goals": 14, "dim": 512, "resnet_width": 64, "tokens": 16,

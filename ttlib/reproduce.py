@@ -466,6 +466,17 @@ def _train_vdm_stage(stage: str, mode: str, data: str, init: str | None):
     return run
 
 
+def stage_train_avdc_like(args) -> dict:
+    """Train the AVDC-like baseline (a pixel-space V+L video model, from scratch) on runs/data/train;
+    ship data_samples/checkpoints/avdc_like."""
+    from .vdm.pixel import STAGE, train_avdc_like
+
+    res = train_avdc_like(config.RUNS / "data" / "train", run_dir=config.RUNS / "vdm" / STAGE)
+    last = res.losses[-100:]
+    metrics = {"train_wall_time_s": res.wall_time_s, "final_loss_mean_100": sum(last) / max(1, len(last))}
+    return {"checkpoint": _ship(res.checkpoint, STAGE, metrics), "wall_time_s": res.wall_time_s}
+
+
 def stage_train_vdm_features(args) -> dict:
     """Train the course's video feature net (for the Frechet distance) on ground-truth training clips."""
     from .vdm.features import train_course_feature_net
@@ -567,6 +578,7 @@ STAGES = {
     "train_vdm_V": _train_vdm_stage("stage1", "V", "train", "vdm_stage0"),
     "train_vdm_VL": _train_vdm_stage("stage1", "VL", "train", "vdm_stage0"),
     "train_vdm_features": stage_train_vdm_features,
+    "train_avdc_like": stage_train_avdc_like,
     "train_labeling_detector": stage_train_labeling_detector,
     "bench_labeling": _bench("labeling", ["--episodes", "100"]),
     "train_vdm_VLG": _train_gesture_stage("vdm_VLG", "vdm_VL"),
@@ -593,7 +605,8 @@ DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "train_vdm_VLG", "train_vdm_VG", "train_labeling_detector",
                   "train_gesture_ablations", "bench_ablations", "bench_labeling", "bench_vdm", "bench_align", "train_diva", "train_act_v", "train_act_vl",
-                  "train_act_vlg", "bench_rollouts", "train_diva_ablations", "bench_diva_ablations"]
+                  "train_act_vlg", "train_avdc_like", "bench_rollouts", "train_diva_ablations",
+                  "bench_diva_ablations"]
 
 
 def folders_read(profile: dict | None = None) -> set[str]:

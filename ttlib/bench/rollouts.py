@@ -4,8 +4,9 @@
 [--seeds A:B] [--ood-seeds C:D] [--workers W] [--json FILE] [--checkpoints DIR]``
 
 Methods: ``expert``, ``diva-oracle``, ``act-v``, ``act-vl``, ``act-vlg``, and DiVA on a video
-model's plan, ``video-vl`` (the regular prompt), ``video-vg`` (the scene's gesture points, no text)
-and ``video-vlg`` (the deictic prompt and the gesture points), see ttlib.eval.rollout.
+model's plan, ``video-vl`` (the regular prompt), ``video-vg`` (the scene's gesture points, no text),
+``video-vlg`` (the deictic prompt and the gesture points) and ``avdc-like`` (the regular prompt, on
+the AVDC-like pixel-space baseline of ttlib.vdm.pixel), see ttlib.eval.rollout.
 
 ``--ablation n-goals`` adds a row per DiVA variant of ttlib.policy.ablations (N = 1, 2, 4, 8 goal
 frames; ``temporal-noise``: N = 8 with and without temporal noise), each trained at one budget and
@@ -23,7 +24,7 @@ scenes, and every seed counts: a scene whose expert demonstration fails still co
 diva-oracle (its plan is that demonstration; ``demo_failures`` lists them).
 
 Checkpoints: ``DIR/<kind>/checkpoint.pt`` with kinds diva, act_v, act_vl, act_vlg, and the video
-models vdm_VL, vdm_VG (beside vdm_V), vdm_VLG and vdm_autoencoder; by default DIR is
+models vdm_VL, vdm_VG (beside vdm_V), vdm_VLG, vdm_autoencoder and avdc_like; by default DIR is
 ``data_samples/checkpoints``. A missing one is an error that names the reproduce stage making it,
 reported before anything runs.
 
@@ -53,11 +54,12 @@ import time
 from ttlib.bench import write_json
 
 BENCH_METHODS = ("expert", "diva-oracle", "act-v", "act-vl", "act-vlg", "video-vl", "video-vg",
-                 "video-vlg")
+                 "video-vlg", "avdc-like")
 LABELS = {"expert": "Scripted expert (upper bound)", "act-v": "ACT (V.: Vision-only)",
           "act-vl": "ACT (V.+Lang.)", "act-vlg": "ACT (V.+Lang.+Gesture)",
           "diva-oracle": "DiVA on oracle plans (GT video)", "video-vl": "Video (V.+Lang.) + DiVA",
-          "video-vg": "Video (V.+Gesture) + DiVA", "video-vlg": "Video (V.+Lang.+Gesture) + DiVA"}
+          "video-vg": "Video (V.+Gesture) + DiVA", "video-vlg": "Video (V.+Lang.+Gesture) + DiVA",
+          "avdc-like": "AVDC-like + DiVA"}
 
 
 def label(row: str) -> str:

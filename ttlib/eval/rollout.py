@@ -31,6 +31,8 @@ video-vl       DiVA on the shipped V+L video model's plan for the regular prompt
 video-vg       DiVA on the V+G model's plan for the scene's gesture points (no text)
 video-vlg      DiVA on the V+L+G model's plan for the deictic prompt ("put this to there") and the
                scene's gesture points
+avdc-like      DiVA on the AVDC-like baseline's plan for the regular prompt: a V+L video model in
+               pixel space at 16 x 24 (``ttlib.vdm.pixel``), the paper's "AVDC + DiVA"
 =============  ===================================================================================
 
 The video methods plan once per episode, from the first frame; the gesture points are the scene's
@@ -64,12 +66,15 @@ MAX_STEPS = 250            # the paper's rollout length (control steps)
 STOP_AFTER_SUCCESS = 5     # the paper ends an episode this many steps after the first success
 
 METHODS = ("expert", "diva-oracle", "diva-plan", "act-v", "act-vl", "act-vlg",
-           "video-vl", "video-vg", "video-vlg")
+           "video-vl", "video-vg", "video-vlg", "avdc-like")
 POLICY_KIND = {"diva-oracle": "diva", "diva-plan": "diva", "act-v": "act_v", "act-vl": "act_vl",
-               "act-vlg": "act_vlg", "video-vl": "diva", "video-vg": "diva", "video-vlg": "diva"}
+               "act-vlg": "act_vlg", "video-vl": "diva", "video-vg": "diva", "video-vlg": "diva",
+               "avdc-like": "diva"}
 # The video model of each video method, and the EpisodeInfo prompt it is given (None: no text).
-VIDEO_MODEL = {"video-vl": "vdm_VL", "video-vg": "vdm_VG", "video-vlg": "vdm_VLG"}
-VIDEO_PROMPT = {"video-vl": "prompt", "video-vg": None, "video-vlg": "deictic_prompt"}
+VIDEO_MODEL = {"video-vl": "vdm_VL", "video-vg": "vdm_VG", "video-vlg": "vdm_VLG", "avdc-like": "avdc_like"}
+VIDEO_PROMPT = {"video-vl": "prompt", "video-vg": None, "video-vlg": "deictic_prompt", "avdc-like": "prompt"}
+# Video models in pixel space (ttlib.vdm.pixel): their codec comes from their own checkpoint.
+PIXEL_MODELS = ("avdc_like",)
 # The `python -m ttlib reproduce` stage that trains (and ships) each kind's checkpoint.
 TRAIN_STAGE = {"diva": "train_diva", "act_v": "train_act_v", "act_vl": "train_act_vl",
                "act_vlg": "train_act_vlg"}
@@ -311,7 +316,7 @@ _VIDEO_CACHE: dict = {}     # (model path, base path, autoencoder path) -> (mode
 
 def video_checkpoint(name: str, checkpoints_dir=None) -> Path:
     """``<checkpoints>/<name>/checkpoint.pt`` of a video model (vdm_VL, vdm_VG, vdm_VLG, the UNet a
-    gesture branch joins, vdm_autoencoder); FileNotFoundError naming the reproduce stage."""
+    gesture branch joins, vdm_autoencoder, avdc_like); FileNotFoundError naming the reproduce stage."""
     path = default_checkpoint(name, checkpoints_dir)
     if not path.is_file():
         raise FileNotFoundError(f"no video model checkpoint at {path}: make it with `python -m ttlib "
@@ -338,9 +343,10 @@ class VideoPlanner:
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
         self._weights_digest = None
         self.gesture = name in GESTURE_MODELS
+        self.pixel = name in PIXEL_MODELS
         self.paths = (video_checkpoint(name, checkpoints_dir),
                       video_checkpoint(GESTURE_MODELS[name], checkpoints_dir) if self.gesture else None,
-                      video_checkpoint("vdm_autoencoder", checkpoints_dir))
+                      None if self.pixel else video_checkpoint("vdm_autoencoder", checkpoints_dir))
 
     def load(self):
         """(model, autoencoder), loaded once per process; a checkpoint of the wrong kind is refused."""
@@ -348,7 +354,12 @@ class VideoPlanner:
             from ttlib.vdm.training import load_autoencoder, load_video_model
 
             path, base, ae = self.paths
-            if self.gesture:
+            codec = None
+            if self.pixel:
+                from ttlib.vdm.pixel import load_avdc_like
+
+                model, codec = load_avdc_like(path)
+            elif self.gesture:
                 from ttlib.vdm.controlnet import load_gesture_model
 
                 model = load_gesture_model(path, base=load_video_model(base))
@@ -361,7 +372,7 @@ class VideoPlanner:
             want = "V" if self.name == "vdm_VG" else "VL"
             if model.mode != want:
                 raise ValueError(f"{path} holds a {model.mode} video model; {self.name} needs {want}")
-            _VIDEO_CACHE[self.paths] = (model.eval(), load_autoencoder(ae))
+            _VIDEO_CACHE[self.paths] = (model.eval(), codec if self.pixel else load_autoencoder(ae))
         return _VIDEO_CACHE[self.paths]
 
     def __call__(self, first_frame, prompt, gesture=None, seed: int = 0) -> np.ndarray:
@@ -384,8 +395,11 @@ class VideoPlanner:
         if cached is not None and cached.is_file():
             return np.load(cached)
         model, ae = self.load()
+        # keep_still is the course's static-camera prior for its latent models; AVDC has none, so
+        # the baseline's plans are its sampler's own (None: the profile's setting)
         frames = generate(first_frame, prompt if model.mode == "VL" else None, steps=steps, seed=int(seed),
-                          guidance=guidance, model=model, autoencoder=ae, gesture=gesture)
+                          guidance=guidance, model=model, autoencoder=ae, gesture=gesture,
+                          keep_still=False if self.pixel else None)
         if cached is not None:
             cached.parent.mkdir(parents=True, exist_ok=True)
             tmp = cached.with_name(cached.stem + f".{os.getpid()}.tmp.npy")
@@ -412,9 +426,9 @@ class VideoPlanner:
 
 
 class VideoPlanRunner(DiVARunner):
-    """DiVA on a video model's plan (``video-vl``, ``video-vg``, ``video-vlg``): the first frame,
-    the method's prompt and, for gesture models, the scene's own task's points go to the planner
-    once per episode; no expert demonstration is run."""
+    """DiVA on a video model's plan (``video-vl``, ``video-vg``, ``video-vlg``, ``avdc-like``): the
+    first frame, the method's prompt and, for gesture models, the scene's own task's points go to
+    the planner once per episode; no expert demonstration is run."""
 
     def __init__(self, model, name: str, planner: VideoPlanner, device: str = "cpu"):
         super().__init__(model, name, planner, VIDEO_PROMPT[name] or "prompt", device)
