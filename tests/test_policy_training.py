@@ -232,3 +232,32 @@ def test_a_policy_trains_on_several_folders_at_once(tmp_path):
         from ttlib.data.episodes import write_manifest
         write_manifest(tmp_path / "empty", {"episodes": []})
         dataset_for(cfg, [tmp_path / "clean", tmp_path / "empty"])
+
+
+def test_trainings_on_runs_folders_share_one_decompressed_copy_of_the_frames(tmp_path, monkeypatch):
+    """load_folder(share_frames=True): the frames are a copy-on-write map of one file per episode,
+    equal to the file's own; the policy datasets use it for folders in runs/ only."""
+    import shutil
+
+    import numpy as np
+
+    from ttlib import config
+    from ttlib.data.episodes import FRAMES_CACHE, load_folder, sample_episodes_dir
+    from ttlib.policy.settings import PolicyConfig
+    from ttlib.policy.training import dataset_for
+
+    folder = tmp_path / "runs" / "data" / "train"
+    shutil.copytree(sample_episodes_dir(), folder)
+    plain = load_folder(folder, limit=3, ood=False)
+    shared = load_folder(folder, limit=3, ood=False, share_frames=True)
+    assert len(list((folder / FRAMES_CACHE).glob("*.npy"))) == 3
+    for a, b in zip(plain, shared):
+        assert isinstance(b.frames, np.memmap) and np.array_equal(a.frames, b.frames)
+    again = load_folder(folder, limit=3, ood=False, share_frames=True)   # read back, not rewritten
+    assert np.array_equal(again[0].frames, plain[0].frames)
+    monkeypatch.setattr(config, "RUNS", tmp_path / "runs")
+    ds = dataset_for(PolicyConfig.from_profile("diva", "ci"), [folder], limit=2)
+    assert np.array_equal(ds.frames[0].permute(0, 2, 3, 1).numpy(), plain[0].frames)
+    before = len(list(sample_episodes_dir().glob(f"{FRAMES_CACHE}/*")))
+    dataset_for(PolicyConfig.from_profile("diva", "ci"), [sample_episodes_dir()], limit=2)
+    assert len(list(sample_episodes_dir().glob(f"{FRAMES_CACHE}/*"))) == before == 0   # never written

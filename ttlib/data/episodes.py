@@ -194,9 +194,31 @@ def write_manifest(folder, manifest: dict) -> None:
     atomic_write_bytes(Path(folder) / MANIFEST, data)
 
 
+FRAMES_CACHE = ".frames"   # a folder's decompressed frames, for share_frames
+
+
+def shared_frames(path: Path, entry: dict) -> np.ndarray:
+    """An episode's frames as a copy-on-write memory map of an uncompressed copy beside the folder's
+    files (``<folder>/.frames/<sha256>.npy``, written once). Processes that train on the same folder
+    then share one copy in the page cache instead of each holding its own (3,500 episodes are about
+    5 GB of frames)."""
+    cache = path.parent / FRAMES_CACHE / f"{entry['sha256']}.npy"
+    if not cache.is_file():
+        cache.parent.mkdir(exist_ok=True)
+        with zipfile.ZipFile(path) as zf:
+            frames = np.lib.format.read_array(io.BytesIO(zf.read("frames.npy")), allow_pickle=False)
+        tmp = cache.with_name(f"{cache.stem}.{os.getpid()}.tmp.npy")
+        np.save(tmp, frames)
+        os.replace(tmp, cache)                    # atomic: another process never reads half a file
+    return np.load(cache, mmap_mode="c")
+
+
 def load_folder(folder, limit: int | None = None, ood: bool | None = None,
-                verify: bool = False) -> list[Episode]:
-    """The episodes a manifest lists, in seed order (``ood`` filters; ``verify`` checks hashes)."""
+                verify: bool = False, share_frames: bool = False) -> list[Episode]:
+    """The episodes a manifest lists, in seed order (``ood`` filters; ``verify`` checks hashes).
+
+    ``share_frames``: each episode's frames are a memory map of a decompressed copy (see
+    :func:`shared_frames`), for trainings that run side by side on the same demonstrations."""
     folder = Path(folder)
     manifest = read_manifest(folder)
     if manifest is None:
@@ -209,7 +231,14 @@ def load_folder(folder, limit: int | None = None, ood: bool | None = None,
         path = folder / entry["file"]
         if verify and file_sha256(path) != entry["sha256"]:
             raise ValueError(f"{path} does not match its sha256 in the manifest; record it again")
-        out.append(load_episode(path))
+        ep = load_episode(path)
+        if share_frames and entry.get("sha256"):
+            shared = shared_frames(path, entry)
+            if shared.shape != ep.frames.shape:
+                raise ValueError(f"{path}: its cached frames are {shared.shape}, the file's {ep.frames.shape}; "
+                                 f"delete {path.parent / FRAMES_CACHE}")
+            ep.frames = shared
+        out.append(ep)
         if limit is not None and len(out) >= limit:
             break
     return out

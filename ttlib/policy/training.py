@@ -34,12 +34,14 @@ def dataset_for(cfg: PolicyConfig, episodes, temporal_noise: bool = True,
                 limit: int | None = None) -> PolicyDataset:
     """A PolicyDataset with the fields this kind of policy reads (episodes: a folder, a list of
     folders, or a list of loaded episodes; ``limit`` applies to each folder)."""
+    if isinstance(episodes, (str, Path)):
+        episodes = [episodes]
     if isinstance(episodes, (list, tuple)) and episodes and all(isinstance(e, (str, Path)) for e in episodes):
         from ttlib.data.episodes import load_folder
 
         loaded = []
         for folder in episodes:
-            eps = load_folder(folder, limit=limit, ood=False)
+            eps = load_folder(folder, limit=limit, ood=False, share_frames=_in_runs(folder))
             if not eps:
                 raise ValueError(f"{folder} lists no in-distribution episodes")
             loaded += eps
@@ -54,6 +56,19 @@ def dataset_for(cfg: PolicyConfig, episodes, temporal_noise: bool = True,
                          temporal_noise=temporal_noise, text_len=cfg.text_len,
                          gripper_state=cfg.gripper_state, velocity_state=cfg.velocity_state,
                          velocity_noise=cfg.velocity_noise, action_frame=cfg.action_frame)
+
+
+def _in_runs(folder) -> bool:
+    """Whether a folder lies in the scratch space (runs/), where the trainings that read the same
+    demonstrations side by side share one decompressed copy of their frames (load_folder's
+    share_frames); the shipped sample folder is never written to."""
+    from ttlib import config
+
+    try:
+        Path(folder).resolve().relative_to(Path(config.RUNS).resolve())
+    except ValueError:
+        return False
+    return True
 
 
 def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=None,
