@@ -587,8 +587,9 @@ STAGES = {
     "bench_ablations": _bench("ablations", []),
     "bench_vdm": _bench("vdm", []),
     "bench_align": _bench("align", []),
-    "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle,act-v,act-vl,act-vlg", "--episodes", "100",
-                                          "--workers", "2"]),
+    # the paper's Table 3 in one JSON: the ceilings, the baselines and the three video planners
+    "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle,act-v,act-vl,act-vlg,avdc-like,video-vl,"
+                                          "video-vg,video-vlg", "--episodes", "100", "--workers", "2"]),
     "train_diva_ablations": stage_train_diva_ablations,
     "bench_diva_ablations": _bench("rollouts", ["--ablation", "n-goals,temporal-noise", "--episodes", "100", "--workers", "2"],
                                    json_name="rollouts_diva_ablations"),
