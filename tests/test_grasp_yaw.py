@@ -154,3 +154,20 @@ def test_runner_turns_towards_the_predicted_yaw():
     assert first == pytest.approx(float(model.predicted_grasp_yaw()[0]))
     runner.act({**obs, "frame": np.full((32, 48, 3), 200, np.uint8)})
     assert runner.grasp_yaw == first
+
+
+def test_the_head_is_the_last_module_so_old_runs_resume_and_seeds_start_alike():
+    """The optimizer state of a checkpoint is matched to parameters by position, and the seeded
+    start draws the layers in order: the head comes after every other layer, in DiVA and ACT."""
+    from ttlib.policy.act import ACT
+
+    for model in (DiVA(PolicyConfig(**TINY, grasp_yaw_head=True)),
+                  ACT(PolicyConfig(**{**TINY, "kind": "act_vl"}, grasp_yaw_head=True))):
+        names = [n for n, _ in model.named_parameters()]
+        assert all(n.startswith("grasp_yaw.") for n in names[-4:]) and names[-5].split(".")[0] != "grasp_yaw"
+    torch.manual_seed(0)
+    plain = DiVA(PolicyConfig(**TINY))
+    torch.manual_seed(0)
+    headed = DiVA(PolicyConfig(**TINY, grasp_yaw_head=True))
+    for (n, a), (_, b) in zip(plain.named_parameters(), headed.named_parameters()):
+        assert torch.equal(a, b), n               # the head draws after everything else

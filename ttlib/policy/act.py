@@ -43,6 +43,7 @@ class ACT(PolicyBase):
         self.queries = nn.Parameter(torch.randn(1, cfg.chunk, D) * 0.02)   # learned, as in ACT
         self.decoder = Stack(cfg.dec_layers, D, cfg.heads, cfg.ffn, cross=True, dropout=cfg.dropout)
         self.head = nn.Linear(D, cfg.action_dim)
+        self._add_grasp_yaw_head(cfg)
 
     def forward(self, obs_image: torch.Tensor, ee_pose: torch.Tensor,
                 text_tokens: torch.Tensor | None = None, text_mask: torch.Tensor | None = None,

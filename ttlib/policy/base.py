@@ -44,7 +44,7 @@ def policy_loss(model, batch: dict, action_weights=None, l2_weights=None,
     pull. A squared error pulls towards the *mean*, which weak evidence already moves. The logged
     ``l1`` is always the plain mean, so runs with and without weights compare.
 
-    `grasp_yaw_weight` > 0 adds that weight times the squared error of a DiVA's grasp-yaw head
+    `grasp_yaw_weight` > 0 adds that weight times the squared error of a policy's grasp-yaw head
     (``grasp_yaw_head``) against the batch's ``grasp_yaw`` labels, logged as ``grasp_yaw``.
     """
     net = model.module if hasattr(model, "module") else model
@@ -65,7 +65,7 @@ def policy_loss(model, batch: dict, action_weights=None, l2_weights=None,
     logs = {"l1": float(plain.detach())}
     if grasp_yaw_weight:
         if getattr(net, "last_grasp_yaw", None) is None or "grasp_yaw" not in batch:
-            raise ValueError("grasp_yaw_weight needs a DiVA with grasp_yaw_head=True and batches with "
+            raise ValueError("grasp_yaw_weight needs a policy with grasp_yaw_head=True and batches with "
                              "grasp_yaw labels (PolicyDataset.grasp_yaw_labels = True)")
         valid = batch["grasp_yaw_mask"].float()
         err = (net.last_grasp_yaw.float() - batch["grasp_yaw"].float()).square().sum(-1)
@@ -85,10 +85,15 @@ class PolicyBase(nn.Module):
         # never tilt the gripper, and a floor of 1e-4 blew a closed-loop tilt up into 1,000s of std;
         # the components that never varied are held at their training value (see normalizer.py).
         self.pose_norm = ActionNormalizer(cfg.state_dim, min_std=POSE_MIN_STD, hold_constant=True)
-        if cfg.grasp_yaw_head:   # (cos 4 yaw, sin 4 yaw) of the block to pick, from the encoder's output
-            self.grasp_yaw = nn.Sequential(nn.Linear(cfg.dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, 2))
         self.last_grasp_yaw: torch.Tensor | None = None        # the head's output of the last forward
         self._trace: list | None = None
+
+    def _add_grasp_yaw_head(self, cfg: PolicyConfig) -> None:
+        """With ``grasp_yaw_head``, the head: (cos 4 yaw, sin 4 yaw) of the block to pick, from the
+        encoder's output. Built last in a policy's ``__init__``, so the parameters keep the order a
+        checkpoint's optimizer state was saved in, and the other layers their seeded start."""
+        if cfg.grasp_yaw_head:
+            self.grasp_yaw = nn.Sequential(nn.Linear(cfg.dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, 2))
 
     def _predict_grasp_yaw(self, memory: torch.Tensor, keep: torch.Tensor | None = None) -> None:
         """With a grasp-yaw head, its output from the mean of the encoder's tokens (B, T, dim; ``keep``

@@ -59,7 +59,7 @@ class PolicyDataset:
         self.velocity_noise = float(velocity_noise)
         self.action_frame = check_frame(action_frame)
         self.frames, self.actions, self.poses, self.grasp_yaws = [], [], [], []
-        self.grasp_yaw_labels = False      # train_policy turns it on for a DiVA with a grasp-yaw head
+        self.grasp_yaw_labels = False      # train_policy turns it on for a policy with a grasp-yaw head
         for ep in episodes:
             frames = torch.as_tensor(np.asarray(_get(ep, "frames")))
             if frames.dim() != 4 or frames.shape[-1] != 3 or frames.dtype != torch.uint8:

@@ -55,6 +55,7 @@ class DiVA(PolicyBase):
         self.register_buffer("queries", sinusoidal_1d(cfg.chunk, D), persistent=False)
         self.decoder = Stack(cfg.dec_layers, D, cfg.heads, cfg.ffn, cross=True, dropout=cfg.dropout)
         self.heads = ChunkHeads(cfg.chunk, D, cfg.action_dim)
+        self._add_grasp_yaw_head(cfg)
         self.last_attention: dict = {}                          # TokenLearner maps, for plotting
 
     # -- the two halves ---------------------------------------------------------------------

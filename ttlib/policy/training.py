@@ -85,13 +85,14 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     init: a checkpoint whose weights (and action/pose normalisers) start the run; phase: training
     settings that replace the profile's (steps, batch_size, samples_per_plan, start_samples, lr,
     schedule, action_weights, l2_weights, grasp_yaw_weight), e.g. the profile's ``finetune`` phase.
+    Without a phase every kind trains with the profile's phase-1 settings.
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
 
     train_settings = profile_dict(profile_name)["policy"]
     if phase:
-        train_settings = {**train_settings, **phase, "act_steps": phase.get("steps", train_settings["steps"])}
+        train_settings = {**train_settings, **phase}
     cfg = PolicyConfig.from_profile(kind, profile_name, **model_overrides)
     data = dataset_for(cfg, episodes_dir, temporal_noise, limit)
     data.samples_per_plan = int(train_settings.get("samples_per_plan", 1))
@@ -117,8 +118,7 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
                              + "\n  ".join(diffs) + "\npass the same model settings to every phase")
         model.load_state_dict(start["ema"] if start.get("ema") is not None else start["model"])
     tcfg = TrainConfig(
-        steps=(train_settings.get("act_steps", train_settings["steps"]) if kind.startswith("act")
-               else train_settings["steps"]) if steps is None else steps,
+        steps=train_settings["steps"] if steps is None else steps,
         batch_size=batch_size or train_settings["batch_size"],
         lr=lr or train_settings["lr"],
         weight_decay=train_settings["weight_decay"] if weight_decay is None else weight_decay,
