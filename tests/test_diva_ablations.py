@@ -8,15 +8,19 @@ from ttlib.policy import ablations
 
 @pytest.mark.parametrize("profile", ["ci", "laptop", "gpu"])
 def test_every_variant_shares_the_budget_and_changes_one_thing(profile):
-    phases, models, noises = {}, {}, {}
+    specs, noises = {}, {}
     for v in ablations.VARIANTS:
-        phases[v], models[v], noises[v] = ablations.variant_settings(v, profile)
-    assert all(p == phases["n8"] for p in phases.values())          # the same training settings
-    assert {v: m["num_goals"] for v, m in models.items()} == {"n1": 1, "n2": 2, "n4": 4, "n8": 8,
-                                                             "n8_no_noise": 8}
+        specs[v], noises[v] = ablations.variant_spec(v, profile)
+    assert {v: s["model"]["num_goals"] for v, s in specs.items()} == {"n1": 1, "n2": 2, "n4": 4, "n8": 8,
+                                                                     "n8_no_noise": 8}
     assert noises == {"n1": False, "n2": True, "n4": True, "n8": True, "n8_no_noise": False}
-    rest = [{k: v for k, v in m.items() if k != "num_goals"} for m in models.values()]
-    assert all(r == rest[0] for r in rest)                            # the same model settings
+
+    def rest(spec):   # everything but the goal count: the same for every variant
+        return {**spec, "model": {k: v for k, v in spec["model"].items() if k != "num_goals"}}
+
+    assert all(rest(s) == rest(specs["n8"]) for s in specs.values())
+    assert rest(specs["n8"]) == {**ablations.ablation_settings(profile),
+                                 "model": ablations.ablation_settings(profile).get("model", {})}
 
 
 def test_the_laptop_budget_is_the_first_scratch_leg_for_fewer_steps():
@@ -69,3 +73,9 @@ def test_a_variant_trains_with_its_goal_count_and_noise(tmp_path, monkeypatch):
         assert res.checkpoint == ablations.checkpoint(v)
         assert load_policy(res.checkpoint).config.num_goals == ablations.VARIANTS[v]["num_goals"]
     assert seen == {1: False, 4: True}
+    # a run stopped part way is refused: it would be measured against finished ones
+    ckpt = torch.load(res.checkpoint, weights_only=True)
+    ckpt["step"] = 1
+    torch.save(ckpt, res.checkpoint)
+    with pytest.raises(FileNotFoundError, match="step 1 of 4"):
+        ablations.checkpoint("n4")

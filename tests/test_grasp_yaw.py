@@ -56,7 +56,8 @@ def test_config_checks_and_storage():
         PolicyConfig(yaw_control="head")
     with pytest.raises(ValueError, match="yaw_control"):
         PolicyConfig(grasp_yaw_head=True, yaw_control="expert")
-    assert PolicyConfig(kind="act_v", grasp_yaw_head=True, yaw_control="head").grasp_yaw_head   # DiVA's recipe
+    # the ACT baselines may have the head too (DiVA's recipe)
+    assert PolicyConfig(kind="act_v", grasp_yaw_head=True, yaw_control="head").grasp_yaw_head
 
 
 def test_act_head_learns_from_the_same_labels_and_ignores_text_padding():

@@ -259,9 +259,13 @@ def test_act_encodes_an_episode_gesture_once_with_the_same_result():
     b["gesture_image"] = b["gesture_image"][[0, 0, 1, 1]]
     b["text_tokens"], b["text_mask"] = torch.randn(4, 6, 384), torch.ones(4, 6, dtype=torch.bool)
     args = (b["obs_image"], b["ee_pose"], b["text_tokens"], b["text_mask"], b["gesture_image"])
+    seen = []
+    model.gesture_encoder.register_forward_hook(lambda m, inp, out: seen.append(inp[0].shape[0]))
     with torch.no_grad():
         plain = model(*args)
-        shared = model(*args, group=torch.tensor([3, 3, 7, 7]))
+        b["goal_group"] = torch.tensor([3, 3, 7, 7])     # as PolicyDataset.sample marks episodes
+        shared = model(*model.batch_inputs(b))
+    assert seen == [4, 2]                                # two episodes: two gesture encodings
     assert torch.allclose(plain, shared, atol=1e-5)
 
 

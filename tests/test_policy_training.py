@@ -256,7 +256,9 @@ def test_trainings_on_runs_folders_share_one_decompressed_copy_of_the_frames(tmp
     again = load_folder(folder, limit=3, ood=False, share_frames=True)   # read back, not rewritten
     assert np.array_equal(again[0].frames, plain[0].frames)
     monkeypatch.setattr(config, "RUNS", tmp_path / "runs")
+    shutil.rmtree(folder / FRAMES_CACHE)
     ds = dataset_for(PolicyConfig.from_profile("diva", "ci"), [folder], limit=2)
+    assert len(list((folder / FRAMES_CACHE).glob("*.npy"))) == 2      # the dataset wrote and mapped them
     assert np.array_equal(ds.frames[0].permute(0, 2, 3, 1).numpy(), plain[0].frames)
     before = len(list(sample_episodes_dir().glob(f"{FRAMES_CACHE}/*")))
     dataset_for(PolicyConfig.from_profile("diva", "ci"), [sample_episodes_dir()], limit=2)

@@ -35,7 +35,8 @@ def test_the_default_run_records_only_the_folders_its_training_reads():
             "train_twin_second_pair"} <= reproduce.folders_read(laptop)
     # without scratch legs (and the DiVA ablations, whose budget is the first leg's), phases 3-5
     # read them again
-    phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items() if k not in ("scratch", "ablation")}}
+    phases = {**laptop, "policy": {k: v for k, v in laptop["policy"].items()
+                                   if k not in ("scratch", "ablation")}}
     assert [s for s in reproduce.DEFAULT_STAGES if s not in reproduce.default_stages(phases)] == [
         "record_perturbed_turn"]                  # read by the scratch legs and the ablations alone
     assert {"perturbed_more", "train_extra", "perturbed_extra"} <= reproduce.folders_read(phases)

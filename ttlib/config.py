@@ -357,7 +357,8 @@ _PROFILES: dict[str, dict] = {
             "ablation": {"steps": 2500, "batch_size": 32, "samples_per_plan": 8, "start_samples": (2, 4),
                          "lr": 3e-4, "schedule": "cosine", "warmup_steps": 200, "ckpt_every": 250,
                          "action_weights": (1, 1, 1, 1, 1, 0, 1), "l2_weights": (0, 0, 0, 0, 0, 0.3, 0),
-                         "grasp_yaw_weight": 1.0, "data": ("train", "train_more", "perturbed", "perturbed_turn"),
+                         "grasp_yaw_weight": 1.0,
+                         "data": ("train", "train_more", "perturbed", "perturbed_turn"),
                          "model": {"action_frame": "start", "grasp_yaw_head": True, "yaw_control": "head"}},
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules

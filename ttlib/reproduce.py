@@ -47,8 +47,8 @@ def _bench(name: str, extra: list[str], json_name: str | None = None):
         if rc:
             raise RuntimeError(f"bench {name} failed with exit code {rc}")
         return {"json": str(out.relative_to(config.REPO_ROOT))}
-    run.__doc__ = (f"Run `python -m ttlib bench {name}{' ' + ' '.join(extra[:2]) if json_name else ''}` and keep "
-                   f"its JSON in results/{json_name or name}.json.")
+    shown = f"{name} {' '.join(extra[:2])}" if json_name else name
+    run.__doc__ = f"Run `python -m ttlib bench {shown}` and keep its JSON in results/{json_name or name}.json."
     return run
 
 
@@ -297,17 +297,10 @@ def export_checkpoint(run_ckpt: Path, target: Path, half: bool = True) -> Path:
 
 
 def _train_phase(kind: str, name: str, spec: dict, run_dir: Path, init):
-    """One policy phase of the profile: its episode folders (``data``), its model settings (``model``,
-    e.g. the action frame), the rest its training settings (ttlib.policy.training.train_policy)."""
-    from .policy.training import train_policy
+    """One policy phase of the profile (ttlib.policy.training.train_phase)."""
+    from .policy.training import train_phase
 
-    for d in spec["data"]:
-        if not (config.RUNS / "data" / d).is_dir():
-            raise FileNotFoundError(f"The {kind} policy's {name} phase trains on runs/data/{d}, which is not "
-                                    f"there: run `python -m ttlib reproduce --stages record_{d}` first")
-    phase = {k: v for k, v in spec.items() if k not in ("data", "model")}
-    return train_policy(kind, [config.RUNS / "data" / d for d in spec["data"]], run_dir=run_dir,
-                        init=init, phase=phase, **spec.get("model", {}))
+    return train_phase(kind, spec, run_dir, init, name=name)
 
 
 def _ship_policy(res, kind: str, wall: float) -> dict:
@@ -325,6 +318,9 @@ def _train_policy_stage(kind: str):
         run_dir = config.RUNS / "policy" / kind
         settings = config.profile_dict()["policy"]
         scratch = settings.get("scratch")
+        if settings.get("act_recipe") not in (None, "scratch"):
+            raise ValueError(f"policy.act_recipe is {settings['act_recipe']!r}: 'scratch' (DiVA's legs) or "
+                             f"leave it out (phase 1's settings)")
         if scratch and (kind == "diva" or settings.get("act_recipe") == "scratch"):
             # one run from scratch, in legs, instead of phases 1-5 (ACT: DiVA's own legs)
             legs = [scratch] if isinstance(scratch, dict) else list(scratch)
@@ -588,11 +584,11 @@ STAGES = {
     "bench_vdm": _bench("vdm", []),
     "bench_align": _bench("align", []),
     # the paper's Table 3 in one JSON: the ceilings, the baselines and the three video planners
-    "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle,act-v,act-vl,act-vlg,avdc-like,video-vl,"
-                                          "video-vg,video-vlg", "--episodes", "100", "--workers", "2"]),
+    "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle,act-v,act-vl,act-vlg,avdc-like,"
+                                          "video-vl,video-vg,video-vlg", "--episodes", "100", "--workers", "2"]),
     "train_diva_ablations": stage_train_diva_ablations,
-    "bench_diva_ablations": _bench("rollouts", ["--ablation", "n-goals,temporal-noise", "--episodes", "100", "--workers", "2"],
-                                   json_name="rollouts_diva_ablations"),
+    "bench_diva_ablations": _bench("rollouts", ["--ablation", "n-goals,temporal-noise", "--episodes", "100",
+                                                "--workers", "2"], json_name="rollouts_diva_ablations"),
 }
 # What `reproduce` runs by default, in order: data, the video model, the policies, the benchmarks
 # that need them. On 2 fp32 cores the logged stages take about 15 hours, 11 of them the video

@@ -139,6 +139,14 @@ def atomic_write_bytes(path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
+def atomic_save_npy(path, array) -> None:
+    """``np.save`` through :func:`atomic_write_bytes`: processes filling one cache side by side
+    never read half an array."""
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(array), allow_pickle=False)
+    atomic_write_bytes(path, buf.getvalue())
+
+
 def save_episode(path, ep: Episode) -> str:
     """Write an episode atomically; returns the sha256 of the file's bytes."""
     data = episode_bytes(ep)
@@ -197,19 +205,15 @@ def write_manifest(folder, manifest: dict) -> None:
 FRAMES_CACHE = ".frames"   # a folder's decompressed frames, for share_frames
 
 
-def shared_frames(path: Path, entry: dict) -> np.ndarray:
-    """An episode's frames as a copy-on-write memory map of an uncompressed copy beside the folder's
-    files (``<folder>/.frames/<sha256>.npy``, written once). Processes that train on the same folder
-    then share one copy in the page cache instead of each holding its own (3,500 episodes are about
-    5 GB of frames)."""
+def shared_frames(path: Path, entry: dict, frames: np.ndarray) -> np.ndarray:
+    """An episode's ``frames`` as a copy-on-write memory map of an uncompressed copy beside the
+    folder's files (``<folder>/.frames/<sha256>.npy``, written once). Processes that train on the
+    same folder then share one copy in the page cache instead of each holding its own (3,500
+    episodes are about 5 GB of frames)."""
     cache = path.parent / FRAMES_CACHE / f"{entry['sha256']}.npy"
     if not cache.is_file():
         cache.parent.mkdir(exist_ok=True)
-        with zipfile.ZipFile(path) as zf:
-            frames = np.lib.format.read_array(io.BytesIO(zf.read("frames.npy")), allow_pickle=False)
-        tmp = cache.with_name(f"{cache.stem}.{os.getpid()}.tmp.npy")
-        np.save(tmp, frames)
-        os.replace(tmp, cache)                    # atomic: another process never reads half a file
+        atomic_save_npy(cache, frames)
     return np.load(cache, mmap_mode="c")
 
 
@@ -233,10 +237,10 @@ def load_folder(folder, limit: int | None = None, ood: bool | None = None,
             raise ValueError(f"{path} does not match its sha256 in the manifest; record it again")
         ep = load_episode(path)
         if share_frames and entry.get("sha256"):
-            shared = shared_frames(path, entry)
+            shared = shared_frames(path, entry, ep.frames)
             if shared.shape != ep.frames.shape:
-                raise ValueError(f"{path}: its cached frames are {shared.shape}, the file's {ep.frames.shape}; "
-                                 f"delete {path.parent / FRAMES_CACHE}")
+                raise ValueError(f"{path}: its cached frames are {shared.shape}, the file's "
+                                 f"{ep.frames.shape}; delete {path.parent / FRAMES_CACHE}")
             ep.frames = shared
         out.append(ep)
         if limit is not None and len(out) >= limit:

@@ -51,7 +51,6 @@ simulator and one copy of the policy each).
 from __future__ import annotations
 
 import logging
-import os
 import pickle
 import time
 from dataclasses import dataclass
@@ -311,6 +310,7 @@ class ACTRunner(PolicyRunner):
 
 
 # -- planning in the loop: a shipped video model imagines the plan ---------------------------------
+PLAN_CACHE_VERSION = 1      # raise it when what generate() draws changes for the same inputs
 _VIDEO_CACHE: dict = {}     # (model path, base path, autoencoder path) -> (model, autoencoder)
 
 
@@ -401,16 +401,20 @@ class VideoPlanner:
                           guidance=guidance, model=model, autoencoder=ae, gesture=gesture,
                           keep_still=False if self.pixel else None)
         if cached is not None:
+            from ttlib.data.episodes import atomic_save_npy
+
             cached.parent.mkdir(parents=True, exist_ok=True)
-            tmp = cached.with_name(cached.stem + f".{os.getpid()}.tmp.npy")
-            np.save(tmp, np.asarray(frames))
-            os.replace(tmp, cached)              # atomic: a parallel worker never reads half a plan
+            atomic_save_npy(cached, frames)      # a parallel worker never reads half a plan
         return frames
 
     def _cache_key(self, first_frame, prompt, gesture, seed, steps, guidance) -> str:
         """A digest of everything a plan depends on: the weights, the first frame, the prompt, the
-        gesture, the seed and the sampler's settings."""
+        gesture, the seed and the sampler's settings (the profile's whole ``vdm.sampler`` section:
+        the static-camera prior, churn and guidance's drop rule are read from it)."""
         import hashlib
+        import json
+
+        from ttlib import config
 
         if self._weights_digest is None:
             h = hashlib.sha1()
@@ -421,7 +425,9 @@ class VideoPlanner:
         h = hashlib.sha1(self._weights_digest.encode())
         h.update(np.ascontiguousarray(first_frame, dtype=np.uint8).tobytes())
         g = None if gesture is None else [[float(v) for v in pt] for pt in gesture]
-        h.update(repr((prompt, g, int(seed), steps, [float(v) for v in guidance])).encode())
+        sampler = json.dumps(config.profile_dict()["vdm"]["sampler"], sort_keys=True, default=list)
+        h.update(repr((PLAN_CACHE_VERSION, prompt, g, int(seed), steps, [float(v) for v in guidance],
+                       sampler, self.pixel)).encode())
         return h.hexdigest()[:20]
 
 

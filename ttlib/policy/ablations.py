@@ -55,11 +55,20 @@ def run_dir(name: str) -> Path:
 
 
 def checkpoint(name: str) -> Path:
-    """A variant's trained checkpoint, or FileNotFoundError naming the stage that trains it."""
+    """A variant's checkpoint, trained to the end of its budget; FileNotFoundError naming the stage
+    that trains it (a run stopped part way is refused too: it would be measured against finished
+    ones)."""
+    from ttlib.train import load_checkpoint
+
     path = run_dir(name) / "checkpoint.pt"
+    stage = "`python -m ttlib reproduce --stages train_diva_ablations`"
     if not path.is_file():
-        raise FileNotFoundError(f"DiVA variant {name!r} is not trained ({path} is missing): run "
-                                f"`python -m ttlib reproduce --stages train_diva_ablations`")
+        raise FileNotFoundError(f"DiVA variant {name!r} is not trained ({path} is missing): run {stage}")
+    ckpt = load_checkpoint(path)
+    done, want = int(ckpt.get("step", 0)), int(ckpt.get("train_config", {}).get("steps", 0))
+    if done < want:
+        raise FileNotFoundError(f"DiVA variant {name!r} is at step {done} of {want}: run {stage} to "
+                                f"finish it")
     return path
 
 
@@ -69,32 +78,25 @@ def ablation_settings(profile_name: str | None = None) -> dict:
 
     spec = profile_dict(profile_name)["policy"].get("ablation")
     if not spec:
-        raise ValueError(f"the {profile_name or 'active'} profile has no policy.ablation budget")
+        raise ValueError(f"the {profile_name or 'active'} profile has no policy.ablation budget: add one "
+                         f"(see the laptop profile in ttlib/config.py) or use TT_PROFILE=laptop")
     return dict(spec)
 
 
-def variant_settings(name: str, profile_name: str | None = None) -> tuple[dict, dict, bool]:
-    """(training settings, model settings, temporal noise) of one variant: the shared budget with
-    the variant's one change."""
+def variant_spec(name: str, profile_name: str | None = None) -> tuple[dict, bool]:
+    """(phase spec, temporal noise) of one variant: the shared budget (its ``data``, ``model`` and
+    training settings) with the variant's one change."""
     _check(name)
     spec = ablation_settings(profile_name)
     change = VARIANTS[name]
-    model = {**spec.get("model", {}), "num_goals": change["num_goals"]}
-    phase = {k: v for k, v in spec.items() if k not in ("data", "model")}
-    return phase, model, bool(change.get("temporal_noise", True))
+    spec["model"] = {**spec.get("model", {}), "num_goals": change["num_goals"]}
+    return spec, bool(change.get("temporal_noise", True))
 
 
 def train_variant(name: str, profile_name: str | None = None, progress: bool = True):
     """Train one variant on the budget's demonstration folders (runs/data/<folder>); resumes."""
-    from ttlib import config
-    from ttlib.policy.training import train_policy
+    from ttlib.policy.training import train_phase
 
-    phase, model, noise = variant_settings(name, profile_name)
-    folders = ablation_settings(profile_name).get("data", ("train",))
-    for d in folders:
-        if not (config.RUNS / "data" / d).is_dir():
-            raise FileNotFoundError(f"the DiVA ablations train on runs/data/{d}, which is not there: run "
-                                    f"`python -m ttlib reproduce --stages record_{d}` first")
-    return train_policy("diva", [config.RUNS / "data" / d for d in folders], run_dir=run_dir(name),
-                        profile_name=profile_name, temporal_noise=noise, phase=phase, progress=progress,
-                        **model)
+    spec, noise = variant_spec(name, profile_name)
+    return train_phase("diva", spec, run_dir(name), name=f"ablation {name}", profile_name=profile_name,
+                       temporal_noise=noise, progress=progress)

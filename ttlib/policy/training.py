@@ -144,6 +144,22 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     return fit(model, loss_fn, data.sample, tcfg, run_dir=run_dir, config=provenance)
 
 
+def train_phase(kind: str, spec: dict, run_dir, init=None, name: str = "training", **kwargs):
+    """One phase of a profile's recipe: its episode folders (``data``, under runs/data), its model
+    settings (``model``, e.g. the action frame), the rest its training settings; keyword arguments
+    go on to :func:`train_policy` (e.g. ``temporal_noise``, ``profile_name``)."""
+    from ttlib import config
+
+    folders = spec.get("data", ("train",))
+    for d in folders:
+        if not (config.RUNS / "data" / d).is_dir():
+            raise FileNotFoundError(f"The {kind} policy's {name} phase trains on runs/data/{d}, which is "
+                                    f"not there: run `python -m ttlib reproduce --stages record_{d}` first")
+    phase = {k: v for k, v in spec.items() if k not in ("data", "model")}
+    return train_policy(kind, [config.RUNS / "data" / d for d in folders], run_dir=run_dir, init=init,
+                        phase=phase, **kwargs, **spec.get("model", {}))
+
+
 def load_policy(path: str | Path, expect: PolicyConfig | dict | None = None):
     """A trained policy from its checkpoint (weights and normalisers), in eval mode.
 

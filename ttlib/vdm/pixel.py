@@ -236,5 +236,6 @@ def load_avdc_like(path):
     want = unet_channels(codec)
     have = {k: model.settings["unet"][k] for k in want}
     if have != want:
-        raise ValueError(f"{path}: the UNet has channels {have}, but its codec needs {want}")
+        raise ValueError(f"{path}: the UNet has channels {have}, but its codec needs {want}; "
+                         f"train it again with {REPRODUCE_HINT}")
     return model, codec.eval()
