@@ -108,6 +108,16 @@ _GESTURE_PHASES = ({}, {"steps": 1500}, {"steps": 2000},
 _GESTURE_V_PHASES = ({**_GESTURE_TUNED, "locator_weight": 0.0, "track_weight": 0.0, "steps": 800,
                       "pointer": True},)
 
+# The laptop DiVA's three legs from scratch (the profile's ``policy.scratch``, explained there),
+# also the ACT baselines' recipe and, shortened, the DiVA ablations' budget.
+_DIVA_SCRATCH_LEGS = tuple(
+    {"steps": steps, "batch_size": 32, "samples_per_plan": 8, "start_samples": (2, 4),
+     "lr": lr, "schedule": "cosine", "warmup_steps": warmup,
+     "action_weights": (1, 1, 1, 1, 1, 0, 1), "l2_weights": (0, 0, 0, 0, 0, 0.3, 0),
+     "grasp_yaw_weight": head, "data": ("train", "train_more", "perturbed", "perturbed_turn"),
+     "model": {"action_frame": "start", "grasp_yaw_head": True, "yaw_control": "head"}}
+    for steps, lr, warmup, head in ((5000, 3e-4, 200, 1.0), (1500, 2e-4, 50, 0.3), (2000, 2e-4, 50, 0.3)))
+
 # ---------------------------------------------------------------------------------------------
 # Profiles. Every stage adds its own section; the three profiles share the same keys.
 # The laptop profile's V+L recipe after stage1_long (vdm.stage1_locate): 19 legs in five phases, each
@@ -339,14 +349,7 @@ _PROFILES: dict[str, dict] = {
             # timesteps from its first 4 steps; 900 clean + 600 perturbed + 2,000 delayed-turn demos.
             # Phase 5 never turned the gripper and lost the turned cubes; this places 94 / 99 of the
             # validation scenes (phase 5: 91 / 91; notebook 05, sections 7-8).
-            "scratch": tuple({"steps": steps, "batch_size": 32, "samples_per_plan": 8, "start_samples": (2, 4),
-                              "lr": lr, "schedule": "cosine", "warmup_steps": warmup,
-                              "action_weights": (1, 1, 1, 1, 1, 0, 1), "l2_weights": (0, 0, 0, 0, 0, 0.3, 0),
-                              "grasp_yaw_weight": head,
-                              "data": ("train", "train_more", "perturbed", "perturbed_turn"),
-                              "model": {"action_frame": "start", "grasp_yaw_head": True, "yaw_control": "head"}}
-                             for steps, lr, warmup, head in ((5000, 3e-4, 200, 1.0), (1500, 2e-4, 50, 0.3),
-                                                             (2000, 2e-4, 50, 0.3))),
+            "scratch": _DIVA_SCRATCH_LEGS,
             # The ACT baselines train with the shipped DiVA's recipe above (the same legs, data,
             # steps, batch and losses, the grasp-yaw head included): as many samples as DiVA, and
             # the settings that served DiVA best on validation seeds (reproduce: train_act_*).
@@ -354,12 +357,7 @@ _PROFILES: dict[str, dict] = {
             # The DiVA ablations' one budget (ttlib.policy.ablations: N goal frames, temporal noise):
             # the first scratch leg's recipe and data, for half its steps (about 45 minutes a
             # variant on one core).
-            "ablation": {"steps": 2500, "batch_size": 32, "samples_per_plan": 8, "start_samples": (2, 4),
-                         "lr": 3e-4, "schedule": "cosine", "warmup_steps": 200, "ckpt_every": 250,
-                         "action_weights": (1, 1, 1, 1, 1, 0, 1), "l2_weights": (0, 0, 0, 0, 0, 0.3, 0),
-                         "grasp_yaw_weight": 1.0,
-                         "data": ("train", "train_more", "perturbed", "perturbed_turn"),
-                         "model": {"action_frame": "start", "grasp_yaw_head": True, "yaw_control": "head"}},
+            "ablation": {**_DIVA_SCRATCH_LEGS[0], "steps": 2500, "ckpt_every": 250},
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
             "max_steps": 250, "stop_after_success": 5, "workers": 2,
