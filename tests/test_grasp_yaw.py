@@ -35,6 +35,17 @@ def episode(turn: float, close_at: int | None, L: int = 10) -> dict:
             "actions": actions, "ee_pose": poses.astype(np.float32), "finger_width": np.zeros(L, np.float32)}
 
 
+def _train_head(model, batch, steps: int = 40) -> float:
+    """Train the grasp-yaw head alone on one batch; its last logged error."""
+    opt = torch.optim.Adam(model.grasp_yaw.parameters(), lr=3e-2)
+    for _ in range(steps):
+        loss, logs = policy_loss(model, batch, grasp_yaw_weight=1.0)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return logs["grasp_yaw"]
+
+
 def test_the_label_is_the_hand_yaw_when_the_fingers_first_close():
     ep = episode(0.3, close_at=6)
     world_yaw = yaw_of(ep["ee_pose"][6, 3:7])
@@ -86,13 +97,7 @@ def test_act_head_learns_from_the_same_labels_and_ignores_text_padding():
         y1 = model.last_grasp_yaw.clone()
         model(*model.batch_inputs(b2))
     assert torch.allclose(y1, model.last_grasp_yaw, atol=1e-5)
-    opt = torch.optim.Adam(model.grasp_yaw.parameters(), lr=3e-2)
-    for _ in range(40):
-        loss, logs = policy_loss(model, batch, grasp_yaw_weight=1.0)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    assert logs["grasp_yaw"] < 0.5 * first
+    assert _train_head(model, batch) < 0.5 * first
 
 
 def test_head_loss_and_labels_in_batches():
@@ -117,13 +122,7 @@ def test_head_loss_and_labels_in_batches():
     with pytest.raises(ValueError, match="grasp_yaw_head"):
         policy_loss(DiVA(PolicyConfig(**TINY)), batch, grasp_yaw_weight=1.0)
     # training the head lowers its error on a fixed batch
-    opt = torch.optim.Adam(model.grasp_yaw.parameters(), lr=3e-2)
-    for _ in range(40):
-        loss, logs = policy_loss(model, batch, grasp_yaw_weight=1.0)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    assert logs["grasp_yaw"] < 0.5 * float(err)
+    assert _train_head(model, batch) < 0.5 * float(err)
 
 
 def test_runner_turns_towards_the_predicted_yaw():

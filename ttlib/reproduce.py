@@ -296,24 +296,21 @@ def export_checkpoint(run_ckpt: Path, target: Path, half: bool = True) -> Path:
     return target
 
 
-def _train_phase(kind: str, name: str, spec: dict, run_dir: Path, init):
-    """One policy phase of the profile (ttlib.policy.training.train_phase)."""
-    from .policy.training import train_phase
-
-    return train_phase(kind, spec, run_dir, init, name=name)
+def _train_metrics(res, wall: float) -> dict:
+    """What a shipped checkpoint records of its training: the mean of the last 100 losses and the
+    whole recipe's wall time."""
+    last = res.losses[-100:]
+    return {"final_loss_mean_100": sum(last) / max(1, len(last)), "train_wall_time_s": wall}
 
 
 def _ship_policy(res, kind: str, wall: float) -> dict:
     """Ship the last phase's checkpoint with its loss and the whole recipe's wall time."""
-    last = res.losses[-100:]
-    return {"checkpoint": _ship(res.checkpoint, kind, {"final_loss_mean_100": sum(last) / max(1, len(last)),
-                                                       "train_wall_time_s": wall}),
-            "wall_time_s": wall}
+    return {"checkpoint": _ship(res.checkpoint, kind, _train_metrics(res, wall)), "wall_time_s": wall}
 
 
 def _train_policy_stage(kind: str):
     def run(args) -> dict:
-        from .policy.training import train_policy
+        from .policy.training import train_phase, train_policy
 
         run_dir = config.RUNS / "policy" / kind
         settings = config.profile_dict()["policy"]
@@ -326,8 +323,8 @@ def _train_policy_stage(kind: str):
             legs = [scratch] if isinstance(scratch, dict) else list(scratch)
             res, wall = None, 0.0
             for i, leg in enumerate(legs):   # each leg starts from the last one's weights
-                res = _train_phase(kind, "scratch", leg, config.RUNS / "policy" / f"{kind}_scratch_{i}",
-                                   None if res is None else res.checkpoint)
+                res = train_phase(kind, leg, config.RUNS / "policy" / f"{kind}_scratch_{i}",
+                                  None if res is None else res.checkpoint, name="scratch")
                 wall += res.wall_time_s
             return _ship_policy(res, kind, wall)
         res = train_policy(kind, config.RUNS / "data" / "train", run_dir=run_dir)
@@ -344,7 +341,7 @@ def _train_policy_stage(kind: str):
             spec = config.profile_dict()["policy"].get(name)
             if kind != "diva" or not spec:
                 continue
-            res = _train_phase(kind, name, spec, config.RUNS / "policy" / folder, res.checkpoint)
+            res = train_phase(kind, spec, config.RUNS / "policy" / folder, res.checkpoint, name=name)
             wall += res.wall_time_s
         return _ship_policy(res, kind, wall)
     run.__doc__ = (f"Train the {kind} policy on runs/data/train"
@@ -452,10 +449,7 @@ def _train_vdm_stage(stage: str, mode: str, data: str, init: str | None):
                                     run_dir=config.RUNS / "vdm" / f"{name}_locate_{i}", settings=settings,
                                     unet={"locator": True}, cache_dir=config.RUNS / "vdm" / "latent_cache")
             wall += res.wall_time_s
-        last = res.losses[-100:]
-        return {"checkpoint": _ship(res.checkpoint, name, {"train_wall_time_s": wall,
-                                                           "final_loss_mean_100": sum(last) / max(1, len(last))}),
-                "wall_time_s": wall}
+        return {"checkpoint": _ship(res.checkpoint, name, _train_metrics(res, wall)), "wall_time_s": wall}
     run.__doc__ = (f"Train the video model's {stage} ({mode}) on runs/data/{data}"
                    + (f", from {init}" if init else "")
                    + (" (then the profile's stage1_long and stage1_locate)" if mode == "VL" else "") + ".")
@@ -468,9 +462,8 @@ def stage_train_avdc_like(args) -> dict:
     from .vdm.pixel import STAGE, train_avdc_like
 
     res = train_avdc_like(config.RUNS / "data" / "train", run_dir=config.RUNS / "vdm" / STAGE)
-    last = res.losses[-100:]
-    metrics = {"train_wall_time_s": res.wall_time_s, "final_loss_mean_100": sum(last) / max(1, len(last))}
-    return {"checkpoint": _ship(res.checkpoint, STAGE, metrics), "wall_time_s": res.wall_time_s}
+    return {"checkpoint": _ship(res.checkpoint, STAGE, _train_metrics(res, res.wall_time_s)),
+            "wall_time_s": res.wall_time_s}
 
 
 def stage_train_vdm_features(args) -> dict:
@@ -509,38 +502,35 @@ def _train_gesture_stage(name: str, base: str):
             wall += res.wall_time_s
         target = config.DATA_SAMPLES / "checkpoints" / name / "checkpoint.pt"
         export_branch(res.checkpoint, target)
-        last = res.losses[-100:]
         from .train import update_metrics
 
-        update_metrics(target, {"train_wall_time_s": wall, "final_loss_mean_100": sum(last) / max(1, len(last))})
+        update_metrics(target, _train_metrics(res, wall))
         return {"checkpoint": str(target.relative_to(config.REPO_ROOT)), "wall_time_s": wall}
     run.__doc__ = (f"Train the gesture ControlNet beside {base} ({'V+L+G' if base == 'vdm_VL' else 'V+G'}) "
                    f"on the profile's vdm.gesture data; ship data_samples/checkpoints/{name}.")
     return run
 
 
-def stage_train_gesture_ablations(args) -> dict:
-    """Train every gesture-branch variant of ttlib.vdm.ablations at the profile's reduced budget
-    (the ablations and the automatic-label branch; each run resumes, a finished one is kept)."""
-    from .vdm.ablations import VARIANTS, train_variant
+def _ablations_stage(module: str, what: str):
+    """A stage that trains every variant of ``module`` (ttlib.vdm.ablations or
+    ttlib.policy.ablations) at the profile's one budget; each run resumes, a finished one is kept."""
+    def run(args) -> dict:
+        import importlib
 
-    out = {}
-    for name in VARIANTS:
-        res = train_variant(name)
-        out[name] = {"checkpoint": str(config.repo_relative(res.checkpoint)), "wall_time_s": res.wall_time_s}
-    return out
+        ablations = importlib.import_module(module)
+        out = {}
+        for name in ablations.VARIANTS:
+            res = ablations.train_variant(name)
+            out[name] = {"checkpoint": str(config.repo_relative(res.checkpoint)), "wall_time_s": res.wall_time_s}
+        return out
+    run.__doc__ = f"Train every {what} of {module} at the profile's one budget (each run resumes)."
+    return run
 
 
-def stage_train_diva_ablations(args) -> dict:
-    """Train every DiVA variant of ttlib.policy.ablations (N goal frames, temporal noise) at the
-    profile's one budget (each run resumes, a finished one is kept)."""
-    from .policy.ablations import VARIANTS, train_variant
-
-    out = {}
-    for name in VARIANTS:
-        res = train_variant(name)
-        out[name] = {"checkpoint": str(config.repo_relative(res.checkpoint)), "wall_time_s": res.wall_time_s}
-    return out
+stage_train_gesture_ablations = _ablations_stage(
+    "ttlib.vdm.ablations", "gesture-branch variant (the ablations and the automatic-label branch)")
+stage_train_diva_ablations = _ablations_stage(
+    "ttlib.policy.ablations", "DiVA variant (N goal frames, temporal noise)")
 
 
 STAGES = {
