@@ -207,6 +207,28 @@ def test_a_later_phase_starts_from_the_last_phases_branch(trained, episodes, ae,
     assert seen and all(torch.allclose(seen[k].float(), v.float()) for k, v in start.items())
 
 
+def test_a_run_resumes_when_its_recipe_gains_a_phase(trained, episodes, ae, tmp_path, monkeypatch):
+    import ttlib.config as config_mod
+    from ttlib.vdm.gesture_training import RECIPE_KEYS
+
+    base_path, _ = trained
+    kw = dict(progress=False, profile_name="ci", settings={"batch_size": 2, "ckpt_every": 1}, cache_dir=None)
+    first = train_gesture_branch(base_path, episodes, ae, run_dir=tmp_path / "run", steps=1, **kw)
+    stored = torch.load(first.checkpoint, weights_only=True)["config"]["training"]
+    assert not set(RECIPE_KEYS) & set(stored)
+    real = config_mod.profile_dict
+
+    def longer_recipe(name=None):          # the profile's V+G recipe gains a second phase
+        prof = real(name)
+        g = prof["vdm"]["gesture"]
+        g["phases_V"] = tuple(g.get("phases_V") or ()) + ({"steps": 7},)
+        return prof
+
+    monkeypatch.setattr(config_mod, "profile_dict", longer_recipe)
+    again = train_gesture_branch(base_path, episodes, ae, run_dir=tmp_path / "run", steps=2, **kw)
+    assert torch.load(again.checkpoint, weights_only=True)["step"] == 2
+
+
 # -- the locator's losses through the branch, and the tuned UNet ---------------------------------------
 def test_the_locator_losses_reach_the_branch_through_the_frozen_unet(episodes, ae):
     model = GestureVideoModel(tiny_base(locator=True)).train()

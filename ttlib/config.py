@@ -103,10 +103,13 @@ _GESTURE_TUNED = {"tune_unet": True, "lr": 1e-4, "deictic_p": 0.7, "locator_weig
 _GESTURE_PHASES = ({}, {"steps": 1500}, {"steps": 2000},
                    {**_GESTURE_TUNED, "steps": 2000, "schedule_steps": 4000},
                    {**_GESTURE_TUNED, "steps": 2500, "pointer": True})
-# V+G: the V UNet has no locator head and no words for the pointer to join; one phase of the
-# ablations' budget (ttlib.vdm.ablations): a fresh branch, the tuned UNet and the pointer, 800 steps.
-_GESTURE_V_PHASES = ({**_GESTURE_TUNED, "locator_weight": 0.0, "track_weight": 0.0, "steps": 800,
-                      "pointer": True},)
+# V+G: the V UNet has no locator head and no words for the pointer to join, so no locator losses.
+# 1. The ablations' budget (ttlib.vdm.ablations): a fresh branch, the tuned UNet and the pointer,
+#    800 steps: 1 of 16 test plans aligned. The V UNet, never told the task, must learn all of it
+#    from the gesture, where V+L+G's branch had 9,000 steps beside a UNet that knew the words.
+# 2. 3,200 more steps from there, the same settings (4,000 in all).
+_GESTURE_V = {**_GESTURE_TUNED, "locator_weight": 0.0, "track_weight": 0.0, "pointer": True}
+_GESTURE_V_PHASES = ({**_GESTURE_V, "steps": 800}, {**_GESTURE_V, "steps": 3200})
 
 # The laptop DiVA's three legs from scratch (the profile's ``policy.scratch``, explained there),
 # also the ACT baselines' recipe and, shortened, the DiVA ablations' budget.

@@ -159,6 +159,11 @@ def gesture_demonstrations(profile_name: str | None = None) -> list:
     return episodes
 
 
+# The profile's recipes (the phase lists, the ablations' budget) are not this run's settings: a run
+# keeps resuming when a later phase is added to its recipe.
+RECIPE_KEYS = ("phases", "phases_V", "reduced")
+
+
 def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, settings: dict | None = None,
                          branch: dict | None = None, steps: int | None = None, profile_name: str | None = None,
                          progress: bool = True, cache_dir="auto", seed: int = 0, gestures=None,
@@ -183,7 +188,7 @@ def train_gesture_branch(base_checkpoint, episodes, autoencoder, run_dir=None, s
     from .training import _episodes, load_video_model
 
     v = profile_dict(profile_name)["vdm"]
-    s = {k: val for k, val in {**v["gesture"], **(settings or {})}.items() if k != "phases"}
+    s = {k: val for k, val in {**v["gesture"], **(settings or {})}.items() if k not in RECIPE_KEYS}
     base = base_model if base_model is not None else load_video_model(base_checkpoint)
     bcfg = {k: s[k] for k in ("inputs", "conv_in_init", "latent_mask_p", "square_scale", "tune_unet", "pointer") if k in s}
     bcfg.update(branch or {})
