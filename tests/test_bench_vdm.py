@@ -162,6 +162,31 @@ def test_bench_align_json_has_the_tables_shape(tiny_gesture_checkpoints, monkeyp
     assert set(json.loads(out.read_text())["rows"]) == {"VG"}
 
 
+def test_bench_vdm_fills_a_new_row_into_an_earlier_table(tiny_gesture_checkpoints, monkeypatch, tmp_path, capsys):
+    from ttlib.bench import vdm
+
+    use_samples(monkeypatch, tiny_gesture_checkpoints)
+    out = tmp_path / "vdm.json"
+    args = ["--episodes", "2", "--steps", "1", "--json", str(out), "--no-progress"]
+    assert vdm.main(args + ["--rows", "stage0,VL,VLG"]) == 0
+    first = json.loads(out.read_text())
+    assert list(first["variants"]) == ["copy_first_frame", "stage0", "VL", "VLG"]
+    # one row measured again fills the same file: the others stay, in the table's order
+    assert vdm.main(args + ["--rows", "VG"]) == 0
+    again = json.loads(out.read_text())
+    assert list(again["variants"]) == ["copy_first_frame", "stage0", "VL", "VG", "VLG"]
+    assert again["variants"]["VL"] == first["variants"]["VL"] and set(again["filled_from"]) == {"stage0", "VL", "VLG"}
+    assert again["alignment"]["VLG"] == first["alignment"]["VLG"] and "VG" in again["alignment"]
+    assert again["seconds_per_plan"] == first["seconds_per_plan"] > 0       # V+L's figures kept
+    assert again["VL_minus_copy"] == first["VL_minus_copy"]
+    assert set(again["per_scene"]) == {"seeds", "copy_first_frame", "stage0", "VL", "VG", "VLG"}
+    # other scenes: a fresh table
+    assert vdm.main(["--episodes", "1", "--steps", "1", "--rows", "VG", "--json", str(out), "--no-progress"]) == 0
+    assert list(json.loads(out.read_text())["variants"]) == ["copy_first_frame", "VG"]
+    assert vdm.main(["--episodes", "1", "--rows", "VL,XYZ"]) == 2
+    assert "unknown rows" in capsys.readouterr().err
+
+
 def test_bench_align_refuses_an_unknown_row_and_names_a_missing_stage(tiny_checkpoints, monkeypatch, capsys):
     from ttlib.bench import align
 

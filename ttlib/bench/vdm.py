@@ -1,7 +1,7 @@
 """Benchmark of the video model (notebook 02): reconstructions, imagined plans against the real
 ones, and whether the plans do what was asked.
 
-``python -m ttlib bench vdm [--episodes N] [--seeds A:B] [--ood-seeds C:D] [--steps S] [--json FILE]``
+``python -m ttlib bench vdm [--episodes N] [--seeds A:B] [--ood-seeds C:D] [--steps S] [--rows R,..] [--json FILE]``
 
 Scenes: the first N seeds of the test range (in distribution) and of the OOD test range, unless
 ``--seeds`` / ``--ood-seeds`` say otherwise; each scene's expert demonstration is recorded here, in
@@ -30,6 +30,12 @@ this process, and is the ground truth (a seed whose expert fails is skipped and 
   named block has a colour twin (the same colour, the other shape) and where it has none.
 * ``seconds_per_plan``: one V+L plan (``--steps`` Heun steps with guidance), the mean over the
   in-distribution scenes' regular-prompt plans, on this machine.
+
+``--rows`` measures some of the models only. With ``--json`` naming an earlier result of the same
+scenes and sampler steps, the rows measured there and not here are kept (and V+L's own figures,
+``seconds_per_plan``, ``VL_minus_copy``, ``VL_without_keep_still``, where V+L is not measured
+again), so a newly trained row joins the table without re-planning the others; ``filled_from``
+lists the rows kept.
 """
 from __future__ import annotations
 
@@ -41,11 +47,13 @@ import time
 import numpy as np
 import torch
 
-from ttlib.bench import write_json
+from ttlib.bench import earlier_result, same_scenes, write_json
 
 VARIANTS = ("stage0", "V", "VL")
 GESTURE_VARIANTS = ("VG", "VLG")   # measured too where their checkpoints are shipped
 CHECKPOINTS = {"stage0": "vdm_stage0", "V": "vdm_V", "VL": "vdm_VL", "VG": "vdm_VG", "VLG": "vdm_VLG"}
+ROWS = VARIANTS + GESTURE_VARIANTS
+VL_FIGURES = ("seconds_per_plan", "VL_minus_copy", "VL_without_keep_still")   # made from V+L's plans
 
 
 def record_scenes(seeds: list[int], ood: bool, progress: bool = True):
@@ -120,7 +128,9 @@ def aligned_rate(videos: np.ndarray, episodes) -> float:
 
 
 def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
-        progress: bool = True) -> dict:
+        progress: bool = True, rows=None) -> dict:
+    """The benchmark on ``episodes`` scenes a set; ``rows``: which models (default: stage 0, V, V+L,
+    and the gesture models whose branches are shipped)."""
     from ttlib import config
     from ttlib.bench import cpu_times, steal_fraction
     from ttlib.eval.alignment import names_a_colour_twin, validate_judge
@@ -134,8 +144,13 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     cpu_start = cpu_times()
     v = config.profile_dict()["vdm"]
     steps = steps or v["sampler"]["steps"]
-    rows = VARIANTS + tuple(k for k in GESTURE_VARIANTS
+    if rows is None:
+        rows = VARIANTS + tuple(k for k in GESTURE_VARIANTS
                                 if (config.DATA_SAMPLES / "checkpoints" / CHECKPOINTS[k] / "checkpoint.pt").exists())
+    unknown = [k for k in rows if k not in ROWS]
+    if unknown:
+        raise ValueError(f"unknown rows {unknown}: choose from {', '.join(ROWS)}")
+    rows = tuple(k for k in ROWS if k in rows)   # the table's order
     paths = {k: checkpoint_path(CHECKPOINTS[k]) for k in rows}   # fail early, with the stage
     feat_path = checkpoint_path("vdm_features")
     ae = default_autoencoder()
@@ -150,7 +165,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     gt = {"in_distribution": np.stack([subsample(e.frames, T) for e in ind]),
           "ood": np.stack([subsample(e.frames, T) for e in ood])}
 
-    result = {"autoencoder_psnr": reconstruction_psnr(ae, episode_frames(ind, 4))}
+    result = {"autoencoder_psnr": reconstruction_psnr(ae, episode_frames(ind, 4)), "seconds_per_plan": None}
     t0 = time.perf_counter()
     plans = {"copy_first_frame": {"in_distribution": {"none": np.repeat(gt["in_distribution"][:, :1], T, 1)},
                                   "ood": {"none": np.repeat(gt["ood"][:, :1], T, 1)}}}
@@ -183,13 +198,13 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
                        "ssim_still": split["still"], "ssim_moving": split["moving"]}
         per_scene[k] = cmp
     result["variants"] = variants
-    if len(ind) >= 2:   # V+L against copying, scene by scene: level, ahead or behind?
-        from ttlib.eval.video import PSNR_CAP_DB
-
+    if len(ind) >= 2 and "VL" in rows:   # V+L against copying, scene by scene: level, ahead or behind?
         result["VL_minus_copy"] = minus_copy(per_scene["VL"], per_scene["copy_first_frame"])
-        result["per_scene"] = {"seeds": [int(e.seed) for e in ind],
-                               **{k: {m: np.minimum(c[f"{m}_per_video"], PSNR_CAP_DB).tolist()
-                                      for m in ("ssim", "psnr_db")} for k, c in per_scene.items()}}
+    from ttlib.eval.video import PSNR_CAP_DB
+
+    result["per_scene"] = {"seeds": [int(e.seed) for e in ind],
+                           **{k: {m: np.minimum(c[f"{m}_per_video"], PSNR_CAP_DB).tolist()
+                                  for m in ("ssim", "psnr_db")} for k, c in per_scene.items()}}
     result["judge"] = validate_judge(ind + ood, frames_per_video=T)
     alignment, by_twin = {}, {}
     # the in-distribution regular plans split by whether the named block has a colour
@@ -210,7 +225,7 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     from ttlib.vdm.sampling import check_first_frame, decode_plan, still_settings
 
     result["keep_still"] = still_settings(None)
-    if result["keep_still"] is not None:   # the same V+L plans, decoded without the prior
+    if result["keep_still"] is not None and "VL" in rows:   # the same V+L plans, without the prior
         hw = ae.cfg.image_hw
         videos = np.stack([decode_plan(z, check_first_frame(ep.frames[0], hw), ae, None)
                            for z, ep in zip(vl_latents, ind)])
@@ -226,12 +241,31 @@ def run(episodes: int, seeds=None, ood_seeds=None, steps: int | None = None,
     except OSError:
         load = None
     result.update({"episodes": len(ind), "ood_episodes": len(ood), "sampler_steps": steps,
+                   "in_distribution_seeds": [int(e.seed) for e in ind], "ood_seeds": [int(e.seed) for e in ood],
                    "plans": n_plans, "generation_seconds": gen_seconds,
                    "expert_failures": failed_ind + failed_ood, "profile": config.profile_name(),
                    "checkpoints": {k: str(p) for k, p in paths.items()},
                    "torch_threads": torch.get_num_threads(), "load_average_1min_at_end": load,
                    "cpu_steal_fraction": steal_fraction(cpu_start)})
     return result
+
+
+def merge(old: dict | None, new: dict) -> dict:
+    """``new`` with the rows of ``old`` it did not measure, when both planned the same scenes."""
+    if not same_scenes(old, new):
+        return new
+    kept = [r for r in old["variants"] if r in ROWS and r not in new["variants"]]
+    out = dict(new)
+    order = ("copy_first_frame",) + ROWS
+    for key in ("variants", "alignment", "alignment_by_twin", "checkpoints"):
+        both = {**{r: old.get(key, {})[r] for r in kept if r in old.get(key, {})}, **new.get(key, {})}
+        out[key] = {r: both[r] for r in order if r in both}
+    scenes = {**{r: old["per_scene"][r] for r in kept if r in old.get("per_scene", {})}, **new["per_scene"]}
+    out["per_scene"] = {"seeds": new["per_scene"]["seeds"], **{r: scenes[r] for r in order if r in scenes}}
+    if "VL" in kept:   # V+L's own figures come with its row
+        out.update({k: old[k] for k in VL_FIGURES if old.get(k) is not None})
+    out["filled_from"] = kept
+    return out
 
 
 def minus_copy(plans: dict, copy: dict) -> dict:
@@ -253,7 +287,8 @@ def difference_line(label: str, metric: str, d: dict) -> str:
 
 def report(res: dict) -> str:
     lines = [f"autoencoder PSNR {res['autoencoder_psnr']:.2f} dB (held-out frames)",
-             f"one V+L plan: {res['seconds_per_plan']:.2f} s ({res['sampler_steps']} Heun steps, guidance)",
+             (f"one V+L plan: {res['seconds_per_plan']:.2f} s ({res['sampler_steps']} Heun steps, guidance)"
+              if res.get("seconds_per_plan") else "V+L not measured in this run"),
              "", "| plans vs ground truth | PSNR (dB) | SSIM | TTFD | SSIM where nothing moved / where something did |",
              "|---|---|---|---|---|"]
     for k, m in res["variants"].items():
@@ -306,17 +341,23 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", help="in-distribution scenes A:B (default: the test range)")
     ap.add_argument("--ood-seeds", help="OOD scenes C:D (default: the OOD test range)")
     ap.add_argument("--steps", type=int, help="Heun steps per plan (default: the profile's, 25)")
-    ap.add_argument("--json", help="write the result to this file")
+    ap.add_argument("--rows", help=f"which models, comma-separated (default: {','.join(VARIANTS)} and the "
+                                   f"shipped gesture models; any of {','.join(ROWS)})")
+    ap.add_argument("--json", help="write the result to this file (an earlier result of the same scenes "
+                                   "keeps the rows not measured here)")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
+    rows = None if args.rows is None else [r.strip() for r in args.rows.split(",") if r.strip()]
     try:
         res = run(args.episodes, _range(args.seeds), _range(args.ood_seeds), args.steps,
-                  progress=not args.no_progress)
+                  progress=not args.no_progress, rows=rows)
     except (FileNotFoundError, ValueError) as err:
         print(f"bench vdm: {err}", file=sys.stderr)
         return 2
+    if args.json:
+        res = merge(earlier_result(args.json), res)
     print(report(res))
     if args.json:
         write_json(args.json, res)
