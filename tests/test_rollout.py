@@ -125,6 +125,24 @@ def test_diva_plan_takes_an_imagined_plan(tiny_diva, world):
         rollout_episode(bad, TEST_SEED, False, max_steps=3, world=world)
 
 
+def test_a_runner_takes_the_yaw_control_its_profile_chose(tiny_diva, monkeypatch):
+    real = config.profile_dict
+
+    def choosing(value):
+        def profile_dict(name=None):
+            prof = real(name)
+            prof["policy"]["yaw_control"] = {"diva": value}
+            return prof
+        return profile_dict
+
+    assert make_runner("diva-oracle", tiny_diva).yaw_control == "chunk"       # the checkpoint's own
+    monkeypatch.setattr(config, "profile_dict", choosing("head"))
+    with pytest.raises(ValueError, match="grasp-yaw head"):                  # applied: this DiVA has none
+        make_runner("diva-oracle", tiny_diva)
+    monkeypatch.setattr(config, "profile_dict", choosing(None))
+    assert make_runner("diva-oracle", tiny_diva).yaw_control == "chunk"
+
+
 def test_bad_input_gets_clear_errors(tiny_diva, tmp_path):
     with pytest.raises(ValueError, match="unknown rollout method 'diva'"):
         make_runner("diva")

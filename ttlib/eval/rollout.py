@@ -520,10 +520,23 @@ def make_runner(method: str, checkpoint=None, *, plan_fn: Callable | None = None
         planner = planner or VideoPlanner(VIDEO_MODEL[method], checkpoints_dir)
         if planner.name != VIDEO_MODEL[method]:
             raise ValueError(f"method {method!r} plans with {VIDEO_MODEL[method]}, not {planner.name}")
-        return VideoPlanRunner(model, method, planner, device)
-    if kind == "diva":
-        return DiVARunner(model, method, plan_fn, plan_prompt, device)
-    return ACTRunner(model, method, device)
+        runner = VideoPlanRunner(model, method, planner, device)
+    elif kind == "diva":
+        runner = DiVARunner(model, method, plan_fn, plan_prompt, device)
+    else:
+        runner = ACTRunner(model, method, device)
+    chosen = chosen_yaw_control(kind)
+    if chosen is not None:
+        runner.yaw_control = chosen
+    return runner
+
+
+def chosen_yaw_control(kind: str) -> str | None:
+    """The yaw control ("head" or "chunk") the profile's ``policy.yaw_control`` names for a policy
+    kind, chosen on validation seeds; None: the checkpoint's own."""
+    from ttlib import config
+
+    return (config.profile_dict()["policy"].get("yaw_control") or {}).get(kind)
 
 
 # -- one episode ----------------------------------------------------------------------------------
