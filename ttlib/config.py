@@ -357,6 +357,10 @@ _PROFILES: dict[str, dict] = {
             # steps, batch and losses, the grasp-yaw head included): as many samples as DiVA, and
             # the settings that served DiVA best on validation seeds (reproduce: train_act_*).
             "act_recipe": "scratch",
+            # Each ACT row's yaw control, chosen on validation seeds 1001500:1001550 (in distribution)
+            # by place, then pick (ttlib.eval.rollout.chosen_yaw_control). ACT-V: "head" 0.04 / 0.00
+            # pick / place, "chunk" 0.06 / 0.00.
+            "yaw_control": {"act_v": "chunk"},
             # The DiVA ablations' one budget (ttlib.policy.ablations: N goal frames, temporal noise):
             # the first scratch leg's recipe and data, for half its steps (about 45 minutes a
             # variant on one core).
