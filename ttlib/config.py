@@ -107,7 +107,8 @@ _GESTURE_PHASES = ({}, {"steps": 1500}, {"steps": 2000},
 # 1. The ablations' budget (ttlib.vdm.ablations): a fresh branch, the tuned UNet and the pointer,
 #    800 steps: 1 of 16 test plans aligned. The V UNet, never told the task, must learn all of it
 #    from the gesture, where V+L+G's branch had 9,000 steps beside a UNet that knew the words.
-# 2. 3,200 more steps from there, the same settings (4,000 in all).
+# 2. 3,200 more steps from there, the same settings (4,000 in all, 71 minutes on one core):
+#    11 of 16 validation plans aligned (1 after the first phase); 0.69 / 0.44 on the test scenes.
 _GESTURE_V = {**_GESTURE_TUNED, "locator_weight": 0.0, "track_weight": 0.0, "pointer": True}
 _GESTURE_V_PHASES = ({**_GESTURE_V, "steps": 800}, {**_GESTURE_V, "steps": 3200})
 
