@@ -40,3 +40,23 @@ def test_bad_methods_and_missing_checkpoints_are_reported(tmp_path, capsys):
     assert bench.main(["--methods", "diva-oracle", "--checkpoints", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert str(tmp_path / "diva" / "checkpoint.pt") in err and "--stages train_diva" in err
+
+
+def _result(rows: dict, ind="0:2", ood="10:12", max_steps=250) -> dict:
+    return {"rows": rows, "in_distribution_seeds": ind, "ood_seeds": ood, "max_steps": max_steps,
+            "checkpoints": {m: f"{m}.pt" for m in rows}, "video_checkpoints": {}, "wall_seconds": 1.0}
+
+
+def test_a_new_row_joins_the_table_of_the_same_scenes():
+    old = _result({"act-v": {"place": 0.1}, "act-vl": {"place": 0.2}})
+    new = _result({"act-vl": {"place": 0.3}, "expert": {"place": 1.0}})
+    out = bench.merge(old, new)
+    # the re-run row replaces its old one, the other is kept, and the paper's order holds
+    assert list(out["rows"]) == ["expert", "act-v", "act-vl"]
+    assert out["rows"]["act-vl"] == {"place": 0.3} and out["rows"]["act-v"] == {"place": 0.1}
+    assert out["checkpoints"] == {"act-v": "act-v.pt", "act-vl": "act-vl.pt", "expert": "expert.pt"}
+    assert out["filled_from"] == ["act-v"]
+    # other scenes, or another step limit: the earlier rows do not belong to this table
+    assert bench.merge(_result({"act-v": {}}, ind="5:7"), new) is new
+    assert bench.merge(_result({"act-v": {}}, max_steps=100), new) is new
+    assert bench.merge(None, new) is new

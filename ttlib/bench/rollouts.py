@@ -34,6 +34,9 @@ JSON::
                        "ood": {...}, "seconds_per_episode": s, "wall_seconds": w, ...}},
      "seconds_per_episode": s, ...}
 
+With ``--json FILE``, a row this run did not measure stays in FILE when FILE holds the same scenes
+and step limit (``filled_from`` names them): a newly trained method joins the others' table.
+
 ``place`` is the paper's overall success (pick and place). ``seconds_per_episode`` is the mean time
 one worker spends on one episode (the expert demonstration of diva-oracle / act-vlg included, and a
 video method's plan), so with W workers a method takes about N * 2 * s / W seconds.
@@ -229,6 +232,23 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
             "cpu_steal_fraction": steal_fraction(cpu_start)}
 
 
+def merge(old: dict | None, new: dict) -> dict:
+    """``new`` with the rows of ``old`` it did not run, when both rolled out on the same scenes
+    with the same step limit (so a newly trained method joins the table of the others); the
+    whole-run fields (time, load) are ``new``'s, and ``filled_from`` names the kept rows."""
+    if old is None or any(old.get(k) != new[k] for k in ("in_distribution_seeds", "ood_seeds", "max_steps")):
+        return new
+    kept = [m for m in old["rows"] if m not in new["rows"]]
+    out = dict(new)
+    out["rows"] = {**{m: old["rows"][m] for m in kept}, **new["rows"]}
+    order = {m: i for i, m in enumerate(BENCH_METHODS)}   # the paper's order, ablation rows last
+    out["rows"] = dict(sorted(out["rows"].items(), key=lambda kv: order.get(kv[0], len(order))))
+    for key in ("checkpoints", "video_checkpoints"):
+        out[key] = {**{m: v for m, v in (old.get(key) or {}).items() if m in kept}, **new[key]}
+    out["filled_from"] = kept
+    return out
+
+
 def _span(seeds: list[int]) -> str:
     return f"{min(seeds)}:{max(seeds) + 1}" if seeds else ""
 
@@ -299,7 +319,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--ood-seeds", default=None, help="seed range C:D of the OOD scenes instead")
     ap.add_argument("--workers", type=int, default=roll.workers)
     ap.add_argument("--max-steps", type=int, default=None, help=f"default {roll.max_steps}")
-    ap.add_argument("--json", default=None, help="also write the result here")
+    ap.add_argument("--json", default=None,
+                    help="also write the result here; the rows of an earlier result of the same scenes "
+                         "that this run did not measure are kept")
     ap.add_argument("--checkpoints", default=None,
                     help="folder holding <kind>/checkpoint.pt (default data_samples/checkpoints)")
     return ap
@@ -329,8 +351,10 @@ def main(argv=None) -> int:
     for m, row in res["rows"].items():
         for seed, ood, why in row["policy_failures"]:
             print(f"  {m} {'OOD' if ood else 'in'} seed {seed}: {why}")
-    if args.json:
-        write_json(args.json, res)
+    if args.json:   # a row run again replaces its old one; the others of the same scenes stay
+        from ttlib.bench import earlier_result
+
+        write_json(args.json, merge(earlier_result(args.json), res))
     return 0
 
 
