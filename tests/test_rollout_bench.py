@@ -30,7 +30,7 @@ def test_expert_row_json_and_table(tmp_path, capsys):
     assert row["failure_modes"]["in_distribution"]["success"] == 1
     assert sum(row["failure_modes"]["ood"].values()) == 1
     out = capsys.readouterr().out
-    assert "| Scripted expert (upper bound) | 100/100 | 100/100 | 1/1 |" in out
+    assert "| Scripted expert (upper bound) | 100/100 | 100/100 | 1/1 | " in out
     assert "| Failure mode |" in out and "| Scripted expert (upper bound) | 0/0 | 0/0 |" in out
 
 

@@ -31,7 +31,7 @@ reported before anything runs.
 JSON::
 
     {"rows": {method: {"in_distribution": {"pick": p, "place": p, "episodes": n},
-                       "ood": {...}, "seconds_per_episode": s, "wall_seconds": w, ...}},
+                       "ood": {...}, "seconds_per_episode": s, "wall_seconds": w, "workers": W, ...}},
      "seconds_per_episode": s, ...}
 
 With ``--json FILE``, a row this run did not measure stays in FILE when FILE holds the same scenes
@@ -210,7 +210,7 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
         t0 = time.perf_counter()
         results = run_rollouts(method, all_seeds, flags, workers=workers, checkpoint=ckpts[m],
                                progress=progress, max_steps=max_steps, planner=planners.get(m))
-        rows[m] = method_row(results, time.perf_counter() - t0)
+        rows[m] = {**method_row(results, time.perf_counter() - t0), "workers": int(workers)}
         if m in variants:
             rows[m]["variant"] = {"name": variants[m], **ablations.VARIANTS[variants[m]]}
         eps += results
@@ -255,14 +255,16 @@ def _span(seeds: list[int]) -> str:
 
 def table(res: dict) -> str:
     """The result as the paper's Table 3: success rates in percent, in-distribution / OOD."""
-    lines = ["| Goal-conditioning | Pick (%) | Place (%) | episodes |", "|---|---|---|---|"]
+    lines = ["| Goal-conditioning | Pick (%) | Place (%) | episodes | s / episode |", "|---|---|---|---|---|"]
     for m, row in res["rows"].items():
         a, b = row["in_distribution"], row["ood"]
         lines.append(f"| {label(m)} | {100 * a['pick']:.0f}/{100 * b['pick']:.0f} | "
-                     f"{100 * a['place']:.0f}/{100 * b['place']:.0f} | {a['episodes']}/{b['episodes']} |")
+                     f"{100 * a['place']:.0f}/{100 * b['place']:.0f} | {a['episodes']}/{b['episodes']} | "
+                     f"{row['seconds_per_episode']:.1f} |")
     lines.append("")
-    lines.append(f"in-distribution / OOD; place = pick and place. {res['seconds_per_episode']:.1f} s per "
-                 f"episode per worker, {res['workers']} workers, {res['wall_seconds']:.0f} s in all")
+    # a merged table's rows come from several runs: each row keeps its own time (one worker's mean)
+    lines.append(f"in-distribution / OOD; place = pick and place; s / episode: one worker's mean. This run: "
+                 f"{res['workers']} workers, {res['wall_seconds']:.0f} s in all")
     return "\n".join(lines)
 
 
