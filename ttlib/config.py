@@ -109,8 +109,10 @@ _GESTURE_PHASES = ({}, {"steps": 1500}, {"steps": 2000},
 #    from the gesture, where V+L+G's branch had 9,000 steps beside a UNet that knew the words.
 # 2. 3,200 more steps from there, the same settings (4,000 in all, 71 minutes on one core):
 #    11 of 16 validation plans aligned (1 after the first phase); 0.69 / 0.44 on the test scenes.
+# 3. 3,200 more again (7,200 in all, 1.92 h on one core), as the loss was still falling (mean of
+#    the last 100 steps 0.545 -> 0.492): 13 of 16 validation plans aligned; 0.75 / 0.50 on the test scenes.
 _GESTURE_V = {**_GESTURE_TUNED, "locator_weight": 0.0, "track_weight": 0.0, "pointer": True}
-_GESTURE_V_PHASES = ({**_GESTURE_V, "steps": 800}, {**_GESTURE_V, "steps": 3200})
+_GESTURE_V_PHASES = ({**_GESTURE_V, "steps": 800}, {**_GESTURE_V, "steps": 3200}, {**_GESTURE_V, "steps": 3200})
 
 # The laptop DiVA's three legs from scratch (the profile's ``policy.scratch``, explained there),
 # also the ACT baselines' recipe and, shortened, the DiVA ablations' budget.
