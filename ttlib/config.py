@@ -361,9 +361,10 @@ _PROFILES: dict[str, dict] = {
             # the settings that served DiVA best on validation seeds (reproduce: train_act_*).
             "act_recipe": "scratch",
             # Each ACT row's yaw control, chosen on validation seeds 1001500:1001550 (in distribution)
-            # by place, then pick (ttlib.eval.rollout.chosen_yaw_control). ACT-V: "head" 0.04 / 0.00
-            # pick / place, "chunk" 0.06 / 0.00.
-            "yaw_control": {"act_v": "chunk"},
+            # by place, then pick, a full tie keeping the trained "head" (ttlib.eval.rollout.
+            # chosen_yaw_control). ACT-V: "head" 0.04 / 0.00 pick / place, "chunk" 0.06 / 0.00.
+            # ACT-V+L: 0.04 / 0.02 with either.
+            "yaw_control": {"act_v": "chunk", "act_vl": "head"},
             # The DiVA ablations' one budget (ttlib.policy.ablations: N goal frames, temporal noise):
             # the first scratch leg's recipe and data, for half its steps (about 45 minutes a
             # variant on one core).
