@@ -54,7 +54,7 @@ import os
 import sys
 import time
 
-from ttlib.bench import write_json
+from ttlib.bench import earlier_result, write_json
 
 BENCH_METHODS = ("expert", "diva-oracle", "act-v", "act-vl", "act-vlg", "video-vl", "video-vg",
                  "video-vlg", "avdc-like")
@@ -239,10 +239,10 @@ def merge(old: dict | None, new: dict) -> dict:
     if old is None or any(old.get(k) != new[k] for k in ("in_distribution_seeds", "ood_seeds", "max_steps")):
         return new
     kept = [m for m in old["rows"] if m not in new["rows"]]
-    out = dict(new)
-    out["rows"] = {**{m: old["rows"][m] for m in kept}, **new["rows"]}
     order = {m: i for i, m in enumerate(BENCH_METHODS)}   # the paper's order, ablation rows last
-    out["rows"] = dict(sorted(out["rows"].items(), key=lambda kv: order.get(kv[0], len(order))))
+    out = dict(new)
+    out["rows"] = dict(sorted({**{m: old["rows"][m] for m in kept}, **new["rows"]}.items(),
+                              key=lambda kv: order.get(kv[0], len(order))))
     for key in ("checkpoints", "video_checkpoints"):
         out[key] = {**{m: v for m, v in (old.get(key) or {}).items() if m in kept}, **new[key]}
     out["filled_from"] = kept
@@ -354,8 +354,6 @@ def main(argv=None) -> int:
         for seed, ood, why in row["policy_failures"]:
             print(f"  {m} {'OOD' if ood else 'in'} seed {seed}: {why}")
     if args.json:   # a row run again replaces its old one; the others of the same scenes stay
-        from ttlib.bench import earlier_result
-
         write_json(args.json, merge(earlier_result(args.json), res))
     return 0
 
