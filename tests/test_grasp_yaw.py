@@ -171,3 +171,13 @@ def test_the_head_is_the_last_module_so_old_runs_resume_and_seeds_start_alike():
     headed = DiVA(PolicyConfig(**TINY, grasp_yaw_head=True))
     for (n, a), (_, b) in zip(plain.named_parameters(), headed.named_parameters()):
         assert torch.equal(a, b), n               # the head draws after everything else
+
+
+def test_the_quarter_turn_error_is_taken_modulo_a_quarter_turn():
+    from ttlib.sim.transforms import quarter_turn_error
+
+    q = np.pi / 2
+    assert quarter_turn_error(0.0, q) == pytest.approx(0.0, abs=1e-9)          # the same grasp
+    assert quarter_turn_error(np.radians(44), np.radians(-44)) == pytest.approx(2.0)
+    assert quarter_turn_error(np.radians(10), np.radians(55)) == pytest.approx(45.0)   # the worst
+    assert np.allclose(quarter_turn_error([0.0, 0.1], [q + 0.1, 0.1]), [np.degrees(0.1), 0.0])

@@ -1,4 +1,5 @@
 """ttlib.policy building blocks: shapes, TokenLearner, goal sampling, DiVA's inputs, normaliser."""
+import numpy as np
 import pytest
 import torch
 
@@ -294,6 +295,43 @@ def test_dataset_groups_samples_by_plan():
     batch = ds.sample(8, torch.Generator().manual_seed(0))
     assert batch["goal_group"].tolist() == [0, 0, 0, 0, 1, 1, 1, 1]
     assert torch.equal(batch["goal_frames"][0], batch["goal_frames"][3])
+
+
+def test_plan_goals_replace_a_plan_s_frames_with_the_imagined_ones_at_their_rate():
+    from ttlib.data.episodes import load_folder, sample_episodes_dir
+    from ttlib.policy.dataset import PolicyDataset
+
+    eps = load_folder(sample_episodes_dir(), limit=3)
+    ds = PolicyDataset(eps, kind="diva", chunk=10, num_goals=4)
+    ds.samples_per_plan = 4
+    H, W = eps[0].frames.shape[1:3]
+    plan = np.full((8, H, W, 3), 7, np.uint8)            # an imagined plan: every pixel 7
+    plan[:, 0, 0, 0] = np.arange(8)                      # each frame tagged with its index
+    key = (eps[0].seed, eps[0].deictic_prompt)
+    before = ds.sample(8, torch.Generator().manual_seed(0))
+    assert ds.set_plan_goals({key: plan, (-1, "no such episode"): plan}, p=0.0) == 1
+    assert torch.equal(ds.sample(8, torch.Generator().manual_seed(0))["goal_frames"], before["goal_frames"])
+    ds.set_plan_goals({key: plan}, p=1.0)
+    seen_plan = seen_demo = 0
+    g = torch.Generator().manual_seed(1)
+    for _ in range(10):
+        b = ds.sample(8, g)
+        for i in (0, 4):                                 # the first sample of each plan
+            gf = b["goal_frames"][i]
+            if bool((gf[:, 1:] == 7).all()):
+                seen_plan += 1                           # N of the plan's frames, evenly spaced
+                assert gf[:, 0, 0, 0].tolist() == even_goal_indices(8, 4).tolist()
+                assert torch.equal(b["goal_frames"][i + 3], gf)   # shared by the plan's samples
+            else:
+                seen_demo += 1                           # the other episodes keep their demo frames
+    assert seen_plan and seen_demo
+    with pytest.raises(ValueError, match=r"must be \(T, "):
+        ds.set_plan_goals({key: plan[:, :8]}, p=0.5)
+    with pytest.raises(ValueError, match=r"in \[0, 1\]"):
+        ds.set_plan_goals({key: plan}, p=1.5)
+    act = PolicyDataset(eps, kind="act_v", chunk=10)
+    with pytest.raises(ValueError, match="act_v policy has none"):
+        act.set_plan_goals({key: plan}, p=0.5)
 
 
 def _sampled_timesteps(ds, batch):

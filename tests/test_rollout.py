@@ -143,6 +143,32 @@ def test_a_runner_takes_the_yaw_control_its_profile_chose(tiny_diva, monkeypatch
     assert make_runner("diva-oracle", tiny_diva).yaw_control == "chunk"
 
 
+def test_a_method_s_own_yaw_control_wins_and_an_explicit_one_overrides_both(tiny_diva, monkeypatch):
+    real = config.profile_dict
+
+    def profile_dict(name=None):
+        prof = real(name)
+        prof["policy"]["yaw_control"] = {"diva": "head", "diva-oracle": "chunk"}
+        return prof
+
+    monkeypatch.setattr(config, "profile_dict", profile_dict)
+    assert rollout.chosen_yaw_control("diva-oracle", "diva") == "chunk"    # the method's entry first
+    assert rollout.chosen_yaw_control("video-vlg", "diva") == "head"       # else the kind's
+    assert rollout.chosen_yaw_control("act-v", "act_v") is None            # else the checkpoint's own
+    assert make_runner("diva-oracle", tiny_diva).yaw_control == "chunk"
+    with pytest.raises(ValueError, match="grasp-yaw head"):                  # the override is applied
+        make_runner("diva-oracle", tiny_diva, yaw_control="head")
+    with pytest.raises(ValueError, match="'head' or 'chunk'"):
+        make_runner("diva-oracle", tiny_diva, yaw_control="expert")
+    with pytest.raises(ValueError, match="no yaw control"):
+        make_runner("expert", yaw_control="chunk")
+
+
+def test_an_episode_records_the_yaw_control_it_ran_with(tiny_diva, world):
+    res = rollout_episode(make_runner("diva-oracle", tiny_diva), TEST_SEED, False, max_steps=2, world=world)
+    assert res["yaw_control"] == "chunk"
+
+
 def test_bad_input_gets_clear_errors(tiny_diva, tmp_path):
     with pytest.raises(ValueError, match="unknown rollout method 'diva'"):
         make_runner("diva")

@@ -1,6 +1,8 @@
 """`python -m ttlib bench rollouts`: seeds of both test sets, the JSON, the table, clear errors."""
 import json
 
+import pytest
+
 from ttlib import config
 from ttlib.bench import rollouts as bench
 
@@ -29,6 +31,7 @@ def test_expert_row_json_and_table(tmp_path, capsys):
     assert row["ood"]["episodes"] == 1 and res["seconds_per_episode"] > 0
     assert row["failure_modes"]["in_distribution"]["success"] == 1
     assert sum(row["failure_modes"]["ood"].values()) == 1
+    assert row["yaw_control"] is None and res["plan_cache"] is None   # the expert turns by itself
     out = capsys.readouterr().out
     assert "| Scripted expert (upper bound) | 100/100 | 100/100 | 1/1 | " in out
     assert "| Failure mode |" in out and "| Scripted expert (upper bound) | 0/0 | 0/0 |" in out
@@ -40,6 +43,9 @@ def test_bad_methods_and_missing_checkpoints_are_reported(tmp_path, capsys):
     assert bench.main(["--methods", "diva-oracle", "--checkpoints", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert str(tmp_path / "diva" / "checkpoint.pt") in err and "--stages train_diva" in err
+    with pytest.raises(SystemExit):
+        bench.main(["--methods", "expert", "--yaw-control", "sideways"])
+    assert "invalid choice: 'sideways'" in capsys.readouterr().err
 
 
 def _result(rows: dict, ind="0:2", ood="10:12", max_steps=250) -> dict:

@@ -220,6 +220,9 @@ _PROFILES: dict[str, dict] = {
             # the DiVA ablations' one budget (ttlib.policy.ablations): a few real steps
             "ablation": {"steps": 4, "batch_size": 8, "samples_per_plan": 4, "lr": 1e-3, "ckpt_every": 2,
                          "data": ("train",)},
+            # DiVA fine-tuned on imagined plans (ttlib.policy.plan_tuning): two real steps
+            "plan_tuning": {"steps": 2, "batch_size": 8, "samples_per_plan": 4, "lr": 1e-3, "ckpt_every": 1,
+                            "data": ("train",), "plan_data": ("train",), "plan_goal_p": 0.5},
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
             "max_steps": 250, "stop_after_success": 5, "workers": 2,
@@ -360,15 +363,27 @@ _PROFILES: dict[str, dict] = {
             # steps, batch and losses, the grasp-yaw head included): as many samples as DiVA, and
             # the settings that served DiVA best on validation seeds (reproduce: train_act_*).
             "act_recipe": "scratch",
-            # Each ACT row's yaw control, chosen on validation seeds 1001500:1001550 (in distribution)
-            # by place, then pick, a full tie keeping the trained "head" (ttlib.eval.rollout.
-            # chosen_yaw_control). ACT-V: "head" 0.04 / 0.00 pick / place, "chunk" 0.06 / 0.00.
-            # ACT-V+L: 0.04 / 0.02 with either.
-            "yaw_control": {"act_v": "chunk", "act_vl": "head"},
+            # Each row's yaw control, by method or policy kind (ttlib.eval.rollout.chosen_yaw_control),
+            # chosen on validation seeds by place, then pick, a full tie keeping the trained "head".
+            # ACT rows on 1001500:1001550 (in distribution): ACT-V "head" 0.04 / 0.00 pick / place,
+            # "chunk" 0.06 / 0.00; ACT-V+L 0.04 / 0.02 with either.
+            # Video rows on 1001700:1001740 in distribution and OOD, on the same plans (`bench
+            # rollouts --seeds 1001700:1001740 --yaw-control ... --plan-cache runs/plans`): the
+            # grasp-yaw head reads the cube's turn from the plan, and an imagined plan draws the
+            # turned gripper poorly (median error 25 / 17 degrees, against 1 on oracle plans).
+            # Place of 40 + 40: video-vlg "chunk" 33 + 28, "head" 24 + 31; video-vg "chunk" 23 + 21,
+            # "head" 20 + 17; video-vl 29 + 9 with either, pick 30 + 12 with "chunk", 29 + 12 "head".
+            "yaw_control": {"act_v": "chunk", "act_vl": "head", "video-vlg": "chunk", "video-vg": "chunk",
+                            "video-vl": "chunk"},
             # The DiVA ablations' one budget (ttlib.policy.ablations: N goal frames, temporal noise):
             # the first scratch leg's recipe and data, for half its steps (about 45 minutes a
             # variant on one core).
             "ablation": {**_DIVA_SCRATCH_LEGS[0], "steps": 2500, "ckpt_every": 250},
+            # DiVA fine-tuned on the V+L+G model's plans of the 400 scenes of runs/data/train
+            # (ttlib.policy.plan_tuning): from the shipped DiVA, the last leg's settings at half its
+            # rate, half of the drawn plans imagined, on the clean and the perturbed demonstrations.
+            "plan_tuning": {**_DIVA_SCRATCH_LEGS[2], "steps": 1500, "lr": 1e-4, "ckpt_every": 250,
+                            "data": ("train", "perturbed"), "plan_data": ("train",), "plan_goal_p": 0.5},
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
             "max_steps": 250, "stop_after_success": 5, "workers": 2,
@@ -425,6 +440,9 @@ _PROFILES: dict[str, dict] = {
             "steps": 20000, "batch_size": 32, "lr": 1e-4, "weight_decay": 1e-4, "grad_clip": 1.0,
             "ablation": {"steps": 10000, "batch_size": 32, "samples_per_plan": 8, "lr": 1e-4,
                          "schedule": "cosine", "warmup_steps": 500, "ckpt_every": 1000, "data": ("train",)},
+            "plan_tuning": {"steps": 3000, "batch_size": 32, "samples_per_plan": 8, "lr": 1e-4,
+                            "schedule": "cosine", "warmup_steps": 100, "ckpt_every": 500,
+                            "data": ("train", "perturbed"), "plan_data": ("train",), "plan_goal_p": 0.5},
         },
         "rollout": {  # closed-loop rollouts (ttlib.eval.rollout, `bench rollouts`); the paper's rules
             "max_steps": 250, "stop_after_success": 5, "workers": 2,

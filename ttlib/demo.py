@@ -413,9 +413,10 @@ def diva_policy():
     return _POLICY[path]
 
 
-def plan_runner(plan):
-    """A DiVA runner whose goal frames come from ``plan`` (no expert demonstration is run)."""
-    from ttlib.eval.rollout import DiVARunner
+def plan_runner(plan, model: str = "VLG"):
+    """A DiVA runner whose goal frames come from ``plan`` (no expert demonstration is run), turning
+    the hand as the benchmark's row for the same video ``model`` does (its chosen yaw control)."""
+    from ttlib.eval.rollout import DiVARunner, chosen_yaw_control
 
     class PlanRunner(DiVARunner):
         def plan_frames(self, first_frame, info):
@@ -423,15 +424,20 @@ def plan_runner(plan):
 
     runner = PlanRunner(diva_policy(), "diva-plan", plan_fn=lambda *a: plan)
     runner.demo = None
+    chosen = chosen_yaw_control(f"video-{check_choice(model).lower()}", "diva")
+    if chosen is not None:
+        runner.yaw_control = chosen
     return runner
 
 
-def execute(scene: DemoScene, plan, points=None, world=None, max_steps: int | None = None) -> Executed:
+def execute(scene: DemoScene, plan, points=None, world=None, max_steps: int | None = None,
+            model: str = "VLG") -> Executed:
     """DiVA acts on ``plan`` in ``scene`` (a new world unless one is given); the paper's pick and
     place rules score the block under "this" against the goal "there" asks for (``points``:
     default the scene's own task's). The loop is the benchmark's (``ttlib.eval.rollout``): each
     chunk of actions open loop, at most ``max_steps`` control steps (the profile's), stopping a
-    few steps after the first success."""
+    few steps after the first success. ``model`` ("VLG" or "VL", the one that made the plan) sets
+    how DiVA turns the hand, as in that model's benchmark row."""
     from ttlib import config
     from ttlib.eval.rollout import EpisodeInfo, SuccessWatch, check_chunk
 
@@ -443,7 +449,7 @@ def execute(scene: DemoScene, plan, points=None, world=None, max_steps: int | No
     target = target_of(scene, points)
     roll = config.profile().rollout
     max_steps = int(max_steps or roll.max_steps)
-    runner = plan_runner(plan)
+    runner = plan_runner(plan, model)
     own = world is None
     world = world or make_world()
     import torch
@@ -642,7 +648,7 @@ def run(seed=None, ood: bool = False, prompt: str | None = None, this=None, ther
             f" ({verdict['reason']})")
         say("executing the plan with DiVA in pybullet ...")
         cpu = time.process_time()
-        ex = execute(scene, im.plan, points, world)
+        ex = execute(scene, im.plan, points, world, model=im.model)
         execute_cpu = time.process_time() - cpu
     finally:
         world.close()

@@ -511,6 +511,15 @@ def _train_gesture_stage(name: str, base: str):
     return run
 
 
+def stage_train_diva_plans(args) -> dict:
+    """Fine-tune the shipped DiVA on the V+L+G model's plans of runs/data/train's scenes
+    (ttlib.policy.plan_tuning; the plans are cached in runs/plans); writes runs/policy/diva_plans."""
+    from .policy.plan_tuning import train_plan_tuned
+
+    res = train_plan_tuned(workers=max(1, int(getattr(args, "workers", None) or 1)))
+    return {"checkpoint": str(config.repo_relative(res.checkpoint)), "wall_time_s": res.wall_time_s}
+
+
 def _ablations_stage(module: str, what: str):
     """A stage that trains every variant of ``module`` (ttlib.vdm.ablations or
     ttlib.policy.ablations) at the profile's one budget; each run resumes, a finished one is kept."""
@@ -577,6 +586,7 @@ STAGES = {
     "bench_rollouts": _bench("rollouts", ["--methods", "expert,diva-oracle,act-v,act-vl,act-vlg,avdc-like,"
                                           "video-vl,video-vg,video-vlg", "--episodes", "100", "--workers", "2"]),
     "train_diva_ablations": stage_train_diva_ablations,
+    "train_diva_plans": stage_train_diva_plans,
     "bench_diva_ablations": _bench("rollouts", ["--ablation", "n-goals,temporal-noise", "--episodes", "100",
                                                 "--workers", "2"], json_name="rollouts_diva_ablations"),
 }

@@ -1,7 +1,8 @@
 """Benchmark of closed-loop rollouts: the paper's Table 3 (pick / place, in distribution / OOD).
 
 ``python -m ttlib bench rollouts --methods M[,M...] [--ablation n-goals,temporal-noise] [--episodes N]
-[--seeds A:B] [--ood-seeds C:D] [--workers W] [--json FILE] [--checkpoints DIR]``
+[--seeds A:B] [--ood-seeds C:D] [--workers W] [--yaw-control head|chunk] [--plan-cache DIR]
+[--json FILE] [--checkpoints DIR]``
 
 Methods: ``expert``, ``diva-oracle``, ``act-v``, ``act-vl``, ``act-vlg``, and DiVA on a video
 model's plan, ``video-vl`` (the regular prompt), ``video-vg`` (the scene's gesture points, no text),
@@ -22,6 +23,13 @@ first N seeds of A:B once as in-distribution scenes (``ood=False``) and once as 
 ``--ood-seeds C:D`` takes the OOD scenes from their own range instead. Every method runs on the same
 scenes, and every seed counts: a scene whose expert demonstration fails still counts for
 diva-oracle (its plan is that demonstration; ``demo_failures`` lists them).
+
+Yaw control. A policy with a grasp-yaw head turns the hand either towards the yaw the head reads
+at the first query ("head") or as its action chunks say ("chunk"). Each row runs with the one the
+profile chose for it on validation seeds (``policy.yaw_control``, by method or by policy kind);
+``--yaw-control`` overrides it for every row, which is how the choice is made, and each row records
+the one it ran with (``yaw_control``). ``--plan-cache DIR`` keeps the video rows' plans, so a second
+setting acts on the very same plans.
 
 Checkpoints: ``DIR/<kind>/checkpoint.pt`` with kinds diva, act_v, act_vl, act_vlg, and the video
 models vdm_VL, vdm_VG (beside vdm_V), vdm_VLG, vdm_autoencoder and avdc_like; by default DIR is
@@ -121,6 +129,7 @@ def method_row(results: list[dict], wall: float) -> dict:
             "plans_aligned": plans_aligned(results),
             "plan_judge": {"in_distribution": plan_judge(ind), "ood": plan_judge(ood)},
             "mean_steps": sum(r["steps"] for r in results) / n, "wall_seconds": wall,
+            "yaw_control": results[0].get("yaw_control") if results else None,
             "failure_modes": {"in_distribution": failure_counts(ind), "ood": failure_counts(ood)},
             "policy_failures": sorted([r["seed"], r["ood"], r["reason"]] for r in results
                                       if r["reason"].startswith(("policy failed", "no gesture",
@@ -181,9 +190,11 @@ def ablation_rows(studies: list[str]) -> dict[str, str]:
 
 def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: int = 2,
         checkpoints_dir=None, progress: bool = True, max_steps: int | None = None,
-        ablation: list[str] | None = None) -> dict:
+        ablation: list[str] | None = None, yaw_control: str | None = None, plan_cache=None) -> dict:
     """Run every method (and every DiVA variant of the named ablations) on both test sets;
-    returns the JSON result."""
+    returns the JSON result. ``yaw_control`` ("head" / "chunk") overrides every policy row's
+    (the expert's row has none); ``plan_cache`` (a folder) keeps each video row's plans there and
+    reads them back on a later run (its ``seconds_per_plan`` is then the read's)."""
     from ttlib.bench import cpu_times, steal_fraction
     from ttlib import config
     from ttlib.eval.rollout import (POLICY_KIND, VIDEO_MODEL, VideoPlanner, default_checkpoint,
@@ -195,8 +206,10 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
         kind = POLICY_KIND.get(m)
         ckpts[m] = None if kind is None else resolve_checkpoint(m, default_checkpoint(kind, checkpoints_dir))
         if m in VIDEO_MODEL:
-            planners[m] = VideoPlanner(VIDEO_MODEL[m], checkpoints_dir)
+            planners[m] = VideoPlanner(VIDEO_MODEL[m], checkpoints_dir, cache_dir=plan_cache)
         runs[m] = m
+    if yaw_control is not None and yaw_control not in ("head", "chunk"):
+        raise ValueError(f"--yaw-control is head or chunk, got {yaw_control!r}")
     variants = ablation_rows(ablation or [])
     if variants:
         shared = VideoPlanner(VIDEO_MODEL[ABLATION_METHOD], checkpoints_dir, cache_dir=config.RUNS / "plans")
@@ -209,7 +222,8 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
     for m, method in runs.items():
         t0 = time.perf_counter()
         results = run_rollouts(method, all_seeds, flags, workers=workers, checkpoint=ckpts[m],
-                               progress=progress, max_steps=max_steps, planner=planners.get(m))
+                               progress=progress, max_steps=max_steps, planner=planners.get(m),
+                               yaw_control=None if method == "expert" else yaw_control)
         rows[m] = {**method_row(results, time.perf_counter() - t0), "workers": int(workers)}
         if m in variants:
             rows[m]["variant"] = {"name": variants[m], **ablations.VARIANTS[variants[m]]}
@@ -224,6 +238,7 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
             "in_distribution_seeds": _span([s for s, f in zip(all_seeds, flags) if not f]),
             "ood_seeds": _span([s for s, f in zip(all_seeds, flags) if f]),
             "checkpoints": {m: None if p is None else str(p) for m, p in ckpts.items()},
+            "plan_cache": None if plan_cache is None else str(config.repo_relative(plan_cache)),
             "video_checkpoints": {m: [str(p) for p in pl.paths if p is not None] for m, pl in planners.items()},
             "ablation": {study: [f"diva-{v}" for v in ablations.study_variants(study)]
                          for study in ablation or []},
@@ -324,6 +339,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--json", default=None,
                     help="also write the result here; the rows of an earlier result of the same scenes "
                          "that this run did not measure are kept")
+    ap.add_argument("--yaw-control", choices=("head", "chunk"), default=None,
+                    help="how every policy row turns the hand (default: the profile's choice per row, "
+                         "policy.yaw_control, chosen on validation seeds)")
+    ap.add_argument("--plan-cache", default=None,
+                    help="keep the video rows' plans in this folder and read them back on a later run "
+                         "(for comparing settings on the same plans; seconds_per_plan is then the read)")
     ap.add_argument("--checkpoints", default=None,
                     help="folder holding <kind>/checkpoint.pt (default data_samples/checkpoints)")
     return ap
@@ -342,7 +363,8 @@ def main(argv=None) -> int:
         seeds = config.parse_seeds(args.seeds) if args.seeds else None
         ood_seeds = config.parse_seeds(args.ood_seeds) if args.ood_seeds else None
         res = run(methods, args.episodes, seeds, ood_seeds, args.workers, args.checkpoints,
-                  max_steps=args.max_steps, ablation=studies)
+                  max_steps=args.max_steps, ablation=studies, yaw_control=args.yaw_control,
+                  plan_cache=args.plan_cache)
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

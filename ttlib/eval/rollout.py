@@ -490,16 +490,21 @@ def resolve_checkpoint(method: str, checkpoint=None, checkpoints_dir=None) -> Pa
 
 def make_runner(method: str, checkpoint=None, *, plan_fn: Callable | None = None,
                 plan_prompt: str = "deictic_prompt", checkpoints_dir=None, device: str = "cpu",
-                planner: VideoPlanner | None = None):
+                planner: VideoPlanner | None = None, yaw_control: str | None = None):
     """A policy runner by method name (see the module docstring), its checkpoint loaded once.
 
     ``checkpoint``: a path (default ``data_samples/checkpoints/<kind>/checkpoint.pt``). A checkpoint
     of another kind of policy is refused. ``diva-plan`` needs ``plan_fn``; ``plan_prompt`` names the
     :class:`EpisodeInfo` prompt it is given (``"deictic_prompt"`` or ``"prompt"``). A video method
     plans with ``planner`` (default: a :class:`VideoPlanner` of its model under ``checkpoints_dir``).
+    ``yaw_control`` ("head" / "chunk") overrides the one the profile chose (:func:`chosen_yaw_control`).
     """
     check_method(method)
+    if yaw_control is not None and yaw_control not in ("head", "chunk"):
+        raise ValueError(f"yaw_control is 'head' or 'chunk', got {yaw_control!r}")
     if method == "expert":
+        if yaw_control is not None:
+            raise ValueError("the expert has no policy, so no yaw control: leave yaw_control out")
         return ExpertRunner()
     if planner is not None and method not in VIDEO_MODEL:
         raise ValueError(f"a planner is for the video methods {tuple(VIDEO_MODEL)}, not {method!r}")
@@ -525,18 +530,20 @@ def make_runner(method: str, checkpoint=None, *, plan_fn: Callable | None = None
         runner = DiVARunner(model, method, plan_fn, plan_prompt, device)
     else:
         runner = ACTRunner(model, method, device)
-    chosen = chosen_yaw_control(kind)
+    chosen = yaw_control or chosen_yaw_control(method, kind)
     if chosen is not None:
         runner.yaw_control = chosen
     return runner
 
 
-def chosen_yaw_control(kind: str) -> str | None:
-    """The yaw control ("head" or "chunk") the profile's ``policy.yaw_control`` names for a policy
-    kind, chosen on validation seeds; None: the checkpoint's own."""
+def chosen_yaw_control(method: str, kind: str | None = None) -> str | None:
+    """The yaw control ("head" or "chunk") the profile's ``policy.yaw_control`` names for a method
+    (e.g. "video-vlg": DiVA on one planner's plans) or else for its policy kind (e.g. "act_v"),
+    chosen on validation seeds; None: the checkpoint's own."""
     from ttlib import config
 
-    return (config.profile_dict()["policy"].get("yaw_control") or {}).get(kind)
+    chosen = config.profile_dict()["policy"].get("yaw_control") or {}
+    return chosen.get(method) or (chosen.get(kind) if kind else None)
 
 
 # -- one episode ----------------------------------------------------------------------------------
@@ -625,7 +632,8 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
     reason, never an exception; so does a simulator error (``sim_crash`` True: the world it ran in
     must be rebuilt). An imagined plan adds ``plan_aligned`` (the judge's verdict against the
     scene's own task), ``plan_reason`` and ``plan_seconds`` (None for methods without one), and
-    ``plan`` (its frames) when ``record_video``; ``policy_seconds`` never includes the plan.
+    ``plan`` (its frames) when ``record_video``; ``policy_seconds`` never includes the plan;
+    ``yaw_control`` the policy's ("head" / "chunk"; None for the expert).
     """
     import pybullet
 
@@ -698,7 +706,8 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
                "trajectory": np.asarray(watch.traj, np.float32),
                "closest_approach_m": closest, "other_lift_m": other_lift,
                "seconds": time.perf_counter() - t0, "demo_seconds": t_demo, "policy_seconds": policy_s,
-               "sim_crash": False, **_plan_fields(plan, record_video)}
+               "sim_crash": False, "yaw_control": getattr(runner, "yaw_control", None),
+               **_plan_fields(plan, record_video)}
         if record_video:
             out["frames"] = np.asarray(frames, dtype=np.uint8)
         return out
@@ -711,7 +720,8 @@ def rollout_episode(runner, seed: int, ood: bool | None = None, max_steps: int =
                 "relation": None, "prompt": None, "demo_failure": None,
                 "trajectory": np.zeros((0, 3), np.float32), "closest_approach_m": closest,
                 "other_lift_m": other_lift, "seconds": time.perf_counter() - t0, "demo_seconds": t_demo,
-                "policy_seconds": policy_s, "sim_crash": True, **_plan_fields(plan, record_video),
+                "policy_seconds": policy_s, "sim_crash": True,
+                "yaw_control": getattr(runner, "yaw_control", None), **_plan_fields(plan, record_video),
                 **({"frames": np.zeros((0, world.camera.height, world.camera.width, 3), np.uint8)}
                    if record_video else {})}
     finally:
@@ -754,7 +764,8 @@ class EpisodeWorker:
     def __init__(self, spec: dict, runner=None):
         self.spec = spec
         self.runner = runner or make_runner(spec["method"], spec["checkpoint"], plan_fn=spec["plan_fn"],
-                                            plan_prompt=spec["plan_prompt"], planner=spec.get("planner"))
+                                            plan_prompt=spec["plan_prompt"], planner=spec.get("planner"),
+                                            yaw_control=spec.get("yaw_control"))
         self.world = make_world()
         warm_up = getattr(self.runner, "warm_up", None)
         if warm_up is not None:
@@ -817,7 +828,7 @@ def run_rollouts(method: str, seeds, ood=None, workers: int = 2, checkpoint=None
                  video_dir=None, progress: bool = True, *, max_steps: int | None = None,
                  plan_fn: Callable | None = None, plan_prompt: str = "deictic_prompt",
                  keep_frames: bool = False, video_format: str = "gif", checkpoints_dir=None,
-                 planner: VideoPlanner | None = None) -> list[dict]:
+                 planner: VideoPlanner | None = None, yaw_control: str | None = None) -> list[dict]:
     """Roll out ``method`` on each seed; returns one :func:`rollout_episode` dict per seed, in order.
 
     ``ood``: True / False / None (by seed range) for all seeds, or one flag per seed (so in- and
@@ -827,7 +838,8 @@ def run_rollouts(method: str, seeds, ood=None, workers: int = 2, checkpoint=None
     there (``<method>_<seed>_<in|ood>.gif``, a video method's plan beside it as ``..._plan.gif``);
     ``keep_frames`` returns the frames (and plans) too. A video method's models come from
     ``checkpoints_dir`` (default data_samples/checkpoints) unless ``planner`` is given; each worker
-    loads them once. Everything is checked here first (method, checkpoints, plan_fn) so bad input
+    loads them once. ``yaw_control`` overrides the profile's choice for the policy (see
+    :func:`make_runner`). Everything is checked here first (method, checkpoints, plan_fn) so bad input
     fails at once.
     """
     import multiprocessing as mp
@@ -847,9 +859,9 @@ def run_rollouts(method: str, seeds, ood=None, workers: int = 2, checkpoint=None
             "plan_fn": plan_fn, "plan_prompt": plan_prompt, "planner": planner,
             "max_steps": int(max_steps or roll.max_steps), "stop_after_success": roll.stop_after_success,
             "video_dir": None if video_dir is None else str(video_dir), "keep_frames": bool(keep_frames),
-            "video_format": video_format, "video_fps": roll.video_fps}
+            "video_format": video_format, "video_fps": roll.video_fps, "yaw_control": yaw_control}
     runner = make_runner(method, spec["checkpoint"], plan_fn=plan_fn, plan_prompt=plan_prompt,
-                         planner=planner)
+                         planner=planner, yaw_control=yaw_control)
     jobs = [(i, s, f) for i, (s, f) in enumerate(zip(seeds, flags))]
     workers = min(int(workers), max(1, len(jobs)))
     results: list = [None] * len(jobs)

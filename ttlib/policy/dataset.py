@@ -45,6 +45,10 @@ def _get(ep, name):
     return ep[name] if isinstance(ep, dict) else getattr(ep, name)
 
 
+def _has(ep, name) -> bool:
+    return name in ep if isinstance(ep, dict) else hasattr(ep, name)
+
+
 class PolicyDataset:
     def __init__(self, episodes: list, kind: str = "diva", chunk: int = 10, num_goals: int = 8,
                  temporal_noise: bool = True, prompt_field: str = "prompt", text_len: int = 24,
@@ -59,6 +63,11 @@ class PolicyDataset:
         self.velocity_noise = float(velocity_noise)
         self.action_frame = check_frame(action_frame)
         self.frames, self.actions, self.poses, self.grasp_yaws = [], [], [], []
+        # per episode, an imagined plan to use as goal frames instead of the demo's own (set_plan_goals)
+        self.plan_goals: list = [None] * len(episodes)
+        self.plan_goal_p = 0.0
+        self.keys = [(_get(ep, "seed") if _has(ep, "seed") else None,
+                      _get(ep, "deictic_prompt") if _has(ep, "deictic_prompt") else None) for ep in episodes]
         self.grasp_yaw_labels = False      # train_policy turns it on for a policy with a grasp-yaw head
         for ep in episodes:
             frames = torch.as_tensor(np.asarray(_get(ep, "frames")))
@@ -111,6 +120,41 @@ class PolicyDataset:
     def all_poses(self) -> torch.Tensor:
         return torch.cat(self.poses)
 
+    def set_plan_goals(self, plans: dict, p: float) -> int:
+        """Goal frames from imagined plans: ``plans`` maps an episode's (seed, deictic prompt) to its
+        plan, (T, H, W, 3) uint8 frames a video model imagined from the episode's first frame; with
+        probability ``p`` a drawn plan's goals are N of them (evenly spaced, as the rollout runner
+        takes them) instead of the demo's own frames. The labels stay the expert's actions. Returns
+        how many episodes got a plan."""
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"the plan-goal probability must be in [0, 1], got {p}")
+        if self.kind != "diva":
+            raise ValueError(f"plan goals are DiVA's goal frames; a {self.kind} policy has none")
+        H, W = self.frames[0].shape[-2:]
+        found = 0
+        for e, key in enumerate(self.keys):
+            plan = plans.get(key)
+            if plan is None:
+                continue
+            plan = torch.as_tensor(np.asarray(plan))
+            if plan.dim() != 4 or tuple(plan.shape[1:]) != (H, W, 3) or plan.dtype != torch.uint8:
+                raise ValueError(f"the plan of episode {key} must be (T, {H}, {W}, 3) uint8, got "
+                                 f"{tuple(plan.shape)} {plan.dtype}")
+            idx = even_goal_indices(len(plan), self.num_goals)
+            self.plan_goals[e] = plan[idx].permute(0, 3, 1, 2).contiguous()
+            found += 1
+        self.plan_goal_p = float(p)
+        return found
+
+    def draw_goals(self, episode: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """One plan's goals for a sample of ``episode``: frame indices into the demo, or, with
+        probability ``plan_goal_p`` where the episode has an imagined plan, that plan's frames."""
+        plan = self.plan_goals[episode]
+        # no plan, or p = 0: no draw at all, so the demo goals come out as without plans
+        if plan is not None and self.plan_goal_p > 0 and float(torch.rand((), generator=generator)) < self.plan_goal_p:
+            return plan
+        return self.goal_indices(episode, generator)
+
     def goal_indices(self, episode: int, generator: torch.Generator | None = None) -> torch.Tensor:
         L = len(self.frames[episode])
         if self.temporal_noise:
@@ -160,7 +204,7 @@ class PolicyDataset:
         anchors = torch.randint(0, len(self), ((batch_size + g - 1) // g,), generator=generator)
         for a, i in enumerate(anchors):
             e, _ = self.index[int(i)]
-            goals = self.goal_indices(e, generator) if self.kind == "diva" else None
+            goals = self.draw_goals(e, generator) if self.kind == "diva" else None
             L = len(self.actions[e])
             ts = torch.randint(0, L, (g - n_start,), generator=generator)
             if n_start:
@@ -174,7 +218,8 @@ class PolicyDataset:
         return out
 
     def _item_at(self, e: int, t: int, goals: torch.Tensor | None, generator=None) -> dict:
-        """Timestep t of episode e; a DiVA sample's goal frames are ``goals`` (drawn here if None)."""
+        """Timestep t of episode e; a DiVA sample's goal frames are ``goals`` (drawn here if None):
+        indices into the episode's frames, or a plan's own (N, 3, H, W) uint8 frames."""
         acts = self.actions[e]
         steps = torch.arange(t, t + self.chunk)
         out = {
@@ -184,7 +229,8 @@ class PolicyDataset:
             "action_mask": steps < len(acts),
         }
         if self.kind == "diva":
-            out["goal_frames"] = self.frames[e][self.goal_indices(e, generator) if goals is None else goals]
+            goals = self.draw_goals(e, generator) if goals is None else goals
+            out["goal_frames"] = goals if goals.dtype == torch.uint8 else self.frames[e][goals]
         self._add_grasp_yaw(out, e)
         if self.text_tokens is not None:
             out["text_tokens"], out["text_mask"] = self.text_tokens[e], self.text_mask[e]

@@ -75,7 +75,8 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
                  profile_name: str | None = None, temporal_noise: bool = True, seed: int = 0,
                  batch_size: int | None = None, lr: float | None = None,
                  weight_decay: float | None = None, limit: int | None = None,
-                 progress: bool = True, init=None, phase: dict | None = None, **model_overrides):
+                 progress: bool = True, init=None, phase: dict | None = None,
+                 plan_goals: dict | None = None, plan_goal_p: float = 0.5, **model_overrides):
     """Train one policy with ttlib.train.fit; returns fit's TrainResult (res.model, res.losses, ...).
 
     kind: 'diva', 'act_v', 'act_vl' or 'act_vlg'. episodes_dir: a folder of episodes, a list of
@@ -85,7 +86,9 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     init: a checkpoint whose weights (and action/pose normalisers) start the run; phase: training
     settings that replace the profile's (steps, batch_size, samples_per_plan, start_samples, lr,
     schedule, action_weights, l2_weights, grasp_yaw_weight), e.g. the profile's ``finetune`` phase.
-    Without a phase every kind trains with the profile's phase-1 settings.
+    Without a phase every kind trains with the profile's phase-1 settings. plan_goals: imagined plans
+    by (seed, deictic prompt), used as a DiVA sample's goal frames with probability plan_goal_p
+    (PolicyDataset.set_plan_goals; ttlib.policy.plan_tuning).
     """
     from ttlib.config import profile_dict
     from ttlib.train import TrainConfig, fit
@@ -97,6 +100,9 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     data = dataset_for(cfg, episodes_dir, temporal_noise, limit)
     data.samples_per_plan = int(train_settings.get("samples_per_plan", 1))
     data.grasp_yaw_labels = bool(cfg.grasp_yaw_head)
+    with_plans = data.set_plan_goals(plan_goals, plan_goal_p) if plan_goals else 0
+    if plan_goals and not with_plans:
+        raise ValueError(f"none of the {len(plan_goals)} plans belongs to an episode of this run's data")
     if train_settings.get("start_samples"):
         data.start_samples = tuple(int(v) for v in train_settings["start_samples"])
     model = make_policy(cfg)
@@ -131,6 +137,8 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
                   "episodes": len(data.actions), "samples": len(data),
                   "samples_per_plan": data.samples_per_plan,
                   "start_samples": getattr(data, "start_samples", None)}
+    if plan_goals:
+        provenance.update({"episodes_with_plans": with_plans, "plan_goal_p": float(plan_goal_p)})
     if init is not None:
         provenance["init"] = str(init)
     weights = {k: tuple(float(v) for v in train_settings[k]) for k in ("action_weights", "l2_weights")

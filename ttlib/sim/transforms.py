@@ -74,3 +74,9 @@ def yaw_of(q) -> float:
 def wrap_angle(a):
     """An angle wrapped into [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def quarter_turn_error(a, b):
+    """How far apart two grasp yaws are for a cube, in degrees in [0, 45]: a cube looks the same
+    after a quarter turn, so 0 and 90 degrees are the same grasp and 44 and -44 nearly so."""
+    return np.degrees(np.abs(wrap_angle(4 * (np.asarray(a, float) - np.asarray(b, float)))) / 4)

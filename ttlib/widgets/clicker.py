@@ -253,7 +253,8 @@ class DemoApp:
             return self._say("no plan yet: set two points and press Imagine first", error=True)
         self._say("DiVA is acting on the plan in pybullet ...")
         try:
-            ex = demo.execute(self.scene, self.imagined.plan, self.imagined.points, self.world, self.max_steps)
+            ex = demo.execute(self.scene, self.imagined.plan, self.imagined.points, self.world, self.max_steps,
+                              model=self.imagined.model)
         except demo.DemoError as e:
             return self._say(str(e), error=True)
         self.executed = ex
