@@ -185,3 +185,11 @@ def test_bad_input_gets_clear_errors(tiny_diva, tmp_path):
                      plan_fn=lambda f, p, g: f, progress=False)
     with pytest.raises(ValueError, match="2 flags for 1 seeds"):
         run_rollouts("expert", [TEST_SEED], ood=[True, False], progress=False)
+
+
+def test_the_video_rows_act_with_the_plan_tuned_diva_and_a_missing_one_names_its_stage(tmp_path):
+    assert [rollout.checkpoint_name(m) for m in ("video-vl", "video-vg", "video-vlg")] == ["diva_plans"] * 3
+    assert rollout.checkpoint_name("diva-oracle") == "diva" and rollout.checkpoint_name("avdc-like") == "diva"
+    assert rollout.checkpoint_name("expert") is None
+    with pytest.raises(FileNotFoundError, match="--stages train_diva_plans"):
+        rollout.resolve_checkpoint("video-vlg", checkpoints_dir=tmp_path)

@@ -31,7 +31,7 @@ def test_expert_row_json_and_table(tmp_path, capsys):
     assert row["ood"]["episodes"] == 1 and res["seconds_per_episode"] > 0
     assert row["failure_modes"]["in_distribution"]["success"] == 1
     assert sum(row["failure_modes"]["ood"].values()) == 1
-    assert row["yaw_control"] is None and res["plan_cache"] is None   # the expert turns by itself
+    assert row["yaw_control"] is None and "plan_cache" not in row   # the expert turns by itself, plans nothing
     out = capsys.readouterr().out
     assert "| Scripted expert (upper bound) | 100/100 | 100/100 | 1/1 | " in out
     assert "| Failure mode |" in out and "| Scripted expert (upper bound) | 0/0 | 0/0 |" in out

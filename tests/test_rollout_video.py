@@ -21,7 +21,8 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 @pytest.fixture(scope="module")
 def tiny_root(tmp_path_factory):
     """A checkpoints folder as data_samples/checkpoints holds it, every model barely trained (ci
-    sizes): diva, vdm_autoencoder, vdm_V, vdm_VL, and the gesture branches vdm_VG, vdm_VLG."""
+    sizes): diva (and diva_plans), vdm_autoencoder, vdm_V, vdm_VL, and the gesture branches vdm_VG,
+    vdm_VLG."""
     from ttlib.data.episodes import load_folder, sample_episodes_dir
     from ttlib.policy import train_policy
     from ttlib.reproduce import export_checkpoint
@@ -48,6 +49,8 @@ def tiny_root(tmp_path_factory):
     res = train_policy("diva", sample_episodes_dir(), steps=2, run_dir=runs / "diva", profile_name="ci",
                        limit=2, progress=False)
     export_checkpoint(res.checkpoint, root / "diva" / "checkpoint.pt")
+    # the video rows' DiVA (ttlib.eval.rollout.POLICY_CHECKPOINT): here the same barely trained one
+    export_checkpoint(res.checkpoint, root / "diva_plans" / "checkpoint.pt")
     return root
 
 

@@ -373,7 +373,10 @@ _PROFILES: dict[str, dict] = {
             # turned gripper poorly (median error 25 / 17 degrees, against 1 on oracle plans).
             # Place of 40 + 40: video-vlg "chunk" 33 + 28, "head" 24 + 31; video-vg "chunk" 23 + 21,
             # "head" 20 + 17; video-vl 29 + 9 with either, pick 30 + 12 with "chunk", 29 + 12 "head".
-            "yaw_control": {"act_v": "chunk", "act_vl": "head", "video-vlg": "chunk", "video-vg": "chunk",
+            # The video rows now act with DiVA tuned on imagined plans (ttlib.eval.rollout.
+            # POLICY_CHECKPOINT), chosen again: video-vlg "head" 35 + 33, "chunk" 32 + 33; video-vg
+            # "head" 33 + 29, "chunk" 29 + 27; video-vl "chunk" 36 + 10, "head" 36 + 9.
+            "yaw_control": {"act_v": "chunk", "act_vl": "head", "video-vlg": "head", "video-vg": "head",
                             "video-vl": "chunk"},
             # The DiVA ablations' one budget (ttlib.policy.ablations: N goal frames, temporal noise):
             # the first scratch leg's recipe and data, for half its steps (about 45 minutes a

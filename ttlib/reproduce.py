@@ -513,11 +513,12 @@ def _train_gesture_stage(name: str, base: str):
 
 def stage_train_diva_plans(args) -> dict:
     """Fine-tune the shipped DiVA on the V+L+G model's plans of runs/data/train's scenes
-    (ttlib.policy.plan_tuning; the plans are cached in runs/plans); writes runs/policy/diva_plans."""
+    (ttlib.policy.plan_tuning; the plans are cached in runs/plans); ship
+    data_samples/checkpoints/diva_plans, the policy of the video rows."""
     from .policy.plan_tuning import train_plan_tuned
 
     res = train_plan_tuned(workers=max(1, int(getattr(args, "workers", None) or 1)))
-    return {"checkpoint": str(config.repo_relative(res.checkpoint)), "wall_time_s": res.wall_time_s}
+    return _ship_policy(res, "diva_plans", res.wall_time_s)
 
 
 def _ablations_stage(module: str, what: str):

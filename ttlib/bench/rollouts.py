@@ -31,7 +31,8 @@ profile chose for it on validation seeds (``policy.yaw_control``, by method or b
 the one it ran with (``yaw_control``). ``--plan-cache DIR`` keeps the video rows' plans, so a second
 setting acts on the very same plans.
 
-Checkpoints: ``DIR/<kind>/checkpoint.pt`` with kinds diva, act_v, act_vl, act_vlg, and the video
+Checkpoints: ``DIR/<name>/checkpoint.pt`` with names diva, act_v, act_vl, act_vlg, diva_plans (the
+DiVA the video rows act with, ttlib.eval.rollout.POLICY_CHECKPOINT), and the video
 models vdm_VL, vdm_VG (beside vdm_V), vdm_VLG, vdm_autoencoder and avdc_like; by default DIR is
 ``data_samples/checkpoints``. A missing one is an error that names the reproduce stage making it,
 reported before anything runs.
@@ -197,14 +198,14 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
     reads them back on a later run (its ``seconds_per_plan`` is then the read's)."""
     from ttlib.bench import cpu_times, steal_fraction
     from ttlib import config
-    from ttlib.eval.rollout import (POLICY_KIND, VIDEO_MODEL, VideoPlanner, default_checkpoint,
+    from ttlib.eval.rollout import (VIDEO_MODEL, VideoPlanner, checkpoint_name, default_checkpoint,
                                     resolve_checkpoint, run_rollouts)
     from ttlib.policy import ablations
 
     ckpts, planners, runs = {}, {}, {}
     for m in methods:                       # every checkpoint is checked before anything runs
-        kind = POLICY_KIND.get(m)
-        ckpts[m] = None if kind is None else resolve_checkpoint(m, default_checkpoint(kind, checkpoints_dir))
+        name = checkpoint_name(m)
+        ckpts[m] = None if name is None else resolve_checkpoint(m, default_checkpoint(name, checkpoints_dir))
         if m in VIDEO_MODEL:
             planners[m] = VideoPlanner(VIDEO_MODEL[m], checkpoints_dir, cache_dir=plan_cache)
         runs[m] = m
@@ -225,6 +226,8 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
                                progress=progress, max_steps=max_steps, planner=planners.get(m),
                                yaw_control=None if method == "expert" else yaw_control)
         rows[m] = {**method_row(results, time.perf_counter() - t0), "workers": int(workers)}
+        if m in planners:   # a row on cached plans times reading them back, not making them
+            rows[m]["plan_cache"] = None if plan_cache is None else str(config.repo_relative(plan_cache))
         if m in variants:
             rows[m]["variant"] = {"name": variants[m], **ablations.VARIANTS[variants[m]]}
         eps += results
@@ -238,7 +241,6 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
             "in_distribution_seeds": _span([s for s, f in zip(all_seeds, flags) if not f]),
             "ood_seeds": _span([s for s, f in zip(all_seeds, flags) if f]),
             "checkpoints": {m: None if p is None else str(p) for m, p in ckpts.items()},
-            "plan_cache": None if plan_cache is None else str(config.repo_relative(plan_cache)),
             "video_checkpoints": {m: [str(p) for p in pl.paths if p is not None] for m, pl in planners.items()},
             "ablation": {study: [f"diva-{v}" for v in ablations.study_variants(study)]
                          for study in ablation or []},

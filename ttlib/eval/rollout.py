@@ -74,9 +74,20 @@ VIDEO_MODEL = {"video-vl": "vdm_VL", "video-vg": "vdm_VG", "video-vlg": "vdm_VLG
 VIDEO_PROMPT = {"video-vl": "prompt", "video-vg": None, "video-vlg": "deictic_prompt", "avdc-like": "prompt"}
 # Video models in pixel space (ttlib.vdm.pixel): their codec comes from their own checkpoint.
 PIXEL_MODELS = ("avdc_like",)
-# The `python -m ttlib reproduce` stage that trains (and ships) each kind's checkpoint.
+# The checkpoint folder each method loads, where it is not its kind's: the course's video rows act
+# with DiVA fine-tuned on imagined plans (ttlib.policy.plan_tuning), which placed 68 of 80
+# validation scenes on V+L+G plans against the shipped DiVA's 61 (notes/LOG.md); the oracle row
+# and AVDC-like keep the DiVA trained on the expert's video alone.
+POLICY_CHECKPOINT = {"video-vl": "diva_plans", "video-vg": "diva_plans", "video-vlg": "diva_plans"}
+# The `python -m ttlib reproduce` stage that trains (and ships) each checkpoint folder.
 TRAIN_STAGE = {"diva": "train_diva", "act_v": "train_act_v", "act_vl": "train_act_vl",
-               "act_vlg": "train_act_vlg"}
+               "act_vlg": "train_act_vlg", "diva_plans": "train_diva_plans"}
+
+
+def checkpoint_name(method: str) -> str | None:
+    """The folder under data_samples/checkpoints a method's policy comes from (None: the expert)."""
+    kind = POLICY_KIND.get(check_method(method))
+    return None if kind is None else POLICY_CHECKPOINT.get(method, kind)
 
 
 class RolloutFailure(Exception):
@@ -476,14 +487,14 @@ def default_checkpoint(kind: str, checkpoints_dir=None) -> Path:
 
 def resolve_checkpoint(method: str, checkpoint=None, checkpoints_dir=None) -> Path | None:
     """The checkpoint a method loads (None for the expert); FileNotFoundError saying how to make it."""
-    kind = POLICY_KIND.get(check_method(method))
+    kind, name = POLICY_KIND.get(check_method(method)), checkpoint_name(method)
     if kind is None:
         return None
-    path = Path(checkpoint) if checkpoint is not None else default_checkpoint(kind, checkpoints_dir)
+    path = Path(checkpoint) if checkpoint is not None else default_checkpoint(name, checkpoints_dir)
     if not path.is_file():
         raise FileNotFoundError(
             f"method {method!r} needs a trained {kind} policy, but there is no checkpoint at {path}. "
-            f"Make it with `python -m ttlib reproduce --stages {TRAIN_STAGE[kind]}`, or pass the "
+            f"Make it with `python -m ttlib reproduce --stages {TRAIN_STAGE[name]}`, or pass the "
             f"checkpoint of your own train_policy({kind!r}, ..., run_dir=DIR) run (DIR/checkpoint.pt)")
     return path
 
