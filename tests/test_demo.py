@@ -173,13 +173,16 @@ def test_execute_runs_diva_on_the_plan_and_scores_the_block_under_this(scene, pl
 
 
 def test_execute_is_the_benchmarks_loop_diva_on_the_experts_own_frames(scene, world):
-    from ttlib.eval.rollout import make_runner, rollout_episode
+    from ttlib.eval.rollout import chosen_yaw_control, make_runner, resolve_checkpoint, rollout_episode
     from ttlib.sim.demo import run_expert_episode
 
     ep, failure = run_expert_episode(world, scene.seed, scene=scene.scene, task=scene.task)
     assert failure is None
     ex = demo.execute(scene, np.asarray(ep.frames), world=world)
-    ref = rollout_episode(make_runner("diva-oracle"), scene.seed, world=world, record_video=True)
+    # the demo acts with the video-vlg row's DiVA and yaw control; here on the expert's own frames
+    same = make_runner("diva-oracle", resolve_checkpoint("video-vlg"),
+                       yaw_control=chosen_yaw_control("video-vlg", "diva"))
+    ref = rollout_episode(same, scene.seed, world=world, record_video=True)
     assert (ex.pick, ex.place, ex.steps, ex.reason) == (ref["pick"], ref["place"], ref["steps"], ref["reason"])
     assert np.array_equal(ex.frames, ref["frames"])
 

@@ -399,13 +399,14 @@ class Executed:
 _POLICY: dict = {}
 
 
-def diva_policy():
-    """The shipped DiVA policy (data_samples/checkpoints/diva), loaded once per process."""
+def diva_policy(model: str = "VLG"):
+    """The DiVA that acts on the plans of video ``model`` ("VLG" or "VL") in the benchmark, the one
+    tuned on imagined plans (data_samples/checkpoints/diva_plans), loaded once per process."""
     from ttlib.eval.rollout import resolve_checkpoint
     from ttlib.policy import load_policy
 
     try:
-        path = resolve_checkpoint("diva-plan")
+        path = resolve_checkpoint(f"video-{check_choice(model).lower()}")
     except FileNotFoundError as e:
         raise MissingCheckpoint(str(e)) from None
     if path not in _POLICY:
@@ -422,7 +423,7 @@ def plan_runner(plan, model: str = "VLG"):
         def plan_frames(self, first_frame, info):
             return plan
 
-    runner = PlanRunner(diva_policy(), "diva-plan", plan_fn=lambda *a: plan)
+    runner = PlanRunner(diva_policy(model), "diva-plan", plan_fn=lambda *a: plan)
     runner.demo = None
     chosen = chosen_yaw_control(f"video-{check_choice(model).lower()}", "diva")
     if chosen is not None:
@@ -618,7 +619,7 @@ def run(seed=None, ood: bool = False, prompt: str | None = None, this=None, ther
     if prompt is not None:
         prompt = check_prompt(prompt)
     choice, notice = choose_model(model)
-    diva_policy()                                              # a missing DiVA fails before any work
+    diva_policy(choice)                                        # a missing DiVA fails before any work
     if notice:
         say(notice)
     if split not in HELD_OUT:

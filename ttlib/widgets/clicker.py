@@ -153,7 +153,7 @@ class DemoApp:
             self.status, self.progress, W.HBox([self.plan_view, self.rollout_view])])
         self.new_scene(self.seed_box.value, bool(ood))
         demo.load_video_model(choice)         # now, so that the first Imagine is only the sampling
-        demo.diva_policy()
+        demo.diva_policy(choice)
         if notice:
             self._say(notice)
 
