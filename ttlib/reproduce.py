@@ -602,7 +602,7 @@ DEFAULT_STAGES = ["sample_episodes", "bench_sim", "bench_edm", "record_train", "
                   "record_train_twin_second_pair", "record_motion",
                   "train_vdm_autoencoder", "train_vdm_decoder", "train_vdm_stage0", "train_vdm_V", "train_vdm_VL",
                   "train_vdm_features", "train_vdm_VLG", "train_vdm_VG", "train_labeling_detector",
-                  "train_gesture_ablations", "bench_ablations", "bench_labeling", "bench_vdm", "bench_align", "train_diva", "train_act_v", "train_act_vl",
+                  "train_gesture_ablations", "bench_ablations", "bench_labeling", "bench_vdm", "bench_align", "train_diva", "train_diva_plans", "train_act_v", "train_act_vl",
                   "train_act_vlg", "train_avdc_like", "bench_rollouts", "train_diva_ablations",
                   "bench_diva_ablations"]
 
