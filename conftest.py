@@ -63,3 +63,21 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(old)
+
+
+@pytest.fixture
+def yaw_controls(monkeypatch):
+    """``yaw_controls({"video-vlg": "chunk", ...})`` makes the active profile's policy.yaw_control
+    that mapping (None: no entries) for the rest of the test."""
+    from ttlib import config
+
+    real = config.profile_dict
+
+    def choose(mapping):
+        def profile_dict(name=None):
+            prof = real(name)
+            prof["policy"]["yaw_control"] = mapping
+            return prof
+        monkeypatch.setattr(config, "profile_dict", profile_dict)
+
+    return choose

@@ -263,15 +263,8 @@ def test_vlg_gets_the_points_as_its_gesture_and_vl_does_not(scene, monkeypatch):
     assert "gesture" not in calls[1] and calls[1]["model"] == "net VL"
 
 
-def test_the_demo_s_diva_turns_the_hand_as_its_model_s_benchmark_row(monkeypatch):
-    real = config.profile_dict
-
-    def profile_dict(name=None):
-        prof = real(name)
-        prof["policy"]["yaw_control"] = {"video-vlg": "chunk", "video-vl": "head"}
-        return prof
-
-    monkeypatch.setattr(config, "profile_dict", profile_dict)
+def test_the_demo_s_diva_turns_the_hand_as_its_model_s_benchmark_row(yaw_controls):
+    yaw_controls({"video-vlg": "chunk", "video-vl": "head"})
     plan = np.zeros((8, *demo.image_hw(), 3), np.uint8)
     assert demo.plan_runner(plan, "VLG").yaw_control == "chunk"
     assert demo.plan_runner(plan, "VL").yaw_control == "head"

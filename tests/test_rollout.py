@@ -125,33 +125,17 @@ def test_diva_plan_takes_an_imagined_plan(tiny_diva, world):
         rollout_episode(bad, TEST_SEED, False, max_steps=3, world=world)
 
 
-def test_a_runner_takes_the_yaw_control_its_profile_chose(tiny_diva, monkeypatch):
-    real = config.profile_dict
-
-    def choosing(value):
-        def profile_dict(name=None):
-            prof = real(name)
-            prof["policy"]["yaw_control"] = {"diva": value}
-            return prof
-        return profile_dict
-
+def test_a_runner_takes_the_yaw_control_its_profile_chose(tiny_diva, yaw_controls):
     assert make_runner("diva-oracle", tiny_diva).yaw_control == "chunk"       # the checkpoint's own
-    monkeypatch.setattr(config, "profile_dict", choosing("head"))
+    yaw_controls({"diva": "head"})
     with pytest.raises(ValueError, match="grasp-yaw head"):                  # applied: this DiVA has none
         make_runner("diva-oracle", tiny_diva)
-    monkeypatch.setattr(config, "profile_dict", choosing(None))
+    yaw_controls({"diva": None})
     assert make_runner("diva-oracle", tiny_diva).yaw_control == "chunk"
 
 
-def test_a_method_s_own_yaw_control_wins_and_an_explicit_one_overrides_both(tiny_diva, monkeypatch):
-    real = config.profile_dict
-
-    def profile_dict(name=None):
-        prof = real(name)
-        prof["policy"]["yaw_control"] = {"diva": "head", "diva-oracle": "chunk"}
-        return prof
-
-    monkeypatch.setattr(config, "profile_dict", profile_dict)
+def test_a_method_s_own_yaw_control_wins_and_an_explicit_one_overrides_both(tiny_diva, yaw_controls):
+    yaw_controls({"diva": "head", "diva-oracle": "chunk"})
     assert rollout.chosen_yaw_control("diva-oracle", "diva") == "chunk"    # the method's entry first
     assert rollout.chosen_yaw_control("video-vlg", "diva") == "head"       # else the kind's
     assert rollout.chosen_yaw_control("act-v", "act_v") is None            # else the checkpoint's own

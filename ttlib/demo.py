@@ -399,6 +399,11 @@ class Executed:
 _POLICY: dict = {}
 
 
+def video_method(model: str) -> str:
+    """The benchmark row whose plans a demo ``model`` ("VLG" or "VL") makes: "video-vlg" / "video-vl"."""
+    return f"video-{check_choice(model).lower()}"
+
+
 def diva_policy(model: str = "VLG"):
     """The DiVA that acts on the plans of video ``model`` ("VLG" or "VL") in the benchmark, the one
     tuned on imagined plans (data_samples/checkpoints/diva_plans), loaded once per process."""
@@ -406,7 +411,7 @@ def diva_policy(model: str = "VLG"):
     from ttlib.policy import load_policy
 
     try:
-        path = resolve_checkpoint(f"video-{check_choice(model).lower()}")
+        path = resolve_checkpoint(video_method(model))
     except FileNotFoundError as e:
         raise MissingCheckpoint(str(e)) from None
     if path not in _POLICY:
@@ -425,7 +430,7 @@ def plan_runner(plan, model: str = "VLG"):
 
     runner = PlanRunner(diva_policy(model), "diva-plan", plan_fn=lambda *a: plan)
     runner.demo = None
-    chosen = chosen_yaw_control(f"video-{check_choice(model).lower()}", "diva")
+    chosen = chosen_yaw_control(video_method(model), "diva")
     if chosen is not None:
         runner.yaw_control = chosen
     return runner

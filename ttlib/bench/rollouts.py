@@ -198,19 +198,15 @@ def run(methods: list[str], episodes: int, seeds=None, ood_seeds=None, workers: 
     reads them back on a later run (its ``seconds_per_plan`` is then the read's)."""
     from ttlib.bench import cpu_times, steal_fraction
     from ttlib import config
-    from ttlib.eval.rollout import (VIDEO_MODEL, VideoPlanner, checkpoint_name, default_checkpoint,
-                                    resolve_checkpoint, run_rollouts)
+    from ttlib.eval.rollout import VIDEO_MODEL, VideoPlanner, resolve_checkpoint, run_rollouts
     from ttlib.policy import ablations
 
     ckpts, planners, runs = {}, {}, {}
     for m in methods:                       # every checkpoint is checked before anything runs
-        name = checkpoint_name(m)
-        ckpts[m] = None if name is None else resolve_checkpoint(m, default_checkpoint(name, checkpoints_dir))
+        ckpts[m] = resolve_checkpoint(m, checkpoints_dir=checkpoints_dir)     # None for the expert
         if m in VIDEO_MODEL:
             planners[m] = VideoPlanner(VIDEO_MODEL[m], checkpoints_dir, cache_dir=plan_cache)
         runs[m] = m
-    if yaw_control is not None and yaw_control not in ("head", "chunk"):
-        raise ValueError(f"--yaw-control is head or chunk, got {yaw_control!r}")
     variants = ablation_rows(ablation or [])
     if variants:
         shared = VideoPlanner(VIDEO_MODEL[ABLATION_METHOD], checkpoints_dir, cache_dir=config.RUNS / "plans")

@@ -90,8 +90,7 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     by (seed, deictic prompt), used as a DiVA sample's goal frames with probability plan_goal_p
     (PolicyDataset.set_plan_goals; ttlib.policy.plan_tuning).
     """
-    from ttlib import config as config_module
-    from ttlib.config import profile_dict
+    from ttlib.config import profile_dict, repo_relative
     from ttlib.train import TrainConfig, fit
 
     train_settings = profile_dict(profile_name)["policy"]
@@ -141,7 +140,7 @@ def train_policy(kind: str, episodes_dir, steps: int | None = None, *, run_dir=N
     if plan_goals:
         provenance.update({"episodes_with_plans": with_plans, "plan_goal_p": float(plan_goal_p)})
     if init is not None:
-        provenance["init"] = str(config_module.repo_relative(init))
+        provenance["init"] = str(repo_relative(init))
     weights = {k: tuple(float(v) for v in train_settings[k]) for k in ("action_weights", "l2_weights")
                if train_settings.get(k) is not None}
     if train_settings.get("grasp_yaw_weight"):
