@@ -115,7 +115,7 @@ _GESTURE_V = {**_GESTURE_TUNED, "locator_weight": 0.0, "track_weight": 0.0, "poi
 _GESTURE_V_PHASES = ({**_GESTURE_V, "steps": 800}, {**_GESTURE_V, "steps": 3200}, {**_GESTURE_V, "steps": 3200})
 
 # The laptop DiVA's three legs from scratch (the profile's ``policy.scratch``, explained there),
-# also the ACT baselines' recipe and, shortened, the DiVA ablations' budget.
+# also the ACT baselines' recipe and the DiVA ablations' budget.
 _DIVA_SCRATCH_LEGS = tuple(
     {"steps": steps, "batch_size": 32, "samples_per_plan": 8, "start_samples": (2, 4),
      "lr": lr, "schedule": "cosine", "warmup_steps": warmup,
@@ -379,9 +379,11 @@ _PROFILES: dict[str, dict] = {
             "yaw_control": {"act_v": "chunk", "act_vl": "head", "video-vlg": "head", "video-vg": "head",
                             "video-vl": "chunk"},
             # The DiVA ablations' one budget (ttlib.policy.ablations: N goal frames, temporal noise):
-            # the first scratch leg's recipe and data, for half its steps (about 45 minutes a
-            # variant on one core).
-            "ablation": {**_DIVA_SCRATCH_LEGS[0], "steps": 2500, "ckpt_every": 250},
+            # the shipped DiVA's three legs, 8,500 steps. At half the first leg (2,500 steps) the
+            # best variant (N = 8 with noise) placed 3 of 200 test scenes on V+L+G plans and 0 of 10
+            # validation scenes on the expert's own video (results/rollouts_diva_ablations_half_leg.json):
+            # the variants differed only in pick. About 36 minutes a variant alone on a core.
+            "ablation": tuple({**leg, "ckpt_every": 250} for leg in _DIVA_SCRATCH_LEGS),
             # DiVA fine-tuned on the V+L+G model's plans of the 400 scenes of runs/data/train
             # (ttlib.policy.plan_tuning): from the shipped DiVA, the last leg's settings at half its
             # rate, half of the drawn plans imagined, on the clean and the perturbed demonstrations.

@@ -1,16 +1,19 @@
-"""DiVA at one reduced budget: the paper's two ablations (its supplement's DiVA figure), the number
-of goal frames N and temporal noise, measured on the V+L+G model's imagined plans.
+"""DiVA at one budget: the paper's two ablations (its supplement's DiVA figure), the number of
+goal frames N and temporal noise, measured on the V+L+G model's imagined plans.
 
-The shipped DiVA took three legs (8,500 steps). An ablation must train every variant the same way,
-so each here is one run of the profile's ``policy.ablation`` settings (the first leg's recipe, on
-the same demonstrations, for fewer steps) from scratch. The variants change one thing each:
+An ablation must train every variant the same way, so each here is one run of the profile's
+``policy.ablation`` budget from scratch, on the same demonstrations. In the laptop profile that
+budget is the shipped DiVA's own recipe (its three legs, 8,500 steps): at half of the first leg
+(2,500 steps) no variant placed more than 3 of 200 test scenes, and the course's design placed 0
+of 10 on the expert's own video, so only pick told the variants apart
+(results/rollouts_diva_ablations_half_leg.json). The variants change one thing each:
 
 =================  =====================================================================
 ``n1``             one goal frame: the demonstration's last (the paper's N = 1, "just the last
                    frame"; temporal noise would draw any frame of the demonstration, so it is off)
 ``n2``, ``n4``     two or four goal frames, with temporal noise
-``n8``             the course's design at this budget: eight goal frames (every frame of a plan),
-                   with temporal noise
+``n8``             the course's design: eight goal frames (every frame of a plan), with temporal
+                   noise (at the laptop budget, the shipped DiVA's recipe trained again)
 ``n8_no_noise``    eight evenly spaced goal frames, always the same ones: no temporal noise
 =================  =====================================================================
 
@@ -46,24 +49,43 @@ def study_variants(study: str) -> tuple[str, ...]:
     return STUDIES[study]
 
 
+def budget_legs(profile_name: str | None = None) -> list[dict]:
+    """The profile's one budget shared by every variant (``policy.ablation``): one phase spec, or a
+    sequence of legs, each leg starting from the last one's weights."""
+    from ttlib.config import profile_dict
+
+    spec = profile_dict(profile_name)["policy"].get("ablation")
+    if not spec:
+        raise ValueError(f"the {profile_name or 'active'} profile has no policy.ablation budget: add one "
+                         f"(see the laptop profile in ttlib/config.py) or use TT_PROFILE=laptop")
+    return [dict(leg) for leg in ([spec] if isinstance(spec, dict) else spec)]
+
+
 def run_dir(name: str) -> Path:
-    """Where a variant's run lives (it resumes from there)."""
+    """Where a variant's run lives (each leg in ``leg<i>``; it resumes from there)."""
     from ttlib import config
 
     _check(name)
     return config.RUNS / "diva_ablations" / name
 
 
-def checkpoint(name: str) -> Path:
-    """A variant's checkpoint, trained to the end of its budget; FileNotFoundError naming the stage
+def leg_dir(name: str, leg: int) -> Path:
+    """The run folder of one leg of a variant."""
+    return run_dir(name) / f"leg{leg}"
+
+
+def checkpoint(name: str, profile_name: str | None = None) -> Path:
+    """A variant's checkpoint, its last leg trained to the end; FileNotFoundError naming the stage
     that trains it (a run stopped part way is refused too: it would be measured against finished
     ones)."""
     from ttlib.train import load_checkpoint
 
-    path = run_dir(name) / "checkpoint.pt"
+    legs = budget_legs(profile_name)
+    path = leg_dir(name, len(legs) - 1) / "checkpoint.pt"
     stage = "`python -m ttlib reproduce --stages train_diva_ablations`"
     if not path.is_file():
-        raise FileNotFoundError(f"DiVA variant {name!r} is not trained ({path} is missing): run {stage}")
+        raise FileNotFoundError(f"DiVA variant {name!r} is not trained to the end of its {len(legs)} leg(s) "
+                                f"({path} is missing): run {stage}")
     ckpt = load_checkpoint(path)
     done, want = int(ckpt.get("step", 0)), int(ckpt.get("train_config", {}).get("steps", 0))
     if done < want:
@@ -72,31 +94,28 @@ def checkpoint(name: str) -> Path:
     return path
 
 
-def ablation_settings(profile_name: str | None = None) -> dict:
-    """The profile's one-run budget shared by every variant (``policy.ablation``)."""
-    from ttlib.config import profile_dict
-
-    spec = profile_dict(profile_name)["policy"].get("ablation")
-    if not spec:
-        raise ValueError(f"the {profile_name or 'active'} profile has no policy.ablation budget: add one "
-                         f"(see the laptop profile in ttlib/config.py) or use TT_PROFILE=laptop")
-    return dict(spec)
-
-
-def variant_spec(name: str, profile_name: str | None = None) -> tuple[dict, bool]:
-    """(phase spec, temporal noise) of one variant: the shared budget (its ``data``, ``model`` and
-    training settings) with the variant's one change."""
+def variant_legs(name: str, profile_name: str | None = None) -> tuple[list[dict], bool]:
+    """(the budget's legs, temporal noise) of one variant: every leg's ``data``, ``model`` and
+    training settings as the budget has them, with the variant's one change."""
     _check(name)
-    spec = ablation_settings(profile_name)
     change = VARIANTS[name]
-    spec["model"] = {**spec.get("model", {}), "num_goals": change["num_goals"]}
-    return spec, bool(change.get("temporal_noise", True))
+    legs = budget_legs(profile_name)
+    for leg in legs:
+        leg["model"] = {**leg.get("model", {}), "num_goals": change["num_goals"]}
+    return legs, bool(change.get("temporal_noise", True))
 
 
 def train_variant(name: str, profile_name: str | None = None, progress: bool = True):
-    """Train one variant on the budget's demonstration folders (runs/data/<folder>); resumes."""
+    """Train one variant on the budget's demonstration folders (runs/data/<folder>), leg after leg;
+    resumes. Returns the last leg's result, its ``wall_time_s`` the legs' sum."""
     from ttlib.policy.training import train_phase
 
-    spec, noise = variant_spec(name, profile_name)
-    return train_phase("diva", spec, run_dir(name), name=f"ablation {name}", profile_name=profile_name,
-                       temporal_noise=noise, progress=progress)
+    legs, noise = variant_legs(name, profile_name)
+    res, wall = None, 0.0
+    for i, leg in enumerate(legs):
+        res = train_phase("diva", leg, leg_dir(name, i), None if res is None else res.checkpoint,
+                          name=f"ablation {name}, leg {i + 1} of {len(legs)}", profile_name=profile_name,
+                          temporal_noise=noise, progress=progress)
+        wall += res.wall_time_s
+    res.wall_time_s = wall
+    return res
