@@ -623,8 +623,9 @@ def folders_read(profile: dict | None = None) -> set[str]:
         specs = [scratch] if isinstance(scratch, dict) else list(scratch)
     else:
         specs = [policy[name] for name in ("recover", "more", "extra") if policy.get(name)]
-    if policy.get("ablation"):
-        specs.append(policy["ablation"])
+    ablation = policy.get("ablation")
+    if ablation:   # one phase spec or a sequence of legs
+        specs.extend([ablation] if isinstance(ablation, dict) else list(ablation))
     for spec in specs:
         found.update(spec.get("data", ("train",)))
     return found
