@@ -275,9 +275,12 @@ def test_the_diva_ablation_rows_act_on_the_same_cached_plans(tiny_root, tmp_path
             "--workers", "1", "--max-steps", "3", "--checkpoints", str(tiny_root)]
     assert bench.main(args) == 2                      # no variant trained yet: the stage is named
     assert "train_diva_ablations" in capsys.readouterr().err
-    for v in ("n8", "n8_no_noise"):
-        (tmp_path / "diva_ablations" / v).mkdir(parents=True)
-        shutil.copy(tiny_root / "diva" / "checkpoint.pt", tmp_path / "diva_ablations" / v / "checkpoint.pt")
+    from ttlib.policy import ablations
+
+    last_leg = len(ablations.budget_legs()) - 1
+    for v in ("n8", "n8_no_noise"):   # a finished run: its last leg's checkpoint
+        ablations.leg_dir(v, last_leg).mkdir(parents=True)
+        shutil.copy(tiny_root / "diva" / "checkpoint.pt", ablations.leg_dir(v, last_leg) / "checkpoint.pt")
     out = tmp_path / "r.json"
     assert bench.main([*args, "--json", str(out)]) == 0
     res = json.loads(out.read_text())
