@@ -366,7 +366,8 @@ _PROFILES: dict[str, dict] = {
             # Each row's yaw control, by method or policy kind (ttlib.eval.rollout.chosen_yaw_control),
             # chosen on validation seeds by place, then pick, a full tie keeping the trained "head".
             # ACT rows on 1001500:1001550 (in distribution): ACT-V "head" 0.04 / 0.00 pick / place,
-            # "chunk" 0.06 / 0.00; ACT-V+L 0.04 / 0.02 with either.
+            # "chunk" 0.06 / 0.00; ACT-V+L 0.04 / 0.02 with either; ACT-V+L+G "head" 0.66 / 0.50,
+            # "chunk" 0.66 / 0.46.
             # Video rows on 1001700:1001740 in distribution and OOD, on the same plans (`bench
             # rollouts --seeds 1001700:1001740 --yaw-control ... --plan-cache runs/plans`): the
             # grasp-yaw head reads the cube's turn from the plan, and an imagined plan draws the
@@ -376,8 +377,8 @@ _PROFILES: dict[str, dict] = {
             # The video rows now act with DiVA tuned on imagined plans (ttlib.eval.rollout.
             # POLICY_CHECKPOINT), chosen again: video-vlg "head" 35 + 33, "chunk" 32 + 33; video-vg
             # "head" 33 + 29, "chunk" 29 + 27; video-vl "chunk" 36 + 10, "head" 36 + 9.
-            "yaw_control": {"act_v": "chunk", "act_vl": "head", "video-vlg": "head", "video-vg": "head",
-                            "video-vl": "chunk"},
+            "yaw_control": {"act_v": "chunk", "act_vl": "head", "act_vlg": "head", "video-vlg": "head",
+                            "video-vg": "head", "video-vl": "chunk"},
             # The DiVA ablations' one budget (ttlib.policy.ablations: N goal frames, temporal noise):
             # the shipped DiVA's three legs, 8,500 steps. At half the first leg (2,500 steps) the
             # best variant (N = 8 with noise) placed 3 of 200 test scenes on V+L+G plans and 0 of 10
