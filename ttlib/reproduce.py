@@ -310,7 +310,7 @@ def _ship_policy(res, kind: str, wall: float) -> dict:
 
 def _train_policy_stage(kind: str):
     def run(args) -> dict:
-        from .policy.training import train_phase, train_policy
+        from .policy.training import train_legs, train_phase, train_policy
 
         run_dir = config.RUNS / "policy" / kind
         settings = config.profile_dict()["policy"]
@@ -320,13 +320,9 @@ def _train_policy_stage(kind: str):
                              f"leave it out (phase 1's settings)")
         if scratch and (kind == "diva" or settings.get("act_recipe") == "scratch"):
             # one run from scratch, in legs, instead of phases 1-5 (ACT: DiVA's own legs)
-            legs = [scratch] if isinstance(scratch, dict) else list(scratch)
-            res, wall = None, 0.0
-            for i, leg in enumerate(legs):   # each leg starts from the last one's weights
-                res = train_phase(kind, leg, config.RUNS / "policy" / f"{kind}_scratch_{i}",
-                                  None if res is None else res.checkpoint, name="scratch")
-                wall += res.wall_time_s
-            return _ship_policy(res, kind, wall)
+            res = train_legs(kind, scratch, lambda i: config.RUNS / "policy" / f"{kind}_scratch_{i}",
+                             name="scratch")
+            return _ship_policy(res, kind, res.wall_time_s)
         res = train_policy(kind, config.RUNS / "data" / "train", run_dir=run_dir)
         wall = res.wall_time_s
         finetune = config.profile_dict()["policy"].get("finetune")
@@ -612,20 +608,20 @@ def folders_read(profile: dict | None = None) -> set[str]:
     (the autoencoder, V, V+L, the policies), motion (stage 0), the video model's locator legs'
     ``data``, and DiVA's: its scratch legs' ``data`` where the profile has them, else phases 3-5's,
     and the DiVA ablations' budget's."""
+    from .policy.training import as_legs
+
     p = config.profile_dict() if profile is None else profile
     found = {"train", "motion"}
     for leg in p["vdm"].get("stage1_locate") or ():
         found.update(leg["data"])
     found.update(p["vdm"].get("gesture", {}).get("data", ()))   # the gesture branch's
     policy = p["policy"]
-    scratch = policy.get("scratch")
-    if scratch:
-        specs = [scratch] if isinstance(scratch, dict) else list(scratch)
+    if policy.get("scratch"):
+        specs = as_legs(policy["scratch"])
     else:
         specs = [policy[name] for name in ("recover", "more", "extra") if policy.get(name)]
-    ablation = policy.get("ablation")
-    if ablation:   # one phase spec or a sequence of legs
-        specs.extend([ablation] if isinstance(ablation, dict) else list(ablation))
+    if policy.get("ablation"):
+        specs += as_legs(policy["ablation"])
     for spec in specs:
         found.update(spec.get("data", ("train",)))
     return found

@@ -53,12 +53,13 @@ def budget_legs(profile_name: str | None = None) -> list[dict]:
     """The profile's one budget shared by every variant (``policy.ablation``): one phase spec, or a
     sequence of legs, each leg starting from the last one's weights."""
     from ttlib.config import profile_dict
+    from ttlib.policy.training import as_legs
 
     spec = profile_dict(profile_name)["policy"].get("ablation")
     if not spec:
         raise ValueError(f"the {profile_name or 'active'} profile has no policy.ablation budget: add one "
                          f"(see the laptop profile in ttlib/config.py) or use TT_PROFILE=laptop")
-    return [dict(leg) for leg in ([spec] if isinstance(spec, dict) else spec)]
+    return as_legs(spec)
 
 
 def run_dir(name: str) -> Path:
@@ -108,14 +109,8 @@ def variant_legs(name: str, profile_name: str | None = None) -> tuple[list[dict]
 def train_variant(name: str, profile_name: str | None = None, progress: bool = True):
     """Train one variant on the budget's demonstration folders (runs/data/<folder>), leg after leg;
     resumes. Returns the last leg's result, its ``wall_time_s`` the legs' sum."""
-    from ttlib.policy.training import train_phase
+    from ttlib.policy.training import train_legs
 
     legs, noise = variant_legs(name, profile_name)
-    res, wall = None, 0.0
-    for i, leg in enumerate(legs):
-        res = train_phase("diva", leg, leg_dir(name, i), None if res is None else res.checkpoint,
-                          name=f"ablation {name}, leg {i + 1} of {len(legs)}", profile_name=profile_name,
-                          temporal_noise=noise, progress=progress)
-        wall += res.wall_time_s
-    res.wall_time_s = wall
-    return res
+    return train_legs("diva", legs, lambda i: leg_dir(name, i), name=f"ablation {name}",
+                      profile_name=profile_name, temporal_noise=noise, progress=progress)

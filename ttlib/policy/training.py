@@ -168,6 +168,25 @@ def train_phase(kind: str, spec: dict, run_dir, init=None, name: str = "training
                         phase=phase, **kwargs, **spec.get("model", {}))
 
 
+def as_legs(spec) -> list[dict]:
+    """A recipe written as one phase spec or as a sequence of legs, as a list of legs (copies)."""
+    return [dict(leg) for leg in ([spec] if isinstance(spec, dict) else spec)]
+
+
+def train_legs(kind: str, legs, leg_dir, name: str = "training", **kwargs):
+    """Train ``legs`` one after another (:func:`train_phase`), each starting from the last one's
+    weights, leg ``i`` in ``leg_dir(i)``; each resumes. Returns the last leg's result with
+    ``wall_time_s`` the legs' sum."""
+    legs = as_legs(legs)
+    res, wall = None, 0.0
+    for i, leg in enumerate(legs):
+        res = train_phase(kind, leg, leg_dir(i), None if res is None else res.checkpoint,
+                          name=name if len(legs) == 1 else f"{name}, leg {i + 1} of {len(legs)}", **kwargs)
+        wall += res.wall_time_s
+    res.wall_time_s = wall
+    return res
+
+
 def load_policy(path: str | Path, expect: PolicyConfig | dict | None = None):
     """A trained policy from its checkpoint (weights and normalisers), in eval mode.
 
