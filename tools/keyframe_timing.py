@@ -26,15 +26,15 @@ import numpy as np
 
 
 def expert_key_frames(episode, num_frames: int) -> list[int]:
-    """The clip frames training puts the two points on, for an episode subsampled to ``num_frames``
-    (``ttlib.eval.alignment.subsample``'s indices): nearest its grasp and its release."""
+    """The clip frames training puts the two points on (``GestureClipDataset.key_frame_table``'s
+    rule) for an episode cut to a ``num_frames`` clip: nearest its grasp and its release."""
     from ttlib.data.gestures import key_frames
+    from ttlib.vdm.clips import clip_indices
 
     g = episode.gesture
     if g.get("pick_frame") is None or g.get("place_frame") is None:
         raise ValueError(f"episode {episode.seed} has no recorded grasp and release (the expert failed?)")
-    idx = np.linspace(0, len(episode.frames) - 1, num_frames).round().astype(int)
-    return list(key_frames(idx, g["pick_frame"], g["place_frame"]))
+    return list(key_frames(clip_indices(len(episode.frames), num_frames), g["pick_frame"], g["place_frame"]))
 
 
 @contextlib.contextmanager

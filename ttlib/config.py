@@ -383,7 +383,8 @@ _PROFILES: dict[str, dict] = {
             # the shipped DiVA's three legs, 8,500 steps. At half the first leg (2,500 steps) the
             # best variant (N = 8 with noise) placed 3 of 200 test scenes on V+L+G plans and 0 of 10
             # validation scenes on the expert's own video (results/rollouts_diva_ablations_half_leg.json):
-            # the variants differed only in pick. About 36 minutes a variant alone on a core.
+            # the variants differed only in pick. 2,432-2,957 s a variant with three or four runs
+            # on two cores, bf16 (results/reproduce_log.json).
             "ablation": tuple({**leg, "ckpt_every": 250} for leg in _DIVA_SCRATCH_LEGS),
             # DiVA fine-tuned on the V+L+G model's plans of the 400 scenes of runs/data/train
             # (ttlib.policy.plan_tuning): from the shipped DiVA, the last leg's settings at half its
